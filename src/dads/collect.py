@@ -1,0 +1,107 @@
+"""Experience collection: ``num_envs`` environments in lockstep, one jitted policy call per step,
+a skill held per episode (optionally re-sampled inside it)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dads.envs import EnvSpec
+from dads.skills import SkillPrior
+
+
+@dataclass
+class Trajectories:
+    """What a collection call returns; arrays have a leading (time * env) axis."""
+
+    obs: np.ndarray
+    skill: np.ndarray
+    action: np.ndarray
+    logp: np.ndarray
+    next_obs: np.ndarray
+    terminated: np.ndarray
+    episodes: int = 0
+    nonfinite_resets: int = 0
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        keys = ("obs", "skill", "action", "logp", "next_obs", "terminated")
+        return {k: getattr(self, k) for k in keys}
+
+
+@dataclass
+class Collector:
+    """Steps a vector env with the current actor. ``act(params, local_obs, skill, key)`` must
+    return (action in [-1, 1], log-prob); it is jitted once."""
+
+    venv: object
+    spec: EnvSpec
+    prior: SkillPrior
+    act: Callable
+    seed: int = 0
+    resample_prob: float = 0.0
+    resample_min_steps: int = 0
+    fixed_skills: np.ndarray | None = None
+    rng: np.random.Generator = field(init=False)
+
+    def __post_init__(self):
+        self.rng = np.random.default_rng(self.seed)
+        self.n = self.venv.num_envs
+        low = self.venv.single_action_space.low
+        high = self.venv.single_action_space.high
+        self._low, self._scale = np.asarray(low), np.asarray(high - low) / 2.0
+        local = jnp.asarray(self.spec.local_dims, int)
+        self._policy = jax.jit(lambda p, o, z, k: self.act(p, o[:, local], z, k))
+        self.reset()
+
+    def reset(self) -> None:
+        self.obs, _ = self.venv.reset(seed=int(self.rng.integers(2**31)))
+        self.skill = self._new_skills(self.n)
+        self.skill_steps = np.zeros(self.n, int)
+
+    def _new_skills(self, n: int) -> np.ndarray:
+        if self.fixed_skills is not None:
+            return self.fixed_skills.copy()
+        return self.prior.sample_np(self.rng, n)
+
+    def collect(self, params, steps: int, key: jax.Array) -> Trajectories:
+        """Run ``steps`` lockstep steps (so steps * num_envs transitions)."""
+        out = {k: [] for k in ("obs", "skill", "action", "logp", "next_obs", "terminated")}
+        episodes = nonfinite = 0
+        keys = jax.random.split(key, steps)
+        for t in range(steps):
+            a, logp = self._policy(params, self.obs, self.skill, keys[t])
+            a, logp = np.asarray(a), np.asarray(logp)
+            next_obs, _, term, trunc, info = self.venv.step(self._low + (a + 1.0) * self._scale)
+            done = term | trunc
+            true_next = next_obs.copy()
+            if done.any():
+                final = info["final_obs"]
+                for i in np.flatnonzero(done):
+                    true_next[i] = final[i]
+            ok = np.isfinite(true_next).all(-1) & np.isfinite(self.obs).all(-1)
+            for name, v in (("obs", self.obs), ("skill", self.skill), ("action", a),
+                            ("logp", logp), ("next_obs", true_next), ("terminated", term)):  # fmt: skip
+                out[name].append(np.asarray(v, np.float32)[ok])
+            if not ok.all():  # a broken simulator state: reset that env, never store it
+                nonfinite += int((~ok).sum())
+                for i in np.flatnonzero(~ok):
+                    next_obs[i], _ = self.venv.envs[i].reset()
+                done = done | ~ok
+            episodes += int(done.sum())
+            self.obs = next_obs
+            self.skill_steps += 1
+            change = done.copy()
+            if self.resample_prob > 0:
+                change |= (self.skill_steps >= self.resample_min_steps) & (
+                    self.rng.random(self.n) < self.resample_prob
+                )
+            if change.any():
+                fresh = self._new_skills(self.n)
+                self.skill[change] = fresh[change]
+                self.skill_steps[change] = 0
+        arrays = {k: np.concatenate(v) for k, v in out.items()}
+        return Trajectories(**arrays, episodes=episodes, nonfinite_resets=nonfinite)

@@ -1,0 +1,259 @@
+"""Typed configuration for a DADS run, and the named presets of the released code.
+
+One flat dataclass, CleanRL style: each field has a docstring (shown by ``dads train --help``).
+Presets are sets of overrides over the defaults; any field can be overridden from the CLI.
+The preset values are the ones of ``shared/spec/dads-spec.md`` section 4.
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import inspect
+import json
+from dataclasses import dataclass
+from functools import cache
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """A configuration value is not allowed. The message is one line naming the value."""
+
+
+@dataclass
+class TrainConfig:
+    # ---- environment -------------------------------------------------------------------------
+    env: str = "point-mass"
+    """Environment: point-mass, ant, halfcheetah, humanoid, or any gymnasium id (then give
+    --global-dims and --xy-dims)."""
+    episode_length: int = 50
+    """Environment steps per episode (time-limit truncation, bootstrapped through)."""
+    num_envs: int = 4
+    """Environments stepped in lockstep, with one batched policy call per step."""
+    global_dims: str = ""
+    """Comma-separated observation indices holding global coordinates (hidden from the policy).
+    Empty: the environment's declared ones."""
+    xy_dims: str = ""
+    """Comma-separated observation indices of the x-y (or x) coordinates used by the x-y prior.
+    Empty: the environment's declared ones."""
+    arena_size: float = 10.0
+    """Point-mass only: x and y are clipped to [-arena_size, arena_size] (the original used 2)."""
+
+    # ---- skills ------------------------------------------------------------------------------
+    skill_type: str = "continuous"
+    """Skill prior: 'continuous' (Uniform(-1,1)^D) or 'discrete' (one-hot of D skills)."""
+    skill_dim: int = 2
+    """D: dimension of a continuous skill, or number of discrete skills."""
+    resample_prob: float = 0.0
+    """Probability per step of drawing a new skill inside an episode (0: one skill per episode)."""
+    resample_min_steps: int = 0
+    """Steps a skill is held at least before it may be re-sampled inside an episode."""
+
+    # ---- skill dynamics ----------------------------------------------------------------------
+    xy_prior: bool = True
+    """Skill dynamics predicts only the x-y delta (the paper's x-y prior)."""
+    prior_state_input: bool = False
+    """With the x-y prior: also feed the (non-global) state to the skill dynamics. False is the
+    faithful mode of the released code, q(dxy | z) with no state input."""
+    num_experts: int = 4
+    """Gaussian experts in the skill-dynamics mixture."""
+    learn_variance: bool = False
+    """Learn the experts' std (clipped to [0.3, 10]) instead of the fixed identity covariance."""
+    dynamics_lr: float = 3e-4
+    """Adam learning rate of the skill dynamics."""
+    dynamics_steps: int = 32
+    """Skill-dynamics gradient steps per iteration."""
+    importance_sampling: bool = False
+    """Weight the dynamics loss by clipped pi_now/pi_old ratios (off-DADS)."""
+    is_clip: float = 10.0
+    """eps of the importance-weight clip [1/eps, eps]; must be >= 1."""
+
+    # ---- intrinsic reward --------------------------------------------------------------------
+    num_alt_skills: int = 100
+    """L: alternative skills per transition for the marginal (continuous skills)."""
+    reward_form: str = "code"
+    """'code' (log(L+1) - log(1 + sum exp(clip(dlogq)))) or 'paper' (eq. 6)."""
+
+    # ---- SAC ---------------------------------------------------------------------------------
+    hidden: int = 256
+    """Width of the two hidden ReLU layers of policy, critics and skill dynamics."""
+    actor_lr: float = 3e-4
+    """Adam learning rate of the actor."""
+    critic_lr: float = 3e-4
+    """Adam learning rate of the twin critics."""
+    alpha_lr: float = 3e-4
+    """Adam learning rate of log(alpha)."""
+    gamma: float = 0.99
+    """Discount factor."""
+    tau: float = 0.005
+    """Polyak coefficient of the target critics."""
+    reward_scale: float = 10.0
+    """Intrinsic reward multiplier (the paper's entropy coefficient 0.1 as 1/0.1)."""
+    target_entropy_scale: float = 0.5
+    """Target entropy = -target_entropy_scale * dim(A) (the released code: 1/2)."""
+    agent_steps: int = 64
+    """SAC gradient steps per iteration."""
+    batch_size: int = 256
+    """Batch size of dynamics and SAC updates."""
+
+    # ---- schedule ----------------------------------------------------------------------------
+    on_policy: bool = True
+    """On-policy DADS (buffer cleared every iteration) or off-policy DADS (FIFO replay)."""
+    collect_steps: int = 2000
+    """Environment steps collected per iteration (rounded up to a multiple of num_envs)."""
+    initial_collect_steps: int = 0
+    """Off-policy: steps collected with the untrained policy before the first update."""
+    buffer_size: int = 10000
+    """Off-policy replay capacity (FIFO)."""
+    total_env_steps: int = 100000
+    """Stop after this many environment steps."""
+    seed: int = 0
+    """Seed of everything (environments, networks, skills)."""
+
+    # ---- outputs -----------------------------------------------------------------------------
+    run_dir: str = "runs/default"
+    """Directory for config, metrics, TensorBoard events, checkpoints and plots."""
+    checkpoint_every: int = 10
+    """Write a checkpoint every this many iterations (and at the end)."""
+    eval_every: int = 10
+    """Write an x-y trace plot of evaluation skills every this many iterations (0: only at end)."""
+    eval_skills: int = 9
+    """Continuous skills: evaluation skills on a grid (rounded down to a square)."""
+    progress: bool = True
+    """Show a progress bar with ETA and key metrics."""
+
+    # ------------------------------------------------------------------------------------------
+    def validate(self) -> TrainConfig:
+        """Raise ConfigError (one line) for any value that is not allowed."""
+        positive = [
+            "episode_length", "num_envs", "skill_dim", "num_experts", "dynamics_steps",
+            "num_alt_skills", "hidden", "agent_steps", "batch_size", "collect_steps",
+            "buffer_size", "total_env_steps", "checkpoint_every", "eval_skills",
+        ]  # fmt: skip
+        for name in positive:
+            if getattr(self, name) < 1:
+                raise ConfigError(f"--{_flag(name)} must be >= 1, got {getattr(self, name)}")
+        for name in ["dynamics_lr", "actor_lr", "critic_lr", "alpha_lr", "arena_size"]:
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"--{_flag(name)} must be > 0, got {getattr(self, name)}")
+        for name in ["initial_collect_steps", "resample_min_steps", "eval_every"]:
+            if getattr(self, name) < 0:
+                raise ConfigError(f"--{_flag(name)} must be >= 0, got {getattr(self, name)}")
+        if not 0.0 <= self.gamma < 1.0:
+            raise ConfigError(f"--gamma must be in [0, 1), got {self.gamma}")
+        if not 0.0 < self.tau <= 1.0:
+            raise ConfigError(f"--tau must be in (0, 1], got {self.tau}")
+        if not 0.0 <= self.resample_prob <= 1.0:
+            raise ConfigError(f"--resample-prob must be in [0, 1], got {self.resample_prob}")
+        if self.is_clip < 1.0:
+            raise ConfigError(f"--is-clip (eps) must be >= 1, got {self.is_clip}")
+        if self.skill_type not in ("continuous", "discrete"):
+            raise ConfigError(
+                f"--skill-type must be 'continuous' or 'discrete', got {self.skill_type!r}"
+            )
+        if self.skill_type == "discrete" and self.skill_dim > 128:
+            raise ConfigError(f"--skill-dim must be <= 128 for discrete skills, got {self.skill_dim}")
+        if self.reward_form not in ("code", "paper"):
+            raise ConfigError(f"--reward-form must be 'code' or 'paper', got {self.reward_form!r}")
+        for name in ["global_dims", "xy_dims"]:
+            parse_dims(getattr(self, name), name)
+        if not self.run_dir:
+            raise ConfigError("--run-dir must not be empty")
+        return self
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self), indent=2, sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ConfigError(f"unknown config field(s) {unknown}")
+        return cls(**data)
+
+
+def _flag(name: str) -> str:
+    return name.replace("_", "-")
+
+
+def parse_dims(text: str, name: str = "dims") -> tuple[int, ...]:
+    """Parse '0,1' into (0, 1); '' into (). Raises ConfigError for anything else."""
+    if text.strip() == "":
+        return ()
+    try:
+        dims = tuple(int(t) for t in text.split(","))
+    except ValueError:
+        raise ConfigError(
+            f"--{_flag(name)} must be comma-separated non-negative integers, got {text!r}"
+        ) from None
+    if any(d < 0 for d in dims) or len(set(dims)) != len(dims):
+        raise ConfigError(f"--{_flag(name)} must be distinct non-negative integers, got {text!r}")
+    return dims
+
+
+@cache
+def field_docs() -> dict[str, str]:
+    """The attribute docstrings of TrainConfig, by field name (used for --help)."""
+    tree = ast.parse(inspect.getsource(TrainConfig))
+    body = tree.body[0].body  # type: ignore[attr-defined]
+    docs: dict[str, str] = {}
+    for node, nxt in zip(body, body[1:], strict=False):
+        if (
+            isinstance(node, ast.AnnAssign)
+            and isinstance(node.target, ast.Name)
+            and isinstance(nxt, ast.Expr)
+            and isinstance(nxt.value, ast.Constant)
+            and isinstance(nxt.value.value, str)
+        ):
+            docs[node.target.id] = " ".join(nxt.value.value.split())
+    return docs
+
+
+_ANT = dict(env="ant", episode_length=200, skill_dim=2, xy_prior=True, hidden=512, num_envs=10)
+_HUMANOID = dict(env="humanoid", episode_length=1000, skill_dim=5, xy_prior=False, hidden=1024)
+
+PRESETS: dict[str, dict[str, Any]] = {
+    "ant-xy-onpolicy": dict(
+        _ANT, on_policy=True, collect_steps=2000, dynamics_steps=32, agent_steps=64,
+        batch_size=256, gamma=0.995, importance_sampling=False, total_env_steps=10_000_000,
+    ),
+    "ant-xy-offpolicy": dict(
+        _ANT, num_envs=5, on_policy=False, collect_steps=500, initial_collect_steps=2000,
+        dynamics_steps=8, agent_steps=64, batch_size=256, buffer_size=10_000, gamma=0.99,
+        importance_sampling=True, is_clip=10.0, total_env_steps=10_000_000,
+    ),
+    "humanoid-onpolicy": dict(
+        _HUMANOID, num_envs=4, on_policy=True, collect_steps=4000, dynamics_steps=32,
+        agent_steps=64, batch_size=256, gamma=0.995, importance_sampling=False,
+        total_env_steps=50_000_000,
+    ),
+    "humanoid-offpolicy": dict(
+        _HUMANOID, num_envs=2, on_policy=False, collect_steps=2000, initial_collect_steps=5000,
+        dynamics_steps=16, agent_steps=128, batch_size=256, buffer_size=10_000, gamma=0.995,
+        importance_sampling=False, total_env_steps=50_000_000,
+    ),
+    # The released HalfCheetah env is broken; these values are ours (see README): 200-step
+    # episodes, 2-D continuous skills, full-observation dynamics, paper's 128 hidden units.
+    "halfcheetah": dict(
+        env="halfcheetah", episode_length=200, skill_dim=2, xy_prior=False, hidden=128,
+        num_envs=10, on_policy=True, collect_steps=2000, dynamics_steps=32, agent_steps=64,
+        batch_size=256, gamma=0.995, total_env_steps=5_000_000,
+    ),
+    # Fast toy for tests and the demo: learns distinct, predictable skills in about a minute.
+    "point-mass": dict(
+        env="point-mass", episode_length=50, skill_dim=2, xy_prior=True, hidden=128,
+        num_envs=8, on_policy=False, collect_steps=400, initial_collect_steps=1000,
+        dynamics_steps=16, agent_steps=32, batch_size=256, buffer_size=20_000, gamma=0.99,
+        importance_sampling=True, num_alt_skills=100, total_env_steps=40_000,
+        checkpoint_every=20, eval_every=20,
+    ),
+}  # fmt: skip
+
+
+def preset_config(name: str, **overrides: Any) -> TrainConfig:
+    """The named preset with overrides applied (not yet validated)."""
+    if name not in PRESETS:
+        raise ConfigError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
+    values = {**PRESETS[name], **overrides}
+    return TrainConfig.from_dict(values)

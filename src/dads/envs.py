@@ -1,0 +1,156 @@
+"""Environments of the paper (spec section 5) and any gymnasium id.
+
+Each environment declares which observation dimensions are *global coordinates* (hidden from the
+policy and from the skill-dynamics input) and which are the *x-y* (or x) coordinates used by the
+x-y prior. Collection steps ``num_envs`` copies in lockstep through a gymnasium vector env with
+same-step autoreset, so the true final observation of an episode is kept and no stored transition
+crosses an episode boundary.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+from dads.config import ConfigError, TrainConfig, parse_dims
+
+
+class PointMass(gym.Env):
+    """Kinematic unicycle of the released code: state (x, y, theta), the policy sees theta only.
+
+    theta <- theta + a1 with a1 in [-0.25, 0.25]; (x, y) <- (x, y) + 0.2 a0 (cos theta, sin theta)
+    with a0 in [-1, 1]; x and y are clipped to [-arena_size, arena_size]. It never terminates.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, arena_size: float = 10.0):
+        self.arena_size = float(arena_size)
+        high = np.array([arena_size, arena_size, np.pi], dtype=np.float32)
+        self.observation_space = gym.spaces.Box(-high, high, dtype=np.float32)
+        self.action_space = gym.spaces.Box(
+            np.array([-1.0, -0.25], dtype=np.float32), np.array([1.0, 0.25], dtype=np.float32)
+        )
+        self._state = np.zeros(3)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self._state = np.zeros(3)
+        return self._state.astype(np.float32), {}
+
+    def step(self, action):
+        a = np.clip(np.asarray(action, dtype=np.float64), self.action_space.low,
+                    self.action_space.high)  # fmt: skip
+        x, y, theta = self._state
+        theta = (theta + a[1] + np.pi) % (2 * np.pi) - np.pi
+        x = np.clip(x + 0.2 * a[0] * np.cos(theta), -self.arena_size, self.arena_size)
+        y = np.clip(y + 0.2 * a[0] * np.sin(theta), -self.arena_size, self.arena_size)
+        self._state = np.array([x, y, theta])
+        return self._state.astype(np.float32), 0.0, False, False, {}
+
+
+@dataclass(frozen=True)
+class EnvSpec:
+    """What the learner needs to know about an environment."""
+
+    name: str
+    obs_dim: int
+    act_dim: int
+    global_dims: tuple[int, ...]
+    """Observation indices of global coordinates: removed from policy, critic and dynamics input."""
+    xy_dims: tuple[int, ...]
+    """Observation indices the x-y prior predicts (x, y for Ant/Humanoid, x for HalfCheetah)."""
+
+    @property
+    def local_dims(self) -> tuple[int, ...]:
+        """Observation indices the policy sees (everything but the global coordinates)."""
+        return tuple(i for i in range(self.obs_dim) if i not in self.global_dims)
+
+
+def _mujoco(env_id: str, **kwargs: Any) -> Callable[[int, TrainConfig], gym.Env]:
+    return lambda steps, cfg: gym.make(env_id, max_episode_steps=steps, **kwargs)
+
+
+# name -> (factory(episode_length, cfg), global dims, xy dims)
+ENVS: dict[str, tuple[Callable[[int, TrainConfig], gym.Env], tuple[int, ...], tuple[int, ...]]] = {
+    "point-mass": (
+        lambda steps, cfg: gym.wrappers.TimeLimit(PointMass(cfg.arena_size), steps),
+        (0, 1),
+        (0, 1),
+    ),
+    # 29 dims: qpos(15) + qvel(14), x, y first; no contact forces; no termination when flipped.
+    "ant": (
+        _mujoco(
+            "Ant-v5",
+            exclude_current_positions_from_observation=False,
+            include_cfrc_ext_in_observation=False,
+            terminate_when_unhealthy=False,
+        ),
+        (0, 1),
+        (0, 1),
+    ),
+    # 47 dims: qpos(24) + qvel(23), x, y first; terminates when torso z leaves [1, 2].
+    "humanoid": (
+        _mujoco(
+            "Humanoid-v5",
+            exclude_current_positions_from_observation=False,
+            include_cinert_in_observation=False,
+            include_cvel_in_observation=False,
+            include_qfrc_actuator_in_observation=False,
+            include_cfrc_ext_in_observation=False,
+            healthy_z_range=(1.0, 2.0),
+        ),
+        (0, 1),
+        (0, 1),
+    ),
+    # 18 dims: qpos(9) + qvel(9), x first.
+    "halfcheetah": (
+        _mujoco("HalfCheetah-v5", exclude_current_positions_from_observation=False),
+        (0,),
+        (0,),
+    ),
+}
+
+
+def _factory(cfg: TrainConfig) -> tuple[Callable[[], gym.Env], tuple[int, ...], tuple[int, ...]]:
+    gdims = parse_dims(cfg.global_dims, "global_dims")
+    xdims = parse_dims(cfg.xy_dims, "xy_dims")
+    if cfg.env in ENVS:
+        make, g0, x0 = ENVS[cfg.env]
+        return (lambda: make(cfg.episode_length, cfg)), gdims or g0, xdims or x0
+    if cfg.env not in gym.registry:
+        raise ConfigError(
+            f"unknown env {cfg.env!r}; choose one of {', '.join(ENVS)} or a registered gymnasium id"
+        )
+    if not xdims and cfg.xy_prior:
+        raise ConfigError(f"env {cfg.env!r} is not a dads env: give --xy-dims (and --global-dims)")
+    return (lambda: gym.make(cfg.env, max_episode_steps=cfg.episode_length)), gdims, xdims
+
+
+def make_env(cfg: TrainConfig, num_envs: int | None = None) -> tuple[SyncVectorEnv, EnvSpec]:
+    """A lockstep vector env with same-step autoreset, and its EnvSpec."""
+    factory, gdims, xdims = _factory(cfg)
+    n = cfg.num_envs if num_envs is None else num_envs
+    venv = SyncVectorEnv([factory for _ in range(n)], autoreset_mode=AutoresetMode.SAME_STEP)
+    obs_space, act_space = venv.single_observation_space, venv.single_action_space
+    if not isinstance(act_space, gym.spaces.Box) or not isinstance(obs_space, gym.spaces.Box):
+        venv.close()
+        raise ConfigError(f"env {cfg.env!r} must have Box observation and action spaces")
+    obs_dim, act_dim = int(np.prod(obs_space.shape)), int(np.prod(act_space.shape))
+    for d in gdims + xdims:
+        if d >= obs_dim:
+            venv.close()
+            raise ConfigError(f"observation index {d} out of range for {cfg.env!r} ({obs_dim} dims)")
+    spec = EnvSpec(cfg.env, obs_dim, act_dim, tuple(gdims), tuple(xdims))
+    return venv, spec
+
+
+def action_bounds(venv: SyncVectorEnv) -> tuple[np.ndarray, np.ndarray]:
+    """Low and high of the single action space, used to rescale the policy's [-1, 1] output."""
+    space = venv.single_action_space
+    return np.asarray(space.low, np.float32), np.asarray(space.high, np.float32)

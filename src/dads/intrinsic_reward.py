@@ -1,0 +1,77 @@
+"""The DADS intrinsic reward (spec section 2; paper eq. 6).
+
+For a transition (s, z, s') and alternatives z_1..z_L ~ p(z):
+
+- ``form="code"`` (released code, default):
+  r = log(L+1) - log(1 + sum_j exp(clip(log q_j - log q, -50, 50)))
+  i.e. log q(true) minus the log of the mean of q over the L+1 skills {z, z_1..z_L}.
+- ``form="paper"`` (eq. 6): r = log q - log sum_j q_j + log L, over the L alternatives only.
+  With the alternatives being *all* D discrete skills this is the exact marginal.
+
+Both are computed with logsumexp and never overflow for finite inputs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+
+from dads.skills import SkillPrior
+
+CLIP = 50.0
+
+
+def intrinsic_reward(log_q_true: jax.Array, log_q_alt: jax.Array, form: str = "code") -> jax.Array:
+    """Reward per transition from log q(s'|s,z) of shape (N,) and log q(s'|s,z_j) of shape (N, L)."""
+    log_q_true = jnp.asarray(log_q_true)
+    log_q_alt = jnp.asarray(log_q_alt)
+    if log_q_alt.ndim != log_q_true.ndim + 1 or log_q_alt.shape[:-1] != log_q_true.shape:
+        raise ValueError(
+            f"log_q_alt must have shape {log_q_true.shape} + (L,), got {log_q_alt.shape}"
+        )
+    L = log_q_alt.shape[-1]
+    diff = log_q_alt - log_q_true[..., None]
+    if form == "code":
+        diff = jnp.clip(diff, -CLIP, CLIP)
+        zeros = jnp.zeros_like(log_q_true)[..., None]
+        return jnp.log(L + 1.0) - jax.nn.logsumexp(jnp.concatenate([zeros, diff], -1), -1)
+    if form == "paper":
+        return jnp.log(float(L)) - jax.nn.logsumexp(diff, -1)
+    raise ValueError(f"form must be 'code' or 'paper', got {form!r}")
+
+
+LogProbFn = Callable[[jax.Array, jax.Array, jax.Array], jax.Array]
+
+
+def skill_rewards(
+    log_prob: LogProbFn,
+    obs: jax.Array,
+    skill: jax.Array,
+    next_obs: jax.Array,
+    key: jax.Array,
+    prior: SkillPrior,
+    num_alt: int,
+    form: str = "code",
+) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """Rewards for a batch, with ``log_prob(obs, skill, next_obs)`` the current skill dynamics in
+    inference mode. Continuous skills: L fresh alternatives per transition (a new draw on every
+    call). Discrete skills: the exact marginal over all D skills (paper form)."""
+    n = obs.shape[0]
+    log_q_true = log_prob(obs, skill, next_obs)
+    if prior.discrete:
+        alt = jnp.broadcast_to(prior.all_skills(), (n, prior.dim, prior.dim))
+        form = "paper"
+    else:
+        alt = prior.sample(key, (n, num_alt))
+    k = alt.shape[1]
+    rep = lambda x: jnp.repeat(x, k, axis=0)  # noqa: E731
+    log_q_alt = log_prob(rep(obs), alt.reshape(n * k, -1), rep(next_obs)).reshape(n, k)
+    reward = intrinsic_reward(log_q_true, log_q_alt, form)
+    info = {
+        "intrinsic_reward": jnp.mean(reward),
+        "log_q_true": jnp.mean(log_q_true),
+        "log_q_alt": jnp.mean(log_q_alt),
+    }
+    return reward, info

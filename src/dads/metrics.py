@@ -1,0 +1,63 @@
+"""Run outputs: a metrics CSV and TensorBoard events, one row per training iteration.
+
+Metric names (columns):
+- ``iteration``, ``env_steps``, ``episodes``: counters after the iteration;
+- ``intrinsic_reward``: mean DADS reward of the SAC batches (before the reward scale);
+- ``log_q_true``, ``log_q_alt``: mean log q(s'|s,z) for the true and for alternative skills;
+- ``dynamics_nll``: mean -log q on the dynamics training batches (normalised delta space);
+- ``is_weight``: mean importance weight of the dynamics loss (1 when off);
+- ``critic_loss``, ``actor_loss``, ``alpha_loss``, ``alpha``, ``entropy``, ``q_mean``: SAC;
+- ``env_steps_per_s``: whole-loop throughput of the iteration; ``nonfinite_resets``: envs reset
+  because they produced a non-finite state;
+- ``eval_*``: written on evaluation iterations only (see ``dads.evaluation``).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+from tensorboardX import SummaryWriter
+
+COLUMNS = [
+    "iteration", "env_steps", "episodes", "intrinsic_reward", "log_q_true", "log_q_alt",
+    "dynamics_nll", "is_weight", "critic_loss", "actor_loss", "alpha_loss", "alpha", "entropy",
+    "q_mean", "env_steps_per_s", "nonfinite_resets", "eval_reward", "eval_distinctness",
+    "eval_prediction_error",
+]  # fmt: skip
+
+
+class MetricsLogger:
+    """Appends rows to ``metrics.csv`` and scalars to TensorBoard events in ``run_dir/tb``."""
+
+    def __init__(self, run_dir: Path, tensorboard: bool = True):
+        self.path = Path(run_dir) / "metrics.csv"
+        new = not self.path.exists()
+        self._file = open(self.path, "a", newline="")
+        self._csv = csv.DictWriter(self._file, fieldnames=COLUMNS, extrasaction="ignore")
+        if new:
+            self._csv.writeheader()
+        self._tb = SummaryWriter(str(Path(run_dir) / "tb")) if tensorboard else None
+
+    def log(self, row: dict[str, float]) -> None:
+        clean = {k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()}
+        self._csv.writerow(clean)
+        self._file.flush()
+        if self._tb is not None:
+            step = int(row["env_steps"])
+            for k, v in row.items():
+                if k not in ("iteration", "env_steps") and isinstance(v, int | float):
+                    if not (isinstance(v, float) and math.isnan(v)):
+                        self._tb.add_scalar(k, v, step)
+
+    def close(self) -> None:
+        self._file.close()
+        if self._tb is not None:
+            self._tb.close()
+
+
+def read_metrics(run_dir: Path) -> list[dict[str, float]]:
+    """The metrics CSV as a list of rows of floats (empty cells become NaN)."""
+    with open(Path(run_dir) / "metrics.csv") as f:
+        return [{k: float(v) if v != "" else math.nan for k, v in r.items()} for r in csv.DictReader(f)]

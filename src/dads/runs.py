@@ -1,0 +1,113 @@
+"""The run directory: where a training run keeps everything, and how to load it back.
+
+    RUN/config.json          resolved TrainConfig
+    RUN/metrics.csv          one row per iteration (see dads.metrics for the columns)
+    RUN/tb/                  TensorBoard events (same scalars)
+    RUN/checkpoints/         ckpt_<iteration>.npz: SAC + skill dynamics + counters (+ replay)
+    RUN/plots/               traces_<iteration>.png, traces_final.png: x-y traces of eval skills
+    RUN/summary.json         final skill-quality numbers and timing
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import jax
+
+from dads import checkpoint
+from dads.config import ConfigError, TrainConfig
+from dads.envs import EnvSpec
+from dads.sac import SAC, SACState, sac_for
+from dads.skill_dynamics import DynamicsState, SkillDynamics, dynamics_for
+from dads.skills import SkillPrior
+
+CKPT_RE = re.compile(r"ckpt_(\d+)\.npz$")
+
+
+def checkpoint_dir(run_dir: Path) -> Path:
+    return Path(run_dir) / "checkpoints"
+
+
+def checkpoint_path(run_dir: Path, iteration: int) -> Path:
+    return checkpoint_dir(run_dir) / f"ckpt_{iteration:06d}.npz"
+
+
+def list_checkpoints(run_dir: Path) -> list[Path]:
+    """Checkpoints of a run, newest first."""
+    d = checkpoint_dir(run_dir)
+    found = [p for p in d.glob("ckpt_*.npz") if CKPT_RE.search(p.name)] if d.is_dir() else []
+    return sorted(found, key=lambda p: int(CKPT_RE.search(p.name).group(1)), reverse=True)
+
+
+@dataclass
+class Models:
+    """The learned objects of a run, rebuilt from its config."""
+
+    cfg: TrainConfig
+    spec: EnvSpec
+    prior: SkillPrior
+    sac: SAC
+    dynamics: SkillDynamics
+
+    @classmethod
+    def build(cls, cfg: TrainConfig, spec: EnvSpec) -> Models:
+        prior = SkillPrior(cfg.skill_type, cfg.skill_dim)
+        return cls(cfg, spec, prior, sac_for(cfg, spec), dynamics_for(cfg, spec))
+
+    def init(self, key: jax.Array) -> dict[str, Any]:
+        k1, k2, k3 = jax.random.split(key, 3)
+        return {"sac": self.sac.init(k1), "dynamics": self.dynamics.init(k2), "key": k3}
+
+
+def spec_to_json(spec: EnvSpec) -> dict[str, Any]:
+    return {"name": spec.name, "obs_dim": spec.obs_dim, "act_dim": spec.act_dim,
+            "global_dims": list(spec.global_dims), "xy_dims": list(spec.xy_dims)}  # fmt: skip
+
+
+def load_latest(models: Models, run_dir: Path):
+    """(tree, meta, extra) of the newest checkpoint that loads; a corrupt one is skipped with a
+    warning. Raises CheckpointError when none loads."""
+    paths = list_checkpoints(run_dir)
+    if not paths:
+        raise checkpoint.CheckpointError(f"run directory {run_dir} has no checkpoints")
+    template = models.init(jax.random.PRNGKey(0))
+    last_error = None
+    for p in paths:
+        try:
+            return checkpoint.load(p, template)
+        except checkpoint.CheckpointError as e:
+            if "does not fit" in str(e):
+                raise
+            warnings.warn(f"skipping checkpoint: {e}", stacklevel=2)
+            last_error = e
+    raise checkpoint.CheckpointError(f"no readable checkpoint in {run_dir}: {last_error}")
+
+
+@dataclass
+class LoadedRun:
+    """A trained run ready for planning or analysis."""
+
+    models: Models
+    sac_state: SACState
+    dynamics_state: DynamicsState
+    meta: dict[str, Any]
+
+
+def load_run(run_dir: str | Path) -> LoadedRun:
+    """Load the config and newest good checkpoint of a run directory."""
+    run_dir = Path(run_dir)
+    cfg_path = run_dir / "config.json"
+    if not cfg_path.is_file():
+        raise ConfigError(f"{run_dir} is not a dads run directory (no config.json)")
+    cfg = TrainConfig.from_dict(json.loads(cfg_path.read_text()))
+    meta_spec = json.loads((run_dir / "env_spec.json").read_text())
+    spec = EnvSpec(meta_spec["name"], meta_spec["obs_dim"], meta_spec["act_dim"],
+                   tuple(meta_spec["global_dims"]), tuple(meta_spec["xy_dims"]))  # fmt: skip
+    models = Models.build(cfg, spec)
+    tree, meta, _ = load_latest(models, run_dir)
+    return LoadedRun(models, tree["sac"], tree["dynamics"], meta)

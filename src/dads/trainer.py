@@ -1,0 +1,219 @@
+"""DADS training, on-policy (paper Algorithm 1) and off-policy (off-DADS), from one loop.
+
+Each iteration:
+1. collect ``collect_steps`` transitions with the current stochastic policy, one skill per
+   episode (off-policy: first ``initial_collect_steps`` with the untrained policy);
+2. ``dynamics_steps`` updates of the skill dynamics on fresh uniform batches (off-policy with
+   importance weights clip(pi_now/pi_old, 1/eps, eps) when asked);
+3. ``agent_steps`` SAC updates on fresh batches, each with intrinsic rewards recomputed by the
+   *updated* dynamics (moving BN statistics) and fresh alternative skills;
+4. on-policy: clear the buffer.
+
+Both update phases are single jitted ``lax.scan`` calls over pre-sampled batches.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm import tqdm
+
+from dads import checkpoint
+from dads.collect import Collector
+from dads.config import ConfigError, TrainConfig
+from dads.envs import make_env
+from dads.evaluation import plot_traces, rollout, skill_quality
+from dads.intrinsic_reward import skill_rewards
+from dads.metrics import MetricsLogger
+from dads.networks import tanh_gaussian_log_prob_of_action
+from dads.replay import ReplayBuffer
+from dads.runs import Models, checkpoint_path, list_checkpoints, spec_to_json
+from dads.sac import SACBatch
+from dads.skill_dynamics import importance_weights
+
+KEEP_CHECKPOINTS = 3
+
+
+def make_phases(models: Models):
+    """The two jitted update phases of an iteration, as pure functions."""
+    cfg, spec, prior, sac, dyn = models.cfg, models.spec, models.prior, models.sac, models.dynamics
+    local = jnp.asarray(spec.local_dims, int)
+
+    def dynamics_phase(dyn_state, actor, batches):
+        def step(state, b):
+            if cfg.importance_sampling:
+                mean, log_std = sac.actor_net.apply({"params": actor}, b["obs"][:, local],
+                                                    b["skill"])  # fmt: skip
+                logp_now = tanh_gaussian_log_prob_of_action(b["action"], mean, log_std)
+                w = importance_weights(logp_now, b["logp"], cfg.is_clip)
+            else:
+                w = jnp.ones_like(b["logp"])
+            state, info = dyn.update(state, b["obs"], b["skill"], b["next_obs"], w)
+            return state, {**info, "is_weight": jnp.mean(w)}
+
+        state, infos = jax.lax.scan(step, dyn_state, batches)
+        return state, jax.tree_util.tree_map(jnp.mean, infos)
+
+    def agent_phase(sac_state, dyn_state, batches, key):
+        log_prob = partial(dyn.log_prob, dyn_state)
+
+        def step(state, xs):
+            b, k = xs
+            k_alt, k_upd = jax.random.split(k)
+            reward, rinfo = skill_rewards(log_prob, b["obs"], b["skill"], b["next_obs"], k_alt,
+                                          prior, cfg.num_alt_skills, cfg.reward_form)  # fmt: skip
+            sb = SACBatch(b["obs"][:, local], b["skill"], b["action"], reward,
+                          b["next_obs"][:, local], 1.0 - b["terminated"])  # fmt: skip
+            state, info = sac.update(state, sb, k_upd)
+            return state, {**info, **rinfo}
+
+        steps = batches["obs"].shape[0]
+        state, infos = jax.lax.scan(step, sac_state, (batches, jax.random.split(key, steps)))
+        return state, jax.tree_util.tree_map(jnp.mean, infos)
+
+    return jax.jit(dynamics_phase), jax.jit(agent_phase)
+
+
+def _prepare_run_dir(cfg: TrainConfig) -> Path:
+    run_dir = Path(cfg.run_dir)
+    if (run_dir / "metrics.csv").exists() or list_checkpoints(run_dir):
+        raise ConfigError(f"run directory {run_dir} already holds a run; choose a new --run-dir")
+    try:
+        for sub in ("checkpoints", "plots"):
+            (run_dir / sub).mkdir(parents=True, exist_ok=True)
+        probe = run_dir / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise ConfigError(f"cannot write run directory {run_dir}: {e.strerror}") from None
+    return run_dir
+
+
+def train(cfg: TrainConfig) -> dict[str, Any]:
+    """Train DADS skills as ``cfg`` says; returns the summary also written to summary.json."""
+    cfg.validate()
+    venv, spec = make_env(cfg)
+    run_dir = _prepare_run_dir(cfg)
+    (run_dir / "config.json").write_text(cfg.to_json())
+    (run_dir / "env_spec.json").write_text(json.dumps(spec_to_json(spec), indent=2))
+
+    models = Models.build(cfg, spec)
+    sac, prior = models.sac, models.prior
+    state = models.init(jax.random.PRNGKey(cfg.seed))
+    key = state.pop("key")
+    sac_state, dyn_state = state["sac"], state["dynamics"]
+    dynamics_phase, agent_phase = make_phases(models)
+
+    buffer = ReplayBuffer(
+        cfg.buffer_size if not cfg.on_policy else max(cfg.collect_steps + cfg.num_envs, 1),
+        spec.obs_dim, cfg.skill_dim, spec.act_dim,
+    )  # fmt: skip
+    collector = Collector(venv, spec, prior, sac.act, seed=cfg.seed,
+                          resample_prob=cfg.resample_prob,
+                          resample_min_steps=cfg.resample_min_steps)  # fmt: skip
+    eval_skills = prior.grid(cfg.eval_skills)
+    eval_venv, _ = make_env(cfg, num_envs=len(eval_skills))
+    low, high = (np.asarray(x) for x in (eval_venv.single_action_space.low,
+                                         eval_venv.single_action_space.high))  # fmt: skip
+    local = np.asarray(spec.local_dims, int)
+    act_jit = jax.jit(sac.act)
+
+    def evaluate(iteration: int | str, k: jax.Array) -> dict[str, float]:
+        k_roll, k_q = jax.random.split(k)
+
+        def policy(obs, skills, kk):
+            a, _ = act_jit(sac_state.actor, obs[:, local], skills, kk)
+            return low + (np.asarray(a) + 1.0) * (high - low) / 2.0
+
+        traj, alive = rollout(policy, eval_venv, eval_skills, cfg.episode_length, k_roll,
+                              seed=cfg.seed + 12345)  # fmt: skip
+        q = skill_quality(models.dynamics, dyn_state, prior, traj, alive, eval_skills,
+                          cfg.num_alt_skills, k_q, spec.xy_dims)  # fmt: skip
+        name = f"{iteration:06d}" if isinstance(iteration, int) else iteration
+        title = f"{cfg.env}: {env_steps} steps, r={q['eval_reward']:.2f}"
+        plot_traces(traj, alive, spec.xy_dims, eval_skills, run_dir / "plots" / f"traces_{name}.png",
+                    title)  # fmt: skip
+        np.savez(run_dir / "plots" / f"traces_{name}.npz", traj=traj, alive=alive,
+                 skills=eval_skills)  # fmt: skip
+        return q
+
+    def save_checkpoint(iteration: int) -> None:
+        tree = {"sac": sac_state, "dynamics": dyn_state, "key": key}
+        meta = {"config": asdict(cfg), "iteration": iteration, "env_steps": env_steps,
+                "episodes": episodes, "env_spec": spec_to_json(spec)}  # fmt: skip
+        extra = {f"replay/{k}": v for k, v in buffer.state_dict().items()} if not cfg.on_policy else {}
+        checkpoint.save(checkpoint_path(run_dir, iteration), tree, meta, extra)
+        for old in list_checkpoints(run_dir)[KEEP_CHECKPOINTS:]:
+            old.unlink(missing_ok=True)
+
+    sample_rng = np.random.default_rng(cfg.seed + 1)
+    logger = MetricsLogger(run_dir)
+    env_steps = episodes = iteration = 0
+    per_iter = -(-cfg.collect_steps // cfg.num_envs)
+    bar = tqdm(total=cfg.total_env_steps, unit="step", disable=not cfg.progress, dynamic_ncols=True)
+    start = time.time()
+    try:
+        if not cfg.on_policy and cfg.initial_collect_steps > 0:
+            key, k = jax.random.split(key)
+            traj = collector.collect(sac_state.actor, -(-cfg.initial_collect_steps // cfg.num_envs), k)
+            buffer.add(**traj.as_dict())
+            env_steps += len(traj.obs)
+            episodes += traj.episodes
+            bar.update(len(traj.obs))
+        while iteration == 0 or env_steps < cfg.total_env_steps:
+            t0 = time.time()
+            iteration += 1
+            key, k_col, k_agent, k_eval = jax.random.split(key, 4)
+            traj = collector.collect(sac_state.actor, per_iter, k_col)
+            buffer.add(**traj.as_dict())
+            env_steps += len(traj.obs)
+            episodes += traj.episodes
+
+            batches = buffer.sample(sample_rng, cfg.dynamics_steps, cfg.batch_size)
+            dyn_state, dinfo = dynamics_phase(dyn_state, sac_state.actor, batches)
+            batches = buffer.sample(sample_rng, cfg.agent_steps, cfg.batch_size)
+            sac_state, ainfo = agent_phase(sac_state, dyn_state, batches, k_agent)
+            if cfg.on_policy:
+                buffer.clear()
+
+            row: dict[str, Any] = {"iteration": iteration, "env_steps": env_steps,
+                                   "episodes": episodes, "nonfinite_resets": traj.nonfinite_resets}
+            row.update({k: float(v) for k, v in {**dinfo, **ainfo}.items()})
+            last = env_steps >= cfg.total_env_steps
+            if (cfg.eval_every and iteration % cfg.eval_every == 0) or last:
+                row.update(evaluate("final" if last else iteration, k_eval))
+            row["env_steps_per_s"] = len(traj.obs) / max(time.time() - t0, 1e-9)
+            logger.log(row)
+            if iteration % cfg.checkpoint_every == 0 or last:
+                save_checkpoint(iteration)
+            bar.update(len(traj.obs))
+            bar.set_postfix(r=f"{row['intrinsic_reward']:.2f}", nll=f"{row['dynamics_nll']:.2f}",
+                            alpha=f"{row['alpha']:.3f}")  # fmt: skip
+    finally:
+        bar.close()
+        logger.close()
+        venv.close()
+        eval_venv.close()
+
+    summary = {
+        "env": cfg.env,
+        "env_steps": env_steps,
+        "iterations": iteration,
+        "episodes": episodes,
+        "eval_skills": len(eval_skills),
+        "seconds": round(time.time() - start, 1),
+        "final_intrinsic_reward": row.get("intrinsic_reward"),
+        "max_intrinsic_reward": float(np.log(cfg.num_alt_skills + 1)),
+        **{k: row[k] for k in ("eval_reward", "eval_distinctness", "eval_prediction_error")
+           if k in row},
+    }  # fmt: skip
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary

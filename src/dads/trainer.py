@@ -101,7 +101,11 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
     """Train DADS skills as ``cfg`` says; returns the summary also written to summary.json."""
     cfg.validate()
     venv, spec = make_env(cfg)
-    run_dir = _prepare_run_dir(cfg)
+    try:
+        run_dir = _prepare_run_dir(cfg)
+    except ConfigError:
+        venv.close()
+        raise
     (run_dir / "config.json").write_text(cfg.to_json())
     (run_dir / "env_spec.json").write_text(json.dumps(spec_to_json(spec), indent=2))
 

@@ -1,0 +1,65 @@
+import zipfile
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from dads import checkpoint
+from dads.checkpoint import CheckpointError
+from dads.sac import SAC
+
+
+def _tree(hidden=8):
+    return {"sac": SAC(obs_dim=3, skill_dim=2, act_dim=2, hidden=hidden).init(jax.random.PRNGKey(0)),
+            "key": jax.random.PRNGKey(1)}  # fmt: skip
+
+
+def test_round_trip(tmp_path):
+    tree = _tree()
+    checkpoint.save(tmp_path / "c.npz", tree, {"iteration": 3}, extra={"buf": np.arange(5)})
+    back, meta, extra = checkpoint.load(tmp_path / "c.npz", _tree())
+    assert meta["iteration"] == 3 and meta["format_version"] == checkpoint.FORMAT_VERSION
+    np.testing.assert_array_equal(extra["buf"], np.arange(5))
+    for a, b in zip(jax.tree_util.tree_leaves(tree), jax.tree_util.tree_leaves(back), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert not list(tmp_path.glob(".*tmp"))  # atomic write leaves no temporary file
+
+
+def test_mismatched_architecture_is_a_clear_error(tmp_path):
+    checkpoint.save(tmp_path / "c.npz", _tree(hidden=8), {})
+    with pytest.raises(CheckpointError, match="does not fit this model.*shape"):
+        checkpoint.load(tmp_path / "c.npz", _tree(hidden=16))
+
+
+def test_truncated_and_tampered_files_are_detected(tmp_path):
+    p = tmp_path / "c.npz"
+    checkpoint.save(p, _tree(), {})
+    data = p.read_bytes()
+    (tmp_path / "t.npz").write_bytes(data[: len(data) // 2])
+    with pytest.raises(CheckpointError, match="cannot read"):
+        checkpoint.load(tmp_path / "t.npz", _tree())
+    # same structure, one value changed: the checksum catches it
+    tree = _tree()
+    arrays = checkpoint._flatten(tree)
+    name = sorted(arrays)[0]
+    with np.load(p, allow_pickle=False) as f:
+        stored = {k: f[k] for k in f.files}
+    stored[name] = stored[name] + 1
+    np.savez(tmp_path / "x.npz", **stored)
+    with pytest.raises(CheckpointError, match="checksum"):
+        checkpoint.load(tmp_path / "x.npz", _tree())
+
+
+def test_a_checkpoint_never_unpickles(tmp_path):
+    # an .npz holding a pickled object array is refused, not executed
+    np.savez(tmp_path / "evil.npz", a=np.array([{"x": 1}], dtype=object))
+    with pytest.raises(CheckpointError):
+        checkpoint.load(tmp_path / "evil.npz", {"a": jnp.zeros(1)})
+    p = tmp_path / "c.npz"
+    checkpoint.save(p, _tree(), {})
+    with zipfile.ZipFile(p) as z:
+        for name in z.namelist():
+            with z.open(name) as f:
+                header = f.read(128)
+            assert b"'descr': '|O'" not in header  # no object arrays stored

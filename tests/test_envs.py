@@ -1,0 +1,129 @@
+import jax
+import numpy as np
+import pytest
+
+from dads.collect import Collector
+from dads.config import ConfigError, preset_config
+from dads.envs import PointMass, make_env
+from dads.runs import Models
+from dads.skills import SkillPrior
+
+
+@pytest.mark.parametrize(
+    "preset,obs_dim,global_dims,xy_dims",
+    [("ant-xy-offpolicy", 29, (0, 1), (0, 1)), ("humanoid-onpolicy", 47, (0, 1), (0, 1)),
+     ("halfcheetah", 18, (0,), (0,)), ("point-mass", 3, (0, 1), (0, 1))],
+)  # fmt: skip
+def test_observation_layouts(preset, obs_dim, global_dims, xy_dims):
+    cfg = preset_config(preset, num_envs=1)
+    venv, spec = make_env(cfg)
+    obs, _ = venv.reset(seed=0)
+    assert obs.shape == (1, obs_dim) and spec.obs_dim == obs_dim
+    assert spec.global_dims == global_dims and spec.xy_dims == xy_dims
+    if preset != "point-mass":
+        # x, y (or x) are qpos[0:2] (qpos[0]): the global coordinates come first
+        data = venv.envs[0].unwrapped.data
+        np.testing.assert_allclose(obs[0, : len(xy_dims)], data.qpos[: len(xy_dims)], atol=1e-6)
+    venv.close()
+
+
+def test_ant_does_not_terminate_when_flipped():
+    venv, _ = make_env(preset_config("ant-xy-offpolicy", num_envs=1, episode_length=200))
+    env = venv.envs[0].unwrapped
+    venv.reset(seed=0)
+    qpos, qvel = env.data.qpos.copy(), env.data.qvel.copy()
+    qpos[2] = 0.3
+    qpos[3:7] = [0.0, 1.0, 0.0, 0.0]  # upside down
+    env.set_state(qpos, qvel)
+    for _ in range(100):
+        _, _, term, trunc, _ = venv.step(np.zeros((1, 8), np.float32))
+        assert not term[0] and not trunc[0]
+    venv.close()
+
+
+def test_ant_physics_constants():
+    venv, _ = make_env(preset_config("ant-xy-offpolicy", num_envs=1))
+    env = venv.envs[0].unwrapped
+    assert env.frame_skip == 5 and env.model.opt.timestep == pytest.approx(0.01)
+    assert np.all(env.model.actuator_gear[:, 0] == 150)
+    venv.close()
+
+
+def test_point_mass_dynamics():
+    env = PointMass(arena_size=2.0)
+    env.reset()
+    obs, *_ = env.step(np.array([1.0, 0.25]))
+    np.testing.assert_allclose(obs, [0.2 * np.cos(0.25), 0.2 * np.sin(0.25), 0.25], rtol=1e-6)
+    obs, *_ = env.step(np.array([5.0, 5.0]))  # actions are clipped to their box
+    assert obs[2] == pytest.approx(0.5)
+    for _ in range(50):
+        obs, *_ = env.step(np.array([1.0, 0.0]))
+    assert np.all(np.abs(obs[:2]) <= 2.0)
+
+
+def test_policy_and_critic_never_see_global_coordinates():
+    cfg = preset_config("ant-xy-offpolicy", hidden=16)
+    venv, spec = make_env(cfg, num_envs=1)
+    venv.close()
+    m = Models.build(cfg, spec)
+    st = m.sac.init(jax.random.PRNGKey(0))
+    assert spec.local_dims == tuple(range(2, 29))
+    assert st.actor["MLP_0"]["Dense_0"]["kernel"].shape[0] == 27 + 2  # obs without x,y + skill
+    assert st.critic["MLP_0"]["Dense_0"]["kernel"].shape[0] == 27 + 2 + 8
+
+
+def test_any_gymnasium_env_with_declared_dims():
+    cfg = preset_config("point-mass", env="Pendulum-v1", xy_dims="0,1", global_dims="")
+    venv, spec = make_env(cfg, num_envs=2)
+    assert spec.obs_dim == 3 and spec.xy_dims == (0, 1) and spec.global_dims == ()
+    venv.close()
+    with pytest.raises(ConfigError, match="xy-dims"):
+        make_env(preset_config("point-mass", env="Pendulum-v1"))
+    with pytest.raises(ConfigError, match="unknown env"):
+        make_env(preset_config("point-mass", env="NoSuchEnv-v9"))
+    with pytest.raises(ConfigError, match="out of range"):
+        make_env(preset_config("point-mass", env="Pendulum-v1", xy_dims="0,7"))
+
+
+def _collector(cfg):
+    venv, spec = make_env(cfg)
+    m = Models.build(cfg, spec)
+    st = m.sac.init(jax.random.PRNGKey(0))
+    return Collector(venv, spec, m.prior, m.sac.act, seed=0, resample_prob=cfg.resample_prob,
+                     resample_min_steps=cfg.resample_min_steps), st  # fmt: skip
+
+
+def test_collection_keeps_episodes_apart_and_holds_the_skill():
+    cfg = preset_config("point-mass", num_envs=3, episode_length=10, hidden=16)
+    col, st = _collector(cfg)
+    tr = col.collect(st.actor, 35, jax.random.PRNGKey(0))
+    assert tr.obs.shape == (105, 3) and tr.episodes == 9
+    # a transition across an episode boundary would jump back to the origin
+    step = np.linalg.norm(tr.next_obs[:, :2] - tr.obs[:, :2], axis=-1)
+    assert np.all(step <= 0.2 + 1e-5)
+    # per env (rows are time-major), the skill changes only at episode starts
+    skills = tr.skill.reshape(35, 3, 2)
+    starts = np.linalg.norm(tr.obs.reshape(35, 3, 3)[:, :, :2], axis=-1) == 0
+    changed = np.any(skills[1:] != skills[:-1], -1)
+    assert np.all(changed <= starts[1:])
+    assert changed.sum() == 9  # a fresh skill at every new episode
+    assert np.all(tr.terminated == 0)
+
+
+def test_skill_resampling_inside_episodes():
+    cfg = preset_config("point-mass", num_envs=2, episode_length=1000, hidden=16,
+                        resample_prob=1.0, resample_min_steps=5)  # fmt: skip
+    col, st = _collector(cfg)
+    tr = col.collect(st.actor, 20, jax.random.PRNGKey(0))
+    skills = tr.skill.reshape(20, 2, 2)
+    changed = np.any(skills[1:] != skills[:-1], -1)
+    assert changed[:4].sum() == 0 and changed.sum() == 6  # every 5 steps per env
+
+
+def test_skill_priors():
+    rng = np.random.default_rng(0)
+    cont = SkillPrior("continuous", 3).sample_np(rng, 1000)
+    assert cont.min() >= -1 and cont.max() <= 1 and abs(cont.mean()) < 0.1
+    disc = SkillPrior("discrete", 20).sample(jax.random.PRNGKey(0), (500,))
+    assert disc.shape == (500, 20) and np.all(np.asarray(disc).sum(-1) == 1)
+    assert len(np.unique(np.asarray(disc).argmax(-1))) == 20

@@ -1,0 +1,105 @@
+import gymnasium as gym
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from dads.networks import Actor, tanh_gaussian_log_prob, tanh_gaussian_log_prob_of_action
+from dads.sac import SAC, SACBatch
+
+
+def test_tanh_gaussian_log_prob_matches_change_of_variables():
+    mean, log_std = jnp.array([0.3, -1.0]), jnp.array([-0.5, 0.2])
+    u = jnp.array([0.7, -2.5])
+    a = np.tanh(np.asarray(u))
+    std = np.exp(np.asarray(log_std))
+    gauss = -0.5 * ((np.asarray(u) - np.asarray(mean)) / std) ** 2 - np.log(std * np.sqrt(2 * np.pi))
+    expected = np.sum(gauss - np.log(1 - a**2))
+    np.testing.assert_allclose(tanh_gaussian_log_prob(u, mean, log_std), expected, rtol=1e-5)
+
+
+def test_tanh_gaussian_density_integrates_to_one():
+    # numeric check: the 1-D density exp(log pi(a)) over a in (-1, 1) integrates to 1
+    a = np.linspace(-1 + 1e-7, 1 - 1e-7, 400001)
+    for mean, log_std in [(0.0, 0.0), (1.5, -1.0), (-0.5, 0.7)]:
+        lp = tanh_gaussian_log_prob_of_action(jnp.asarray(a)[:, None], jnp.full((1, 1), mean),
+                                              jnp.full((1, 1), log_std))  # fmt: skip
+        assert abs(np.trapezoid(np.exp(np.asarray(lp, np.float64)), a) - 1.0) < 2e-3
+
+
+def test_tanh_log_prob_stable_for_saturated_actions():
+    lp = tanh_gaussian_log_prob(jnp.array([30.0, -30.0]), jnp.zeros(2), jnp.zeros(2))
+    assert np.isfinite(lp)
+
+
+def test_actor_log_std_clipped():
+    actor = Actor(act_dim=2, hidden=8)
+    params = actor.init(jax.random.PRNGKey(0), jnp.zeros((1, 3)), jnp.zeros((1, 2)))
+    _, log_std = actor.apply(params, jnp.full((1, 3), 1e6), jnp.zeros((1, 2)))
+    assert np.all(log_std >= -20) and np.all(log_std <= 2)
+
+
+def test_target_entropy_and_initial_alpha():
+    sac = SAC(obs_dim=3, skill_dim=2, act_dim=8)
+    assert sac.target_entropy == -4.0
+    assert float(sac.init(jax.random.PRNGKey(0)).log_alpha) == 0.0
+
+
+def test_truncation_bootstraps_and_termination_cuts():
+    sac = SAC(obs_dim=2, skill_dim=1, act_dim=1, hidden=8, gamma=0.9, tau=1.0)
+    st = sac.init(jax.random.PRNGKey(0))
+    b = dict(obs=jnp.zeros((4, 2)), skill=jnp.zeros((4, 1)), action=jnp.zeros((4, 1)),
+             reward=jnp.ones(4), next_obs=jnp.ones((4, 2)))  # fmt: skip
+    # with discount 0 the TD target is exactly the reward, whatever the critics say
+    _, info_term = sac.update(st, SACBatch(**b, discount=jnp.zeros(4)), jax.random.PRNGKey(1))
+    _, info_boot = sac.update(st, SACBatch(**b, discount=jnp.ones(4)), jax.random.PRNGKey(1))
+    q = sac.critic_net.apply({"params": st.critic}, b["obs"], b["skill"], b["action"])
+    expected = np.sum(0.5 * np.mean((np.asarray(q) - 1.0) ** 2, -1))
+    np.testing.assert_allclose(info_term["critic_loss"], expected, rtol=1e-5)
+    assert not np.isclose(info_boot["critic_loss"], info_term["critic_loss"])
+
+
+@pytest.mark.slow
+def test_sac_learns_pendulum():
+    """SAC alone on Pendulum-v1: published SAC reaches about -150 to -200; an untrained policy
+    scores about -1200."""
+    env = gym.make("Pendulum-v1")
+    sac = SAC(obs_dim=3, skill_dim=1, act_dim=1, hidden=128, gamma=0.99, reward_scale=1.0,
+              target_entropy_scale=1.0, actor_lr=1e-3, critic_lr=1e-3, alpha_lr=1e-3)  # fmt: skip
+    key = jax.random.PRNGKey(0)
+    st = sac.init(key)
+    update = jax.jit(sac.update)
+    act = jax.jit(sac.act, static_argnames="deterministic")
+    N = 9000
+    buf = {k: np.zeros((N, d), np.float32) for k, d in
+           [("obs", 3), ("action", 1), ("reward", 1), ("next_obs", 3), ("discount", 1)]}  # fmt: skip
+    z = jnp.zeros((1, 1))
+    rng = np.random.default_rng(0)
+    obs, _ = env.reset(seed=0)
+    for t in range(N):
+        key, k = jax.random.split(key)
+        if t < 1000:
+            a = rng.uniform(-1, 1, 1)
+        else:
+            a = np.asarray(act(st.actor, obs[None], z, k)[0])[0]
+        nxt, r, term, trunc, _ = env.step(2.0 * a)
+        for name, v in zip(buf, (obs, a, [r], nxt, [1.0 - term]), strict=True):
+            buf[name][t] = v
+        obs = nxt if not (term or trunc) else env.reset()[0]
+        if t >= 1000:
+            idx = rng.integers(0, t + 1, 256)
+            batch = SACBatch(jnp.asarray(buf["obs"][idx]), jnp.zeros((256, 1)),
+                             jnp.asarray(buf["action"][idx]), jnp.asarray(buf["reward"][idx, 0]),
+                             jnp.asarray(buf["next_obs"][idx]), jnp.asarray(buf["discount"][idx, 0]))  # fmt: skip
+            st, _ = update(st, batch, k)
+    returns = []
+    for ep in range(5):
+        obs, _ = env.reset(seed=100 + ep)
+        total, done = 0.0, False
+        while not done:
+            a = np.asarray(act(st.actor, obs[None], z, key, deterministic=True)[0])[0]
+            obs, r, term, trunc, _ = env.step(2.0 * a)
+            total += r
+            done = term or trunc
+        returns.append(total)
+    assert np.mean(returns) > -250, returns

@@ -88,9 +88,9 @@ def test_sac_learns_pendulum():
         obs = nxt if not (term or trunc) else env.reset()[0]
         if t >= 1000:
             idx = rng.integers(0, t + 1, 256)
-            batch = SACBatch(jnp.asarray(buf["obs"][idx]), jnp.zeros((256, 1)),
-                             jnp.asarray(buf["action"][idx]), jnp.asarray(buf["reward"][idx, 0]),
-                             jnp.asarray(buf["next_obs"][idx]), jnp.asarray(buf["discount"][idx, 0]))  # fmt: skip
+            b = {k: jnp.asarray(v[idx]) for k, v in buf.items()}
+            batch = SACBatch(b["obs"], jnp.zeros((256, 1)), b["action"], b["reward"][:, 0],
+                             b["next_obs"], b["discount"][:, 0])  # fmt: skip
             st, _ = update(st, batch, k)
     returns = []
     for ep in range(5):

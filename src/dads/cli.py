@@ -1,4 +1,4 @@
-"""Command line: ``dads train`` and ``dads demo``.
+"""Command line: ``dads train``, ``dads plan``, ``dads evaluate``, ``dads analyze``, ``dads demo``.
 
 Every TrainConfig field is a flag (``--total-env-steps 200000``); booleans take
 ``--flag``/``--no-flag``. Bad input gives one line on stderr and exit status 2.
@@ -13,6 +13,7 @@ import os
 import sys
 from pathlib import Path
 
+from dads.checkpoint import CheckpointError
 from dads.config import PRESETS, ConfigError, TrainConfig, field_docs, preset_config
 
 EXIT_USAGE = 2
@@ -43,6 +44,31 @@ def build_parser() -> argparse.ArgumentParser:
                    help="named configuration of the released code (default: point-mass)")
     _add_config_flags(t)
     t.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
+    pl = sub.add_parser("plan", help="zero-shot: plan in skill space to a goal and execute it")
+    pl.add_argument("--run", required=True, help="a training run directory")
+    pl.add_argument("--goal", required=True, help="goal x,y, e.g. 10,10 (write --goal=-5,3 for a minus)")
+    pl.add_argument("--sparse", action="store_true", help="sparse reward 1[||u-g|| <= 1.5]")
+    pl.add_argument("--steps", type=int, default=200, help="episode length (default 200)")
+    pl.add_argument("--seed", type=int, default=0)
+    pl.add_argument("--deterministic", action="store_true", help="policy mean instead of sampling")
+    pl.add_argument("--video", action="store_true", help="also write an MP4 of the episode")
+    pl.add_argument("--out", default=None, help="output directory (default RUN/plans)")
+    ev = sub.add_parser("evaluate", help="the paper's navigation protocols, dense and sparse")
+    ev.add_argument("--run", required=True, help="a training run directory")
+    ev.add_argument("--protocol", required=True, choices=["paper-goals", "random-goals", "distance-sweep"])
+    ev.add_argument("--reward", default="both", choices=["dense", "sparse", "both"])
+    ev.add_argument("--seeds", type=int, default=3, help="seeds per goal (default 3)")
+    ev.add_argument("--steps", type=int, default=200, help="episode length (default 200)")
+    ev.add_argument("--scale", type=float, default=1.0, help="multiply every goal (small arenas)")
+    ev.add_argument("--num-random", type=int, default=20, help="goals of random-goals")
+    ev.add_argument("--random-baseline", action="store_true",
+                    help="also run random skills instead of the planner")
+    ev.add_argument("--out", default=None, help="output directory (default RUN/eval/PROTOCOL)")
+    an = sub.add_parser("analyze", help="figures about the skills (paper fig. 5, 6, appendix)")
+    an.add_argument("--run", required=True, help="a training run directory")
+    an.add_argument("--steps", type=int, default=None, help="rollout length (default: episode length)")
+    an.add_argument("--seed", type=int, default=0)
+    an.add_argument("--out", default=None, help="output directory (default RUN/analysis)")
     d = sub.add_parser("demo", help="train point-mass skills (<5 min on 2 cores) and plot them")
     d.add_argument("--run-dir", default="runs/demo")
     d.add_argument("--total-env-steps", type=int, default=None)
@@ -67,6 +93,85 @@ def cmd_train(ns: argparse.Namespace) -> int:
     return 0
 
 
+def _positive(name: str, value: float) -> None:
+    if not value > 0:
+        raise ConfigError(f"--{name} must be > 0, got {value}")
+
+
+def _load(run: str):
+    from dads.runs import load_run
+
+    if not Path(run).is_dir():
+        raise ConfigError(f"--run {run}: no such run directory")
+    return load_run(run)
+
+
+def cmd_plan(ns: argparse.Namespace) -> int:
+    from dads.tasks import parse_goal
+
+    try:
+        goal = parse_goal(ns.goal)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    _positive("steps", ns.steps)
+    run = _load(ns.run)
+    out = Path(ns.out or Path(ns.run) / "plans")
+    _writable(out)
+    from dads.plots import plot_navigation
+    from dads.tasks import REACH_RADIUS
+    from dads.zero_shot import navigate
+
+    res = navigate(run, [goal], sparse=ns.sparse, steps=ns.steps, seed=ns.seed,
+                   deterministic=ns.deterministic, render=ns.video)  # fmt: skip
+    reward = "sparse" if ns.sparse else "dense"
+    stem = f"plan_{goal[0]:g}_{goal[1]:g}_{reward}"
+    plot_navigation(res.positions, res.goals, out / f"{stem}.png",
+                    f"goal {goal}, {reward} reward, Delta={res.metrics[0]['delta']:.3f}",
+                    REACH_RADIUS)  # fmt: skip
+    report = {"goal": list(goal), "reward": reward, **res.metrics[0], "figure": str(out / f"{stem}.png")}
+    if ns.video:
+        from dads.video import write_mp4
+
+        report["video"] = str(write_mp4(res.frames, out / f"{stem}.mp4"))
+    (out / f"{stem}.json").write_text(json.dumps(report, indent=2))
+    print(json.dumps(report, indent=2))
+    return 0
+
+
+def cmd_evaluate(ns: argparse.Namespace) -> int:
+    for name in ("seeds", "steps", "scale", "num_random"):
+        _positive(name.replace("_", "-"), getattr(ns, name))
+    run = _load(ns.run)
+    out = Path(ns.out or Path(ns.run) / "eval" / ns.protocol)
+    _writable(out)
+    from dads.protocols import evaluate_protocol
+
+    rewards = ("dense", "sparse") if ns.reward == "both" else (ns.reward,)
+    summary = evaluate_protocol(run, ns.protocol, out, rewards, tuple(range(ns.seeds)), ns.steps,
+                                ns.scale, ns.random_baseline, ns.num_random)  # fmt: skip
+    print(json.dumps({"out": str(out), **summary["results"]}, indent=2))
+    return 0
+
+
+def cmd_analyze(ns: argparse.Namespace) -> int:
+    if ns.steps is not None:
+        _positive("steps", ns.steps)
+    run = _load(ns.run)
+    out = Path(ns.out or Path(ns.run) / "analysis")
+    _writable(out)
+    from dads.analysis import analyze
+
+    print(json.dumps({"out": str(out), **analyze(run, out, ns.steps, ns.seed)}, indent=2))
+    return 0
+
+
+def _writable(path: Path) -> None:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ConfigError(f"cannot write output directory {path}: {e.strerror}") from None
+
+
 def cmd_demo(ns: argparse.Namespace) -> int:
     from dads.demo import run_demo
 
@@ -78,8 +183,10 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MPLBACKEND", "Agg")
     ns = build_parser().parse_args(argv)
     try:
-        return {"train": cmd_train, "demo": cmd_demo}[ns.command](ns)
-    except ConfigError as e:
+        commands = {"train": cmd_train, "plan": cmd_plan, "evaluate": cmd_evaluate,
+                    "analyze": cmd_analyze, "demo": cmd_demo}  # fmt: skip
+        return commands[ns.command](ns)
+    except (ConfigError, CheckpointError) as e:
         print(f"dads: error: {e}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:

@@ -119,6 +119,8 @@ class TrainConfig:
     """Write an x-y trace plot of evaluation skills every this many iterations (0: only at end)."""
     eval_skills: int = 9
     """Continuous skills: evaluation skills on a grid (rounded down to a square)."""
+    eval_deterministic: bool = False
+    """Evaluate with the policy's mean action (the original evaluates the stochastic policy)."""
     progress: bool = True
     """Show a progress bar with ETA and key metrics."""
 

@@ -27,10 +27,11 @@ class PointMass(gym.Env):
     with a0 in [-1, 1]; x and y are clipped to [-arena_size, arena_size]. It never terminates.
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
-    def __init__(self, arena_size: float = 10.0):
+    def __init__(self, arena_size: float = 10.0, render_mode: str | None = None):
         self.arena_size = float(arena_size)
+        self.render_mode = render_mode
         high = np.array([arena_size, arena_size, np.pi], dtype=np.float32)
         self.observation_space = gym.spaces.Box(-high, high, dtype=np.float32)
         self.action_space = gym.spaces.Box(
@@ -53,6 +54,20 @@ class PointMass(gym.Env):
         self._state = np.array([x, y, theta])
         return self._state.astype(np.float32), 0.0, False, False, {}
 
+    def render(self, size: int = 256) -> np.ndarray:
+        """A top view: grey arena, the mass as a red disc with a black heading tick."""
+        img = np.full((size, size, 3), 235, np.uint8)
+        x, y, theta = self._state
+        to_px = lambda v: (v / self.arena_size + 1.0) * 0.5 * (size - 1)  # noqa: E731
+        cx, cy = to_px(x), size - 1 - to_px(y)
+        yy, xx = np.mgrid[:size, :size]
+        img[(xx - cx) ** 2 + (yy - cy) ** 2 <= (size / 60) ** 2] = (200, 30, 30)
+        for r in np.linspace(0, size / 25, 12):
+            px, py = int(cx + r * np.cos(theta)), int(cy - r * np.sin(theta))
+            if 0 <= px < size and 0 <= py < size:
+                img[py, px] = 0
+        return img
+
 
 @dataclass(frozen=True)
 class EnvSpec:
@@ -72,14 +87,21 @@ class EnvSpec:
         return tuple(i for i in range(self.obs_dim) if i not in self.global_dims)
 
 
-def _mujoco(env_id: str, **kwargs: Any) -> Callable[[int, TrainConfig], gym.Env]:
-    return lambda steps, cfg: gym.make(env_id, max_episode_steps=steps, **kwargs)
+Factory = Callable[[int, TrainConfig, str | None], gym.Env]
 
 
-# name -> (factory(episode_length, cfg), global dims, xy dims)
-ENVS: dict[str, tuple[Callable[[int, TrainConfig], gym.Env], tuple[int, ...], tuple[int, ...]]] = {
+def _mujoco(env_id: str, **kwargs: Any) -> Factory:
+    return lambda steps, cfg, render_mode: gym.make(
+        env_id, max_episode_steps=steps, render_mode=render_mode, **kwargs
+    )
+
+
+# name -> (factory(episode_length, cfg, render_mode), global dims, xy dims)
+ENVS: dict[str, tuple[Factory, tuple[int, ...], tuple[int, ...]]] = {
     "point-mass": (
-        lambda steps, cfg: gym.wrappers.TimeLimit(PointMass(cfg.arena_size), steps),
+        lambda steps, cfg, render_mode: gym.wrappers.TimeLimit(
+            PointMass(cfg.arena_size, render_mode), steps
+        ),
         (0, 1),
         (0, 1),
     ),
@@ -117,24 +139,30 @@ ENVS: dict[str, tuple[Callable[[int, TrainConfig], gym.Env], tuple[int, ...], tu
 }
 
 
-def _factory(cfg: TrainConfig) -> tuple[Callable[[], gym.Env], tuple[int, ...], tuple[int, ...]]:
+def _factory(
+    cfg: TrainConfig, render_mode: str | None = None
+) -> tuple[Callable[[], gym.Env], tuple[int, ...], tuple[int, ...]]:
     gdims = parse_dims(cfg.global_dims, "global_dims")
     xdims = parse_dims(cfg.xy_dims, "xy_dims")
     if cfg.env in ENVS:
         make, g0, x0 = ENVS[cfg.env]
-        return (lambda: make(cfg.episode_length, cfg)), gdims or g0, xdims or x0
+        return (lambda: make(cfg.episode_length, cfg, render_mode)), gdims or g0, xdims or x0
     if cfg.env not in gym.registry:
         raise ConfigError(
             f"unknown env {cfg.env!r}; choose one of {', '.join(ENVS)} or a registered gymnasium id"
         )
     if not xdims and cfg.xy_prior:
         raise ConfigError(f"env {cfg.env!r} is not a dads env: give --xy-dims (and --global-dims)")
-    return (lambda: gym.make(cfg.env, max_episode_steps=cfg.episode_length)), gdims, xdims
+    return (
+        lambda: gym.make(cfg.env, max_episode_steps=cfg.episode_length, render_mode=render_mode)
+    ), gdims, xdims
 
 
-def make_env(cfg: TrainConfig, num_envs: int | None = None) -> tuple[SyncVectorEnv, EnvSpec]:
+def make_env(
+    cfg: TrainConfig, num_envs: int | None = None, render_mode: str | None = None
+) -> tuple[SyncVectorEnv, EnvSpec]:
     """A lockstep vector env with same-step autoreset, and its EnvSpec."""
-    factory, gdims, xdims = _factory(cfg)
+    factory, gdims, xdims = _factory(cfg, render_mode)
     n = cfg.num_envs if num_envs is None else num_envs
     venv = SyncVectorEnv([factory for _ in range(n)], autoreset_mode=AutoresetMode.SAME_STEP)
     obs_space, act_space = venv.single_observation_space, venv.single_action_space

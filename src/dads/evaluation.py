@@ -1,5 +1,5 @@
 """Evaluation rollouts of a grid of skills, the skill-quality numbers shown during training, and
-the x-y trace figure.
+the policy wrapper that rollouts, planning and analysis share.
 
 - ``eval_reward``: mean intrinsic reward (code form) of the evaluation transitions: how
   *predictable* the skills are (0 = indistinguishable, log(L+1) at most);
@@ -10,17 +10,25 @@ the x-y trace figure.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import jax
 import jax.numpy as jnp
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from dads.intrinsic_reward import skill_rewards
 
-from dads.intrinsic_reward import skill_rewards  # noqa: E402
+
+def env_policy(sac, actor, spec, action_space, deterministic: bool = False):
+    """``policy(obs, skills, key) -> env actions`` for ``rollout``: the learned actor on the
+    policy's view of the observation, its [-1, 1] output rescaled to the action box."""
+    local = np.asarray(spec.local_dims, int)
+    low, high = np.asarray(action_space.low), np.asarray(action_space.high)
+    act = jax.jit(sac.act, static_argnames="deterministic")
+
+    def policy(obs, skills, key):
+        a, _ = act(actor, obs[:, local], skills, key, deterministic=deterministic)
+        return low + (np.asarray(a) + 1.0) * (high - low) / 2.0
+
+    return policy
 
 
 def rollout(policy, venv, skills: np.ndarray, steps: int, key: jax.Array, seed: int = 0):
@@ -74,34 +82,3 @@ def distinctness(points: np.ndarray) -> float:
     d = np.linalg.norm(points[:, None] - points[None], axis=-1)
     n = len(points)
     return float(d.sum() / max(n * (n - 1), 1))
-
-
-def plot_traces(traj: np.ndarray, alive: np.ndarray, xy_dims, skills: np.ndarray, path: Path,
-                title: str = "") -> None:  # fmt: skip
-    """x-y traces of the skills (x against time when only one coordinate is declared)."""
-    fig, ax = plt.subplots(figsize=(5, 5))
-    colors = plt.cm.hsv(np.linspace(0, 1, len(skills), endpoint=False))
-    for i in range(traj.shape[1]):
-        steps = int(alive[:, i].sum())
-        if len(xy_dims) >= 2:
-            x, y = traj[:steps, i, xy_dims[0]], traj[:steps, i, xy_dims[1]]
-        else:
-            x, y = np.arange(steps), traj[:steps, i, xy_dims[0]]
-        label = np.array2string(skills[i], precision=2, separator=",")
-        ax.plot(x, y, color=colors[i], lw=1.5, label=label if len(skills) <= 16 else None)
-        ax.plot(x[-1], y[-1], "o", color=colors[i], ms=4)
-    ax.plot([0], [0], "k+", ms=10)
-    if len(xy_dims) >= 2:
-        ax.set_xlabel("x")
-        ax.set_ylabel("y")
-        ax.set_aspect("equal", adjustable="datalim")
-    else:
-        ax.set_xlabel("step")
-        ax.set_ylabel("x")
-    if len(skills) <= 16:
-        ax.legend(fontsize=6, loc="best", title="z", title_fontsize=7)
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)

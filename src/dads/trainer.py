@@ -30,10 +30,11 @@ from dads import checkpoint
 from dads.collect import Collector
 from dads.config import ConfigError, TrainConfig
 from dads.envs import make_env
-from dads.evaluation import plot_traces, rollout, skill_quality
+from dads.evaluation import env_policy, rollout, skill_quality
 from dads.intrinsic_reward import skill_rewards
 from dads.metrics import MetricsLogger
 from dads.networks import tanh_gaussian_log_prob_of_action
+from dads.plots import plot_traces
 from dads.replay import ReplayBuffer
 from dads.runs import Models, checkpoint_path, list_checkpoints, spec_to_json
 from dads.sac import SACBatch
@@ -125,18 +126,11 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
                           resample_min_steps=cfg.resample_min_steps)  # fmt: skip
     eval_skills = prior.grid(cfg.eval_skills)
     eval_venv, _ = make_env(cfg, num_envs=len(eval_skills))
-    low, high = (np.asarray(x) for x in (eval_venv.single_action_space.low,
-                                         eval_venv.single_action_space.high))  # fmt: skip
-    local = np.asarray(spec.local_dims, int)
-    act_jit = jax.jit(sac.act)
 
     def evaluate(iteration: int | str, k: jax.Array) -> dict[str, float]:
         k_roll, k_q = jax.random.split(k)
-
-        def policy(obs, skills, kk):
-            a, _ = act_jit(sac_state.actor, obs[:, local], skills, kk)
-            return low + (np.asarray(a) + 1.0) * (high - low) / 2.0
-
+        policy = env_policy(sac, sac_state.actor, spec, eval_venv.single_action_space,
+                            cfg.eval_deterministic)  # fmt: skip
         traj, alive = rollout(policy, eval_venv, eval_skills, cfg.episode_length, k_roll,
                               seed=cfg.seed + 12345)  # fmt: skip
         q = skill_quality(models.dynamics, dyn_state, prior, traj, alive, eval_skills,

@@ -1,0 +1,150 @@
+"""``dads analyze``: the paper's figures about the skills themselves. Each figure is a PNG with
+its data in a CSV of the same name, in ``RUN/analysis/``:
+
+- ``traces``: x-y traces of a grid of skills (paper fig. 5 left/centre);
+- ``orientation``: for 2-D continuous skills, the heading of the final displacement as a
+  function of z (fig. 5 right);
+- ``skill_variance``: std of the x-y position over repeated rollouts of the same skill against
+  time, normalised by the position norm, averaged over skills (fig. 6);
+- ``interpolation``: traces of skills on the segment between two skills (appendix);
+- ``prediction_error``: open-loop skill-dynamics rollout against the real trajectory, error
+  normalised by the norm of the actual position, against the horizon (appendix);
+- ``coverage``: distinct 1x1 x-y cells visited by 48 skills drawn from the prior.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dads.envs import make_env
+from dads.evaluation import env_policy, rollout
+from dads.plots import plot_curves, plot_heatmap, plot_traces
+from dads.runs import LoadedRun
+from dads.zero_shot import dynamics_predictor
+
+
+def rollout_skills(run: LoadedRun, skills: np.ndarray, steps: int, seed: int = 0,
+                   deterministic: bool = False) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """One episode of ``steps`` per skill, all in lockstep: obs (steps+1, n, D), alive mask."""
+    cfg = replace(run.models.cfg, episode_length=steps)
+    venv, spec = make_env(cfg, num_envs=len(skills))
+    try:
+        policy = env_policy(run.models.sac, run.sac_state.actor, spec, venv.single_action_space,
+                            deterministic)  # fmt: skip
+        return rollout(policy, venv, np.asarray(skills, np.float32), steps,
+                       jax.random.PRNGKey(seed), seed)  # fmt: skip
+    finally:
+        venv.close()
+
+
+def _write_csv(path: Path, header: list[str], rows) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        w.writerows(rows)
+
+
+def _trace_rows(traj, skills, xy):
+    return [[i, *np.round(skills[i], 4), t, *traj[t, i, xy]]
+            for i in range(traj.shape[1]) for t in range(traj.shape[0])]  # fmt: skip
+
+
+def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int = 0,
+            grid: int = 25, heatmap_side: int = 15, repeats: int = 8,
+            coverage_skills: int = 48) -> dict:  # fmt: skip
+    """Write every figure of the module docstring; returns a dict of the scalar results."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    cfg, spec, prior = run.models.cfg, run.models.spec, run.models.prior
+    steps = steps or cfg.episode_length
+    xy = list(spec.xy_dims)
+    zcols = [f"z{j}" for j in range(prior.dim)]
+    pos_cols = ["x", "y"][: len(xy)]
+    results: dict = {}
+
+    # x-y traces of a grid of skills
+    skills = prior.grid(grid)
+    traj, alive = rollout_skills(run, skills, steps, seed)
+    plot_traces(traj, alive, xy, skills, out / "traces.png", f"{cfg.env}: skill traces")
+    _write_csv(out / "traces.csv", ["skill", *zcols, "t", *pos_cols], _trace_rows(traj, skills, xy))
+
+    # orientation heatmap (2-D continuous skills)
+    if not prior.discrete and prior.dim == 2 and len(xy) >= 2:
+        g = np.linspace(-1, 1, heatmap_side, dtype=np.float32)
+        zz = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)  # row-major over (z1 = y, z0 = x)
+        tr, _ = rollout_skills(run, zz, steps, seed)
+        disp = tr[-1][:, xy[:2]] - tr[0][:, xy[:2]]
+        angle = np.degrees(np.arctan2(disp[:, 1], disp[:, 0]))
+        plot_heatmap(angle.reshape(heatmap_side, heatmap_side), (-1, 1, -1, 1),
+                     out / "orientation.png", "z0", "z1", "heading of displacement (deg)",
+                     "trajectory orientation vs skill")  # fmt: skip
+        _write_csv(out / "orientation.csv", ["z0", "z1", "angle_deg", "distance"],
+                   [[*zz[i], angle[i], np.linalg.norm(disp[i])] for i in range(len(zz))])  # fmt: skip
+
+    # skill variance over time (repeated stochastic rollouts of the same skills)
+    base = prior.sample_np(np.random.default_rng(seed), 8)
+    rep = np.repeat(base, repeats, 0)
+    tr, _ = rollout_skills(run, rep, steps, seed + 1)
+    pos = tr[:, :, xy].reshape(steps + 1, len(base), repeats, len(xy))
+    spread = np.linalg.norm(pos.std(2), axis=-1)  # (T+1, skills)
+    norm = np.linalg.norm(pos.mean(2), axis=-1)
+    normalised = np.where(norm > 1e-6, spread / np.maximum(norm, 1e-6), 0.0).mean(1)
+    t = np.arange(steps + 1)
+    plot_curves(t[1:], {"std / ||position||": (normalised[1:], np.zeros(steps))},
+                out / "skill_variance.png", "time step", "normalised std of x-y",
+                "skill variance over time")  # fmt: skip
+    _write_csv(out / "skill_variance.csv", ["t", "normalised_std", "raw_std"],
+               zip(t, normalised, spread.mean(1), strict=True))  # fmt: skip
+    results["final_normalised_std"] = float(normalised[-1])
+
+    # interpolation between two skills
+    if prior.discrete:  # mixtures of the one-hot vectors of skills 0 and 1
+        za, zb = np.eye(prior.dim, dtype=np.float32)[[0, min(1, prior.dim - 1)]]
+    else:  # (-0.8, -0.8, ...) to (0.8, -0.8, ...)
+        za = np.full(prior.dim, -0.8, np.float32)
+        zb = za.copy()
+        zb[0] = 0.8
+    alphas = np.linspace(0, 1, 7, dtype=np.float32)
+    zi = (1 - alphas)[:, None] * za + alphas[:, None] * zb
+    tr, al = rollout_skills(run, zi, steps, seed)
+    plot_traces(tr, al, xy, zi, out / "interpolation.png", "interpolation between two skills")
+    _write_csv(out / "interpolation.csv", ["skill", *zcols, "t", *pos_cols], _trace_rows(tr, zi, xy))
+
+    # prediction error vs horizon: open-loop dynamics vs the real trajectory
+    zp = prior.sample_np(np.random.default_rng(seed + 2), 16)
+    tr, al = rollout_skills(run, zp, steps, seed + 2)
+    predict = dynamics_predictor(run)
+
+    def open_loop(o, _):
+        nxt = predict(o, jnp.asarray(zp))
+        return nxt, nxt
+
+    _, pred = jax.lax.scan(open_loop, jnp.asarray(tr[0]), None, length=steps)
+    pred = np.asarray(pred)[:, :, xy]
+    actual = tr[1:, :, xy]
+    err = np.linalg.norm(pred - actual, axis=-1) / np.maximum(np.linalg.norm(actual, axis=-1), 1e-6)
+    err_mean, err_std = err.mean(1), err.std(1)
+    plot_curves(t[1:], {"open-loop error": (err_mean, err_std)}, out / "prediction_error.png",
+                "horizon (steps)", "||pred - actual|| / ||actual||",
+                "skill-dynamics prediction error")  # fmt: skip
+    _write_csv(out / "prediction_error.csv", ["horizon", "error_mean", "error_std"],
+               zip(t[1:], err_mean, err_std, strict=True))  # fmt: skip
+    results["prediction_error_at_horizon"] = float(err_mean[-1])
+
+    # coverage: distinct 1x1 cells over 48 skills from the prior
+    zc = prior.sample_np(np.random.default_rng(seed + 3), coverage_skills)
+    tr, al = rollout_skills(run, zc, steps, seed + 3)
+    cells = np.unique(np.floor(tr[:, :, xy][al]).astype(int), axis=0)
+    results["coverage_cells"] = int(len(cells))
+    plot_traces(tr, al, xy, zc, out / "coverage.png",
+                f"coverage: {len(cells)} distinct 1x1 cells, {coverage_skills} skills")  # fmt: skip
+    _write_csv(out / "coverage.csv", [f"cell_{c}" for c in pos_cols], cells.tolist())
+    (out / "analysis.json").write_text(json.dumps(results, indent=2))
+    return results

@@ -1,0 +1,94 @@
+"""Figures: x-y traces of skills, planned trajectories with their goals, metric curves.
+Every figure function writes one PNG; callers write the data next to it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def _save(fig, path: Path) -> None:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_traces(traj: np.ndarray, alive: np.ndarray, xy_dims, skills: np.ndarray, path: Path,
+                title: str = "") -> None:  # fmt: skip
+    """x-y traces of the skills (x against time when only one coordinate is declared)."""
+    fig, ax = plt.subplots(figsize=(5, 5))
+    colors = plt.cm.hsv(np.linspace(0, 1, len(skills), endpoint=False))
+    for i in range(traj.shape[1]):
+        steps = int(alive[:, i].sum())
+        if len(xy_dims) >= 2:
+            x, y = traj[:steps, i, xy_dims[0]], traj[:steps, i, xy_dims[1]]
+        else:
+            x, y = np.arange(steps), traj[:steps, i, xy_dims[0]]
+        label = np.array2string(skills[i], precision=2, separator=",")
+        ax.plot(x, y, color=colors[i], lw=1.5, label=label if len(skills) <= 16 else None)
+        ax.plot(x[-1], y[-1], "o", color=colors[i], ms=4)
+    ax.plot([0], [0], "k+", ms=10)
+    if len(xy_dims) >= 2:
+        ax.set_xlabel("x")
+        ax.set_ylabel("y")
+        ax.set_aspect("equal", adjustable="datalim")
+    else:
+        ax.set_xlabel("step")
+        ax.set_ylabel("x")
+    if len(skills) <= 16:
+        ax.legend(fontsize=6, loc="best", title="z", title_fontsize=7)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    _save(fig, path)
+
+
+def plot_navigation(positions: np.ndarray, goals: np.ndarray, path: Path, title: str = "",
+                    radius: float | None = None) -> None:  # fmt: skip
+    """Executed x-y trajectories (H+1, n, 2) with their goals (n, 2), one colour per goal."""
+    fig, ax = plt.subplots(figsize=(5, 5))
+    colors = plt.cm.tab10(np.arange(len(goals)) % 10)
+    for i, g in enumerate(goals):
+        ax.plot(positions[:, i, 0], positions[:, i, 1], color=colors[i], lw=1.5)
+        ax.plot(*g, "*", color=colors[i], ms=14, mec="k")
+        if radius:
+            ax.add_patch(plt.Circle(g, radius, color=colors[i], alpha=0.15))
+    ax.plot([0], [0], "k+", ms=10)
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+    ax.set_title(title)
+    _save(fig, path)
+
+
+def plot_curves(x: np.ndarray, curves: dict[str, tuple[np.ndarray, np.ndarray]], path: Path,
+                xlabel: str, ylabel: str, title: str = "") -> None:  # fmt: skip
+    """Lines with a shaded std band: curves = {label: (mean, std)} over x."""
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    for label, (mean, std) in curves.items():
+        ax.plot(x, mean, "o-", label=label, ms=3)
+        ax.fill_between(x, mean - std, mean + std, alpha=0.2)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    _save(fig, path)
+
+
+def plot_heatmap(values: np.ndarray, extent: tuple[float, float, float, float], path: Path,
+                 xlabel: str, ylabel: str, label: str, title: str = "",
+                 cmap: str = "hsv") -> None:  # fmt: skip
+    """An image of values[row=y, col=x] over extent (x0, x1, y0, y1) with a colour bar."""
+    fig, ax = plt.subplots(figsize=(5, 4.3))
+    im = ax.imshow(values, origin="lower", extent=extent, cmap=cmap, aspect="auto")
+    fig.colorbar(im, ax=ax, label=label)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    _save(fig, path)

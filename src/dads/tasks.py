@@ -1,0 +1,70 @@
+"""Tasks for zero-shot planning: a reward on (predicted) states, batched, plus the navigation
+metrics of the paper's evaluation protocol (spec section 7).
+
+A task is any callable ``reward(obs (..., obs_dim)) -> (...)`` that JAX can trace; for planning
+many goals at once it can be a pytree (``flax.struct.dataclass``) whose array fields are mapped
+over. ``GoalNavigation`` is the paper's task:
+
+- dense:  r(u) = -||g - u||
+- sparse: r(u) = 1[||u - g|| <= eps]
+
+with u the x-y position. Write your own the same way, e.g.
+``lambda obs: -jnp.abs(obs[..., 0] - 5.0)`` to run along x to x = 5.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+REACH_RADIUS = 1.5
+"""Distance at which a goal counts as reached (steps-to-goal, success, sparse reward default)."""
+
+
+@struct.dataclass
+class GoalNavigation:
+    """Reach ``goal`` (x, y) with the x-y position at observation dims ``xy_dims``."""
+
+    goal: jax.Array
+    xy_dims: tuple[int, ...] = struct.field(pytree_node=False, default=(0, 1))
+    sparse: bool = struct.field(pytree_node=False, default=False)
+    eps: float = struct.field(pytree_node=False, default=REACH_RADIUS)
+
+    def __call__(self, obs: jax.Array) -> jax.Array:
+        u = obs[..., jnp.asarray(self.xy_dims)]
+        d = jnp.linalg.norm(self.goal - u, axis=-1)
+        return (d <= self.eps).astype(jnp.float32) if self.sparse else -d
+
+
+def parse_goal(text: str) -> tuple[float, float]:
+    """'10,-5' -> (10.0, -5.0); raises ValueError with a one-line message otherwise."""
+    parts = text.split(",")
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        values = ()
+    if len(values) != 2 or not all(np.isfinite(values)):
+        raise ValueError(f"--goal must be two finite numbers 'x,y', got {text!r}")
+    return values  # type: ignore[return-value]
+
+
+def navigation_metrics(positions: np.ndarray, goal: np.ndarray,
+                       radius: float = REACH_RADIUS) -> dict[str, float]:  # fmt: skip
+    """Metrics of one fixed-horizon episode. ``positions`` (H, 2) are u_1..u_H (after each step).
+
+    - ``delta``: (1/H) sum_t ||g - u_t|| / ||g|| (lower is better; the code reports -delta);
+    - ``steps_to_goal``: first step t (1-based) with ||g - u_t|| <= radius, NaN if never;
+    - ``final_distance``: ||g - u_H||;
+    - ``success``: 1.0 if the goal was reached within ``radius`` at some step.
+    """
+    positions, goal = np.asarray(positions, float), np.asarray(goal, float)
+    d = np.linalg.norm(goal - positions, axis=-1)
+    reached = np.flatnonzero(d <= radius)
+    return {
+        "delta": float(d.mean() / max(np.linalg.norm(goal), 1e-8)),
+        "steps_to_goal": float(reached[0] + 1) if len(reached) else float("nan"),
+        "final_distance": float(d[-1]),
+        "success": float(len(reached) > 0),
+    }

@@ -1,0 +1,132 @@
+"""Zero-shot goal navigation with learned skills: plan in skill space with the skill dynamics,
+execute with the learned policy in the real environment, measure.
+
+``navigate`` runs one episode per goal, all goals in lockstep: every decision is one jitted call
+that plans for every goal at once (MPPI vmapped over goals, K candidates each).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dads.config import ConfigError
+from dads.envs import make_env
+from dads.evaluation import env_policy
+from dads.planning import DENSE, SPARSE, MPPIConfig, enumerate_plan, mppi, shift_plan
+from dads.runs import LoadedRun
+from dads.tasks import REACH_RADIUS, GoalNavigation, navigation_metrics
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless offscreen rendering
+
+
+def planner_defaults(sparse: bool) -> MPPIConfig:
+    """The paper's planner settings for dense or sparse rewards."""
+    return SPARSE if sparse else DENSE
+
+
+def dynamics_predictor(run: LoadedRun) -> Callable[[jax.Array, jax.Array], jax.Array]:
+    """predict(obs, z) -> next obs: the deterministic skill-dynamics step on the dynamics target
+    dims; other dims are held (under the faithful x-y prior nothing else is needed)."""
+    dyn, state = run.models.dynamics, run.dynamics_state
+    target = jnp.asarray(dyn.target_dims, int)
+
+    def predict(obs, z):
+        return obs.at[..., target].set(dyn.predict(state, obs, z))
+
+    return predict
+
+
+@dataclass
+class NavigationResult:
+    """One episode per goal. positions (H+1, n, 2) hold u_0..u_H; skills (decisions, n, D)."""
+
+    goals: np.ndarray
+    positions: np.ndarray
+    skills: np.ndarray
+    metrics: list[dict[str, float]]
+    frames: list[np.ndarray] | None = None
+
+
+def navigate(
+    run: LoadedRun,
+    goals: np.ndarray,
+    sparse: bool = False,
+    planner: MPPIConfig | None = None,
+    steps: int = 200,
+    seed: int = 0,
+    deterministic: bool = False,
+    make_task: Callable[[jax.Array], Callable] | None = None,
+    render: bool = False,
+    random_skills: bool = False,
+) -> NavigationResult:
+    """Plan and execute towards each goal (n, 2) for ``steps`` environment steps.
+
+    ``make_task(goal) -> reward`` plugs in another task (default: GoalNavigation, dense or
+    sparse). ``render`` records RGB frames of the first goal's episode. ``random_skills``
+    replaces the planner by skills drawn from the prior at each decision (the baseline that
+    planning must beat)."""
+    cfg, spec, prior = run.models.cfg, run.models.spec, run.models.prior
+    if len(spec.xy_dims) < 2:
+        raise ConfigError(f"goal navigation needs x-y coordinates; {spec.name} declares {spec.xy_dims}")
+    planner = (planner or planner_defaults(sparse)).validate()
+    goals = np.asarray(goals, np.float32).reshape(-1, 2)
+    n = len(goals)
+    if make_task is None:
+        def make_task(g):
+            return GoalNavigation(g, xy_dims=spec.xy_dims, sparse=sparse)
+    predict = dynamics_predictor(run)
+
+    if random_skills:
+        def decide(key, mean, obs, goal):
+            return prior.sample(key, mean.shape[:1])
+    elif prior.discrete:
+        def decide(key, mean, obs, goal):
+            return enumerate_plan(prior.all_skills(), obs, predict, make_task(goal), planner)
+    else:
+        def decide(key, mean, obs, goal):
+            return mppi(key, mean, obs, predict, make_task(goal), planner)[0]
+
+    decide_all = jax.jit(jax.vmap(decide))
+    env_cfg = replace(cfg, episode_length=steps)
+    venv, _ = make_env(env_cfg, num_envs=n, render_mode="rgb_array" if render else None)
+    policy = env_policy(run.models.sac, run.sac_state.actor, spec, venv.single_action_space,
+                        deterministic)  # fmt: skip
+    key = jax.random.PRNGKey(seed)
+    key, k0 = jax.random.split(key)
+    mean = jax.random.uniform(k0, (n, planner.horizon_slots, prior.dim), minval=-1, maxval=1)
+    obs, _ = venv.reset(seed=seed)
+    xy = list(spec.xy_dims[:2])
+    positions, chosen, frames = [obs[:, xy].copy()], [], []
+    live = np.ones(n, bool)
+    t = 0
+    try:
+        while t < steps:
+            key, k_plan, k_shift, k_act = jax.random.split(key, 4)
+            plan = decide_all(jax.random.split(k_plan, n), mean, jnp.asarray(obs), jnp.asarray(goals))
+            skill = np.asarray(plan[:, 0])
+            chosen.append(skill)
+            mean = jax.vmap(shift_plan)(plan, jax.random.split(k_shift, n))
+            for k in jax.random.split(k_act, min(planner.skill_steps, steps - t)):
+                nxt, _, term, trunc, info = venv.step(policy(obs, skill, k))
+                shown = nxt.copy()
+                for i in np.flatnonzero(term | trunc):
+                    shown[i] = info["final_obs"][i]
+                pos = shown[:, xy]
+                pos[~live] = positions[-1][~live]
+                positions.append(pos)
+                live &= ~term
+                obs = nxt
+                t += 1
+                if render:
+                    frames.append(venv.envs[0].render())
+    finally:
+        venv.close()
+    positions_arr = np.stack(positions)
+    metrics = [navigation_metrics(positions_arr[1:, i], goals[i], REACH_RADIUS) for i in range(n)]
+    return NavigationResult(goals, positions_arr, np.stack(chosen), metrics, frames or None)

@@ -15,7 +15,8 @@ def linear_dynamics(obs, z):
 def test_paper_defaults():
     assert (DENSE.horizon_slots, DENSE.skill_steps, DENSE.candidates, DENSE.refinements) == (1, 10, 50, 10)
     assert (DENSE.temperature, DENSE.sigma, DENSE.smoothing) == (10.0, 1.5, 0.0)
-    assert (SPARSE.horizon_slots, SPARSE.skill_steps, SPARSE.candidates, SPARSE.smoothing) == (4, 25, 200, 0.9)
+    sparse = (SPARSE.horizon_slots, SPARSE.skill_steps, SPARSE.candidates, SPARSE.smoothing)
+    assert sparse == (4, 25, 200, 0.9)
 
 
 @pytest.mark.parametrize("goal,best", [((10.0, 0.0), (1.0, 0.0)), ((-10.0, -10.0), (-1.0, -1.0)),

@@ -1,15 +1,23 @@
-"""``make demo``: learn point-mass skills on the embedded default (the ``point-mass`` preset) in a
-few minutes on 2 CPU cores, then write the x-y trace figure and a short summary under the run
-directory: ``skills.png`` and ``summary.txt`` (plus everything a training run leaves)."""
+"""``make demo``: learn point-mass skills on the embedded default (the ``point-mass`` preset) in
+about a minute on 2 CPU cores, then plan zero-shot with them to a goal in each quadrant. Writes,
+under the run directory: ``skills.png`` (x-y traces of the skills), ``planning.png`` (executed
+trajectories to the four goals), ``planning.json`` (their metrics) and ``summary.txt`` (how
+distinct and predictable the skills are, and how well planning did), plus everything a training
+run leaves."""
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
+
+import numpy as np
 
 from dads.config import ConfigError, preset_config
 
 MARKER = ".dads-demo"
+QUADRANT_GOALS = np.array([[6.0, 6.0], [-6.0, 6.0], [-6.0, -6.0], [6.0, -6.0]])
+PLAN_STEPS = 100
 
 
 def run_demo(run_dir: Path, total_env_steps: int | None = None, seed: int = 0) -> dict:
@@ -28,6 +36,7 @@ def run_demo(run_dir: Path, total_env_steps: int | None = None, seed: int = 0) -
     (run_dir / MARKER).write_text("written by `dads demo`; safe to delete\n")
     summary = train(cfg)
     shutil.copy(run_dir / "plots" / "traces_final.png", run_dir / "skills.png")
+    plan = _plan_quadrants(run_dir, seed)
     text = "\n".join([
         f"DADS demo: {cfg.env}, {summary['env_steps']} env steps in {summary['seconds']} s",
         f"predictability: mean intrinsic reward of {summary['eval_skills']} eval skills "
@@ -36,8 +45,34 @@ def run_demo(run_dir: Path, total_env_steps: int | None = None, seed: int = 0) -
         f"distinctness: mean pairwise distance of final x-y positions = "
         f"{summary['eval_distinctness']:.2f} (arena half-width {cfg.arena_size})",
         f"skill-dynamics one-step x-y error = {summary['eval_prediction_error']:.3f}",
-        f"figure: {run_dir / 'skills.png'}",
+        f"zero-shot planning (dense MPPI, {PLAN_STEPS} steps) to goals in four quadrants: "
+        f"Delta = {plan['delta']:.3f} (random skills {plan['random_delta']:.3f}), "
+        f"reached {plan['reached']}/4",
+        f"figures: {run_dir / 'skills.png'}, {run_dir / 'planning.png'}",
     ])  # fmt: skip
     (run_dir / "summary.txt").write_text(text + "\n")
     print(text)
     return summary
+
+
+def _plan_quadrants(run_dir: Path, seed: int) -> dict:
+    from dads.plots import plot_navigation
+    from dads.runs import load_run
+    from dads.tasks import REACH_RADIUS
+    from dads.zero_shot import navigate
+
+    run = load_run(run_dir)
+    res = navigate(run, QUADRANT_GOALS, steps=PLAN_STEPS, seed=seed)
+    rnd = navigate(run, QUADRANT_GOALS, steps=PLAN_STEPS, seed=seed, random_skills=True)
+    delta = float(np.mean([m["delta"] for m in res.metrics]))
+    plot_navigation(res.positions, QUADRANT_GOALS, run_dir / "planning.png",
+                    f"zero-shot MPPI in skill space, Delta={delta:.3f}", REACH_RADIUS)  # fmt: skip
+    out = {
+        "goals": QUADRANT_GOALS.tolist(),
+        "episodes": res.metrics,
+        "delta": delta,
+        "random_delta": float(np.mean([m["delta"] for m in rnd.metrics])),
+        "reached": int(sum(m["success"] for m in res.metrics)),
+    }
+    (run_dir / "planning.json").write_text(json.dumps(out, indent=2))
+    return out

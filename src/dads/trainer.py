@@ -156,7 +156,8 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
     logger = MetricsLogger(run_dir)
     env_steps = episodes = iteration = 0
     per_iter = -(-cfg.collect_steps // cfg.num_envs)
-    bar = tqdm(total=cfg.total_env_steps, unit="step", disable=not cfg.progress, dynamic_ncols=True)
+    bar = tqdm(total=cfg.total_env_steps, unit="step", disable=not cfg.progress, dynamic_ncols=True,
+               mininterval=1.0)
     start = time.time()
     try:
         if not cfg.on_policy and cfg.initial_collect_steps > 0:

@@ -1,0 +1,20 @@
+"""Shared by the CLI tests: run ``dads`` in a subprocess, and the overrides of a tiny run."""
+
+import subprocess
+import sys
+
+TINY = ["--total-env-steps", "300", "--collect-steps", "100", "--initial-collect-steps", "100",
+        "--dynamics-steps", "2", "--agent-steps", "2", "--batch-size", "32",
+        "--num-alt-skills", "8", "--eval-skills", "4", "--episode-length", "60",
+        "--no-progress"]  # fmt: skip
+
+
+def dads(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "dads.cli", *map(str, args)], capture_output=True,
+                          text=True, timeout=timeout)  # fmt: skip
+
+
+def one_line_error(r, needle):
+    """Exit status 2, exactly one non-empty stderr line containing ``needle``, no traceback."""
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    return r.returncode == 2 and "Traceback" not in r.stderr and len(lines) == 1 and needle in lines[0]

@@ -1,0 +1,84 @@
+"""``dads plan``, ``dads evaluate`` and ``dads analyze`` on tiny runs, in a subprocess."""
+
+import csv
+import json
+
+import imageio.v2 as imageio
+import pytest
+from cli_helpers import TINY, dads, one_line_error
+
+from dads.protocols import PROTOCOLS
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("runs")
+    for preset in ("point-mass", "ant-xy-offpolicy"):
+        r = dads("train", "--preset", preset, "--run-dir", root / preset, *TINY)
+        assert r.returncode == 0, r.stderr[-2000:]
+    return root
+
+
+def test_plan_prints_metrics_and_writes_a_figure(runs):
+    r = dads("plan", "--run", runs / "point-mass", "--goal", "3,3", "--steps", "30")
+    assert r.returncode == 0, r.stderr[-2000:]
+    report = json.loads(r.stdout)
+    assert set(report) >= {"delta", "steps_to_goal", "final_distance", "success", "figure"}
+    assert (runs / "point-mass" / "plans" / "plan_3_3_dense.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("preset", ["point-mass", "ant-xy-offpolicy"])
+def test_plan_video(runs, preset, tmp_path):
+    r = dads("plan", "--run", runs / preset, "--goal=-3,2", "--sparse", "--video", "--steps", "12",
+             "--out", tmp_path)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    video = tmp_path / "plan_-3_2_sparse.mp4"
+    reader = imageio.get_reader(video, format="FFMPEG")
+    frames = list(reader.iter_data())
+    assert len(frames) == 12 and frames[0].ndim == 3
+    assert frames[0].std() > 1  # an image, not a blank frame
+
+
+@pytest.mark.parametrize("protocol", PROTOCOLS)
+def test_every_protocol(runs, protocol):
+    r = dads("evaluate", "--run", runs / "point-mass", "--protocol", protocol, "--seeds", "1",
+             "--steps", "15", "--num-random", "3", "--random-baseline", "--scale", "0.3")  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = runs / "point-mass" / "eval" / protocol
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["results"]) == {"dense/planner", "sparse/planner", "dense/random-skills",
+                                       "sparse/random-skills"}  # fmt: skip
+    with open(out / "episodes.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 4 * len(summary["goals"])
+    for png in ("delta_vs_distance.png", "trajectories_dense_planner.png",
+                "trajectories_sparse_planner.png"):  # fmt: skip
+        assert (out / png).stat().st_size > 1000
+    assert (out / "delta_vs_distance.csv").exists()
+
+
+def test_analyze_writes_every_figure_with_its_data(runs):
+    r = dads("analyze", "--run", runs / "point-mass", "--steps", "15")
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = runs / "point-mass" / "analysis"
+    for name in ("traces", "orientation", "skill_variance", "interpolation", "prediction_error",
+                 "coverage"):  # fmt: skip
+        assert (out / f"{name}.png").stat().st_size > 1000, name
+        assert len((out / f"{name}.csv").read_text().splitlines()) > 1, name
+    assert json.loads(r.stdout)["coverage_cells"] >= 1
+
+
+def test_clear_errors(runs, tmp_path):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert one_line_error(dads("plan", "--run", empty, "--goal", "1,1"), "not a dads run directory")
+    no_ckpt = tmp_path / "no_ckpt"
+    no_ckpt.mkdir()
+    for name in ("config.json", "env_spec.json"):
+        (no_ckpt / name).write_text((runs / "point-mass" / name).read_text())
+    assert one_line_error(dads("plan", "--run", no_ckpt, "--goal", "1,1"), "no checkpoints")
+    assert one_line_error(dads("plan", "--run", runs / "point-mass", "--goal", "1;1"), "--goal")
+    assert one_line_error(dads("plan", "--run", tmp_path / "nope", "--goal", "1,1"), "no such run")
+    assert one_line_error(dads("evaluate", "--run", runs / "point-mass", "--protocol", "paper-goals",
+                               "--seeds", "0"), "--seeds")  # fmt: skip
+    assert one_line_error(dads("analyze", "--run", runs / "point-mass", "--steps", "-1"), "--steps")

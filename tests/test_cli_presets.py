@@ -1,0 +1,24 @@
+"""Every preset trains for a few hundred steps from the command line (in a subprocess)."""
+
+import json
+
+import pytest
+from cli_helpers import TINY, dads
+
+from dads.config import PRESETS
+
+
+@pytest.mark.parametrize("preset", list(PRESETS))
+def test_every_preset_trains_a_few_hundred_steps(preset, tmp_path):
+    run = tmp_path / "run"
+    r = dads("train", "--preset", preset, "--run-dir", str(run), *TINY)
+    assert r.returncode == 0, r.stderr[-2000:]
+    summary = json.loads(r.stdout[r.stdout.index("{"):])
+    assert summary["env_steps"] >= 300
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["hidden"] == PRESETS[preset]["hidden"] and cfg["env"] == PRESETS[preset]["env"]
+    rows = (run / "metrics.csv").read_text().splitlines()
+    assert len(rows) >= 3 and rows[0].startswith("iteration,env_steps")
+    assert list((run / "checkpoints").glob("ckpt_*.npz"))
+    assert (run / "plots" / "traces_final.png").stat().st_size > 1000
+    assert list((run / "tb").iterdir())

@@ -54,7 +54,8 @@ def navigation_metrics(positions: np.ndarray, goal: np.ndarray,
                        radius: float = REACH_RADIUS) -> dict[str, float]:  # fmt: skip
     """Metrics of one fixed-horizon episode. ``positions`` (H, 2) are u_1..u_H (after each step).
 
-    - ``delta``: (1/H) sum_t ||g - u_t|| / ||g|| (lower is better; the code reports -delta);
+    - ``delta``: (1/H) sum_t ||g - u_t|| / ||g|| (lower is better; the code reports -delta;
+      NaN for a goal at the origin);
     - ``steps_to_goal``: first step t (1-based) with ||g - u_t|| <= radius, NaN if never;
     - ``final_distance``: ||g - u_H||;
     - ``success``: 1.0 if the goal was reached within ``radius`` at some step.
@@ -63,7 +64,7 @@ def navigation_metrics(positions: np.ndarray, goal: np.ndarray,
     d = np.linalg.norm(goal - positions, axis=-1)
     reached = np.flatnonzero(d <= radius)
     return {
-        "delta": float(d.mean() / max(np.linalg.norm(goal), 1e-8)),
+        "delta": float(d.mean() / np.linalg.norm(goal)) if np.linalg.norm(goal) > 0 else float("nan"),
         "steps_to_goal": float(reached[0] + 1) if len(reached) else float("nan"),
         "final_distance": float(d[-1]),
         "success": float(len(reached) > 0),

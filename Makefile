@@ -16,12 +16,12 @@ demo: $(STAMP)
 	$(VENV)/bin/dads demo --run-dir runs/demo
 
 test: $(STAMP)
-	$(PY) -m ruff check src tests bench
+	$(PY) -m ruff check src tests $(wildcard bench)
 	$(PY) -m pytest -n 2 --dist loadfile -q --durations=15
 
 lint: $(STAMP)
-	$(PY) -m ruff check src tests bench
-	$(PY) -m ruff format --check src tests bench
+	$(PY) -m ruff check src tests $(wildcard bench)
+	$(PY) -m ruff format --check src tests $(wildcard bench)
 
 bench: $(STAMP)
 	$(PY) bench/run_all.py

@@ -12,12 +12,12 @@ from typing import Any
 import jax
 import numpy as np
 
+from dads.errors import CheckpointError
+
+__all__ = ["CheckpointError", "atomic_write_bytes", "load", "save"]
+
 FORMAT_VERSION = 1
 META_KEY = "__meta__"
-
-
-class CheckpointError(RuntimeError):
-    """A checkpoint is missing, corrupt or does not fit the model it is loaded into."""
 
 
 def _flatten(tree: Any) -> dict[str, np.ndarray]:

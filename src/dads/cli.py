@@ -13,15 +13,21 @@ import os
 import sys
 from pathlib import Path
 
-from dads.checkpoint import CheckpointError
-from dads.config import PRESETS, ConfigError, TrainConfig, field_docs, preset_config
+from dads.config import PRESETS, TrainConfig, field_docs, preset_config
+from dads.errors import CheckpointError, ConfigError, NumericsError
 
 EXIT_USAGE = 2
+EXIT_NUMERICS = 3
+
+
+def _one_line(message: str) -> str:
+    """The message on one line: control characters (newlines included) escaped."""
+    return "".join(c if c.isprintable() else ascii(c)[1:-1] for c in str(message))
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, exit 2, no usage dump
-        self.exit(EXIT_USAGE, f"dads: error: {message}\n")
+        self.exit(EXIT_USAGE, f"dads: error: {_one_line(message)}\n")
 
 
 def _add_config_flags(p: argparse.ArgumentParser) -> None:
@@ -44,6 +50,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="named configuration of the released code (default: point-mass)")
     _add_config_flags(t)
     t.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
+    t.add_argument("--resume", metavar="RUN", default=None,
+                   help="continue the run in RUN from its newest good checkpoint (its config.json, "
+                        "plus any flags given here, e.g. a larger --total-env-steps)")
     pl = sub.add_parser("plan", help="zero-shot: plan in skill space to a goal and execute it")
     pl.add_argument("--run", required=True, help="a training run directory")
     pl.add_argument("--goal", required=True, help="goal x,y, e.g. 10,10 (write --goal=-5,3 for a minus)")
@@ -82,13 +91,26 @@ def _overrides(ns: argparse.Namespace) -> dict:
 
 
 def cmd_train(ns: argparse.Namespace) -> int:
-    cfg = preset_config(ns.preset, **_overrides(ns)).validate()
+    overrides = _overrides(ns)
+    if ns.resume is not None:
+        cfg_path = Path(ns.resume) / "config.json"
+        if not cfg_path.is_file():
+            raise ConfigError(f"--resume {ns.resume}: not a dads run directory (no config.json)")
+        try:
+            saved = json.loads(cfg_path.read_text())
+        except (OSError, ValueError):
+            raise ConfigError(f"--resume {ns.resume}: config.json is unreadable") from None
+        if "run_dir" in overrides and Path(overrides["run_dir"]) != Path(ns.resume):
+            raise ConfigError("--run-dir cannot differ from --resume RUN")
+        cfg = TrainConfig.from_dict({**saved, **overrides, "run_dir": ns.resume}).validate()
+    else:
+        cfg = preset_config(ns.preset, **overrides).validate()
     if ns.print_config:
         print(cfg.to_json())
         return 0
     from dads.trainer import train
 
-    summary = train(cfg)
+    summary = train(cfg, resume=ns.resume is not None)
     print(json.dumps(summary, indent=2))
     return 0
 
@@ -187,8 +209,11 @@ def main(argv: list[str] | None = None) -> int:
                     "analyze": cmd_analyze, "demo": cmd_demo}  # fmt: skip
         return commands[ns.command](ns)
     except (ConfigError, CheckpointError) as e:
-        print(f"dads: error: {e}", file=sys.stderr)
+        print(f"dads: error: {_one_line(e)}", file=sys.stderr)
         return EXIT_USAGE
+    except NumericsError as e:  # a diverged run; its last good checkpoint is kept
+        print(f"dads: error: {_one_line(e)}", file=sys.stderr)
+        return EXIT_NUMERICS
     except KeyboardInterrupt:
         print("dads: interrupted", file=sys.stderr)
         return 130

@@ -11,13 +11,14 @@ import ast
 import dataclasses
 import inspect
 import json
+import math
 from dataclasses import dataclass
 from functools import cache
 from typing import Any
 
+from dads.errors import ConfigError
 
-class ConfigError(ValueError):
-    """A configuration value is not allowed. The message is one line naming the value."""
+__all__ = ["PRESETS", "ConfigError", "TrainConfig", "parse_dims", "preset_config"]
 
 
 @dataclass
@@ -135,7 +136,11 @@ class TrainConfig:
         for name in positive:
             if getattr(self, name) < 1:
                 raise ConfigError(f"--{_flag(name)} must be >= 1, got {getattr(self, name)}")
-        for name in ["dynamics_lr", "actor_lr", "critic_lr", "alpha_lr", "arena_size"]:
+        for f in dataclasses.fields(self):  # NaN and inf are never meaningful here
+            v = getattr(self, f.name)
+            if isinstance(v, float) and not math.isfinite(v):
+                raise ConfigError(f"--{_flag(f.name)} must be a finite number, got {v}")
+        for name in ["dynamics_lr", "actor_lr", "critic_lr", "alpha_lr", "arena_size", "reward_scale"]:
             if not getattr(self, name) > 0:
                 raise ConfigError(f"--{_flag(name)} must be > 0, got {getattr(self, name)}")
         for name in ["initial_collect_steps", "resample_min_steps", "eval_every"]:
@@ -147,7 +152,7 @@ class TrainConfig:
             raise ConfigError(f"--tau must be in (0, 1], got {self.tau}")
         if not 0.0 <= self.resample_prob <= 1.0:
             raise ConfigError(f"--resample-prob must be in [0, 1], got {self.resample_prob}")
-        if self.is_clip < 1.0:
+        if not self.is_clip >= 1.0:
             raise ConfigError(f"--is-clip (eps) must be >= 1, got {self.is_clip}")
         if self.skill_type not in ("continuous", "discrete"):
             raise ConfigError(

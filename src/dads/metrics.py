@@ -61,3 +61,18 @@ def read_metrics(run_dir: Path) -> list[dict[str, float]]:
     """The metrics CSV as a list of rows of floats (empty cells become NaN)."""
     with open(Path(run_dir) / "metrics.csv") as f:
         return [{k: float(v) if v != "" else math.nan for k, v in r.items()} for r in csv.DictReader(f)]
+
+
+def truncate_metrics(run_dir: Path, iteration: int) -> None:
+    """Keep the header and the rows up to ``iteration`` (a resumed run continues after it); a row
+    torn by a kill is dropped. Rewritten atomically."""
+    from dads.checkpoint import atomic_write_bytes
+
+    path = Path(run_dir) / "metrics.csv"
+    if not path.exists():
+        return
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    keep = [r for r in rows[1:] if len(r) == len(COLUMNS) and r[0].isdigit() and int(r[0]) <= iteration]
+    lines = [",".join(COLUMNS)] + [",".join(r) for r in keep]
+    atomic_write_bytes(path, lambda f: f.write(("\n".join(lines) + "\n").encode()))

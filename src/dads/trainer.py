@@ -14,7 +14,10 @@ Both update phases are single jitted ``lax.scan`` calls over pre-sampled batches
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
+import os
 import time
 from dataclasses import asdict
 from functools import partial
@@ -30,13 +33,14 @@ from dads import checkpoint
 from dads.collect import Collector
 from dads.config import ConfigError, TrainConfig
 from dads.envs import make_env
+from dads.errors import NumericsError
 from dads.evaluation import env_policy, rollout, skill_quality
 from dads.intrinsic_reward import skill_rewards
-from dads.metrics import MetricsLogger
+from dads.metrics import MetricsLogger, truncate_metrics
 from dads.networks import tanh_gaussian_log_prob_of_action
 from dads.plots import plot_traces
 from dads.replay import ReplayBuffer
-from dads.runs import Models, checkpoint_path, list_checkpoints, spec_to_json
+from dads.runs import CKPT_RE, Models, checkpoint_path, list_checkpoints, load_latest, spec_to_json
 from dads.sac import SACBatch
 from dads.skill_dynamics import importance_weights
 
@@ -83,40 +87,70 @@ def make_phases(models: Models):
     return jax.jit(dynamics_phase), jax.jit(agent_phase)
 
 
-def _prepare_run_dir(cfg: TrainConfig) -> Path:
+FAULT_ENV = "DADS_INJECT_NAN"
+"""Test hook: set to an iteration number to poison that iteration's dynamics batch with NaN."""
+
+
+def _prepare_run_dir(cfg: TrainConfig, resume: bool):
+    """Check the run directory, create it, and lock it against a second process."""
     run_dir = Path(cfg.run_dir)
-    if (run_dir / "metrics.csv").exists() or list_checkpoints(run_dir):
-        raise ConfigError(f"run directory {run_dir} already holds a run; choose a new --run-dir")
+    if resume:
+        if not (run_dir / "config.json").is_file():
+            raise ConfigError(f"--resume {run_dir}: not a dads run directory (no config.json)")
+        if not list_checkpoints(run_dir):
+            raise ConfigError(f"--resume {run_dir}: the run has no checkpoints to resume from")
+    elif (run_dir / "metrics.csv").exists() or list_checkpoints(run_dir):
+        raise ConfigError(f"run directory {run_dir} already holds a run; choose a new --run-dir "
+                          "or --resume it")  # fmt: skip
     try:
         for sub in ("checkpoints", "plots"):
             (run_dir / sub).mkdir(parents=True, exist_ok=True)
-        probe = run_dir / ".write-test"
-        probe.write_text("")
-        probe.unlink()
+        lock = open(run_dir / ".lock", "w")  # noqa: SIM115 - held for the whole run
     except OSError as e:
         raise ConfigError(f"cannot write run directory {run_dir}: {e.strerror}") from None
-    return run_dir
+    try:  # released by the OS when the process ends, however it ends
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        lock.close()
+        raise ConfigError(f"run directory {run_dir} is in use by another dads process") from None
+    return run_dir, lock
 
 
-def train(cfg: TrainConfig) -> dict[str, Any]:
-    """Train DADS skills as ``cfg`` says; returns the summary also written to summary.json."""
+@jax.jit
+def _finite(tree) -> jax.Array:
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(tree)]))
+
+
+def _check_finite(iteration: int, infos: dict, states: dict) -> None:
+    """Raise NumericsError naming the first non-finite loss or parameter set."""
+    losses = {"skill-dynamics loss": "dynamics_loss", "critic loss": "critic_loss",
+              "actor loss": "actor_loss", "temperature loss": "alpha_loss"}  # fmt: skip
+    for name, k in losses.items():
+        if not np.isfinite(infos[k]):
+            raise NumericsError(f"non-finite {name} at iteration {iteration}")
+    for name, tree in states.items():
+        if not bool(_finite(tree)):
+            raise NumericsError(f"non-finite {name} at iteration {iteration}")
+
+
+def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
+    """Train DADS skills as ``cfg`` says; returns the summary also written to summary.json.
+
+    ``resume=True`` continues the run in ``cfg.run_dir`` from its newest good checkpoint."""
     cfg.validate()
+    with contextlib.ExitStack() as stack:
+        return _train(cfg, resume, stack)
+
+
+def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[str, Any]:
     venv, spec = make_env(cfg)
-    try:
-        run_dir = _prepare_run_dir(cfg)
-    except ConfigError:
-        venv.close()
-        raise
-    (run_dir / "config.json").write_text(cfg.to_json())
-    (run_dir / "env_spec.json").write_text(json.dumps(spec_to_json(spec), indent=2))
+    stack.callback(venv.close)
+    run_dir, lock = _prepare_run_dir(cfg, resume)
+    stack.callback(lock.close)
 
     models = Models.build(cfg, spec)
     sac, prior = models.sac, models.prior
-    state = models.init(jax.random.PRNGKey(cfg.seed))
-    key = state.pop("key")
-    sac_state, dyn_state = state["sac"], state["dynamics"]
     dynamics_phase, agent_phase = make_phases(models)
-
     buffer = ReplayBuffer(
         cfg.buffer_size if not cfg.on_policy else max(cfg.collect_steps + cfg.num_envs, 1),
         spec.obs_dim, cfg.skill_dim, spec.act_dim,
@@ -124,8 +158,29 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
     collector = Collector(venv, spec, prior, sac.act, seed=cfg.seed,
                           resample_prob=cfg.resample_prob,
                           resample_min_steps=cfg.resample_min_steps)  # fmt: skip
+    sample_rng = np.random.default_rng(cfg.seed + 1)
     eval_skills = prior.grid(cfg.eval_skills)
     eval_venv, _ = make_env(cfg, num_envs=len(eval_skills))
+    stack.callback(eval_venv.close)
+
+    if resume:
+        tree, meta, extra = load_latest(models, run_dir)  # nothing is written before this fits
+        sac_state, dyn_state, key = tree["sac"], tree["dynamics"], tree["key"]
+        iteration, env_steps, episodes = meta["iteration"], meta["env_steps"], meta["episodes"]
+        collector.rng.bit_generator.state = meta["rng"]["collector"]
+        sample_rng.bit_generator.state = meta["rng"]["sample"]
+        if extra:
+            buffer.load_state_dict({k[len("replay/"):]: v for k, v in extra.items()})
+        truncate_metrics(run_dir, iteration)
+        for newer in list_checkpoints(run_dir):  # unreadable ones newer than the one loaded
+            if int(CKPT_RE.search(newer.name).group(1)) > iteration:
+                newer.rename(newer.with_name(newer.name + ".corrupt"))
+    else:
+        state = models.init(jax.random.PRNGKey(cfg.seed))
+        sac_state, dyn_state, key = state["sac"], state["dynamics"], state["key"]
+        iteration = env_steps = episodes = 0
+    checkpoint.atomic_write_bytes(run_dir / "config.json", lambda f: f.write(cfg.to_json().encode()))
+    (run_dir / "env_spec.json").write_text(json.dumps(spec_to_json(spec), indent=2))
 
     def evaluate(iteration: int | str, k: jax.Array) -> dict[str, float]:
         k_roll, k_q = jax.random.split(k)
@@ -146,27 +201,33 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
     def save_checkpoint(iteration: int) -> None:
         tree = {"sac": sac_state, "dynamics": dyn_state, "key": key}
         meta = {"config": asdict(cfg), "iteration": iteration, "env_steps": env_steps,
-                "episodes": episodes, "env_spec": spec_to_json(spec)}  # fmt: skip
+                "episodes": episodes, "env_spec": spec_to_json(spec),
+                "rng": {"collector": collector.rng.bit_generator.state,
+                        "sample": sample_rng.bit_generator.state}}  # fmt: skip
         extra = {f"replay/{k}": v for k, v in buffer.state_dict().items()} if not cfg.on_policy else {}
         checkpoint.save(checkpoint_path(run_dir, iteration), tree, meta, extra)
         for old in list_checkpoints(run_dir)[KEEP_CHECKPOINTS:]:
             old.unlink(missing_ok=True)
 
-    sample_rng = np.random.default_rng(cfg.seed + 1)
     logger = MetricsLogger(run_dir)
-    env_steps = episodes = iteration = 0
+    stack.callback(logger.close)
     per_iter = -(-cfg.collect_steps // cfg.num_envs)
-    bar = tqdm(total=cfg.total_env_steps, unit="step", disable=not cfg.progress, dynamic_ncols=True,
-               mininterval=1.0)
+    fault_at = int(os.environ.get(FAULT_ENV, "0") or 0)
+    bar = tqdm(total=cfg.total_env_steps, initial=min(env_steps, cfg.total_env_steps), unit="step",
+               disable=not cfg.progress, dynamic_ncols=True, mininterval=1.0)  # fmt: skip
+    stack.callback(bar.close)
     start = time.time()
+    row: dict[str, Any] = {}
     try:
-        if not cfg.on_policy and cfg.initial_collect_steps > 0:
-            key, k = jax.random.split(key)
-            traj = collector.collect(sac_state.actor, -(-cfg.initial_collect_steps // cfg.num_envs), k)
-            buffer.add(**traj.as_dict())
-            env_steps += len(traj.obs)
-            episodes += traj.episodes
-            bar.update(len(traj.obs))
+        if not resume:
+            if not cfg.on_policy and cfg.initial_collect_steps > 0:
+                key, k = jax.random.split(key)
+                traj = collector.collect(sac_state.actor, -(-cfg.initial_collect_steps // cfg.num_envs), k)
+                buffer.add(**traj.as_dict())
+                env_steps += len(traj.obs)
+                episodes += traj.episodes
+                bar.update(len(traj.obs))
+            save_checkpoint(0)
         while iteration == 0 or env_steps < cfg.total_env_steps:
             t0 = time.time()
             iteration += 1
@@ -177,15 +238,21 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
             episodes += traj.episodes
 
             batches = buffer.sample(sample_rng, cfg.dynamics_steps, cfg.batch_size)
-            dyn_state, dinfo = dynamics_phase(dyn_state, sac_state.actor, batches)
+            if iteration == fault_at:
+                batches["next_obs"][:] = np.nan
+            new_dyn, dinfo = dynamics_phase(dyn_state, sac_state.actor, batches)
             batches = buffer.sample(sample_rng, cfg.agent_steps, cfg.batch_size)
-            sac_state, ainfo = agent_phase(sac_state, dyn_state, batches, k_agent)
+            new_sac, ainfo = agent_phase(sac_state, new_dyn, batches, k_agent)
+            infos = {k: float(v) for k, v in {**dinfo, **ainfo}.items()}
+            _check_finite(iteration, infos, {
+                "skill-dynamics parameters": new_dyn.params, "actor parameters": new_sac.actor,
+                "critic parameters": new_sac.critic, "temperature": new_sac.log_alpha})  # fmt: skip
+            dyn_state, sac_state = new_dyn, new_sac
             if cfg.on_policy:
                 buffer.clear()
 
-            row: dict[str, Any] = {"iteration": iteration, "env_steps": env_steps,
-                                   "episodes": episodes, "nonfinite_resets": traj.nonfinite_resets}
-            row.update({k: float(v) for k, v in {**dinfo, **ainfo}.items()})
+            row = {"iteration": iteration, "env_steps": env_steps, "episodes": episodes,
+                   "nonfinite_resets": traj.nonfinite_resets, **infos}  # fmt: skip
             last = env_steps >= cfg.total_env_steps
             if (cfg.eval_every and iteration % cfg.eval_every == 0) or last:
                 row.update(evaluate("final" if last else iteration, k_eval))
@@ -196,12 +263,13 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
             bar.update(len(traj.obs))
             bar.set_postfix(r=f"{row['intrinsic_reward']:.2f}", nll=f"{row['dynamics_nll']:.2f}",
                             alpha=f"{row['alpha']:.3f}")  # fmt: skip
-    finally:
-        bar.close()
-        logger.close()
-        venv.close()
-        eval_venv.close()
+    except NumericsError as e:
+        good = list_checkpoints(run_dir)
+        last_good = good[0] if good else "none"
+        raise NumericsError(f"{e}; run stopped, last good checkpoint: {last_good}") from None
 
+    if not row:  # resumed a run that had already finished
+        return json.loads((run_dir / "summary.json").read_text())
     summary = {
         "env": cfg.env,
         "env_steps": env_steps,

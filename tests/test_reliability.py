@@ -1,0 +1,201 @@
+"""Long runs: resume after SIGKILL, corrupt checkpoints, the numerics guard, determinism, locking."""
+
+import csv
+import fcntl
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+
+import gymnasium as gym
+import jax
+import numpy as np
+import pytest
+from cli_helpers import dads, one_line_error
+
+from dads import checkpoint
+from dads.collect import Collector
+from dads.config import ConfigError, preset_config
+from dads.envs import EnvSpec
+from dads.runs import Models, list_checkpoints, load_latest
+from dads.skills import SkillPrior
+from dads.trainer import train
+
+FAST = ["--total-env-steps", "3000", "--checkpoint-every", "1", "--eval-every", "0", "--hidden", "32",
+        "--num-alt-skills", "16", "--no-progress"]  # fmt: skip
+EXPECTED_STEPS = 3000  # 1000 initial + 5 iterations of 400: the run ends at 3000
+
+
+def _rows(run):
+    with open(run / "metrics.csv") as f:
+        return list(csv.DictReader(f))
+
+
+def _assert_consistent(run):
+    rows = _rows(run)
+    iters = [int(r["iteration"]) for r in rows]
+    assert iters == list(range(1, len(iters) + 1)), iters  # no duplicated or missing rows
+    steps = [int(r["env_steps"]) for r in rows]
+    assert steps == [1000 + 400 * i for i in iters]
+    for p in list_checkpoints(run):
+        cfg = preset_config("point-mass", hidden=32, num_alt_skills=16)
+        checkpoint.load(p, Models.build(cfg, _spec()).init(jax.random.PRNGKey(0)))
+    return rows
+
+
+def _spec():
+    return EnvSpec("point-mass", 3, 2, (0, 1), (0, 1))
+
+
+def _start(args):
+    return subprocess.Popen([sys.executable, "-m", "dads.cli", *map(str, args)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)  # fmt: skip
+
+
+def test_sigkill_at_random_points_then_resume(tmp_path):
+    run = tmp_path / "run"
+    rng = random.Random(0)
+    proc = _start(["train", "--run-dir", run, *FAST])
+    for _ in range(3):  # three kills
+        target = len(_rows(run)) if (run / "metrics.csv").exists() else 0
+        target += rng.randint(0, 1)
+        deadline = time.time() + 120
+        while time.time() < deadline and proc.poll() is None:
+            if (run / "metrics.csv").exists() and len(_rows(run)) >= target and list_checkpoints(run):
+                break
+            time.sleep(0.05)
+        time.sleep(rng.uniform(0.0, 0.4))
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        _assert_consistent(run)
+        proc = _start(["train", "--resume", run, "--no-progress"])
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err[-2000:]
+    rows = _assert_consistent(run)
+    assert int(rows[-1]["env_steps"]) == EXPECTED_STEPS
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["env_steps"] == EXPECTED_STEPS
+
+
+def test_truncated_checkpoint_is_survived(tmp_path):
+    run = tmp_path / "run"
+    assert dads("train", "--run-dir", run, *FAST).returncode == 0
+    newest = list_checkpoints(run)[0]
+    newest.write_bytes(newest.read_bytes()[:100])  # torn write
+    r = dads("train", "--resume", run, "--total-env-steps", "3400", "--no-progress")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "skipping checkpoint" in r.stderr and "cannot read" in r.stderr
+    rows = _assert_consistent(run)
+    assert int(rows[-1]["env_steps"]) == 3400
+    assert len(rows) == 6  # resumed from iteration 4, the torn 5 done again, then 6
+
+
+def test_resume_of_a_finished_run_does_nothing(tmp_path):
+    run = tmp_path / "run"
+    assert dads("train", "--run-dir", run, *FAST).returncode == 0
+    before = (run / "metrics.csv").read_text()
+    r = dads("train", "--resume", run, "--no-progress")
+    assert r.returncode == 0 and (run / "metrics.csv").read_text() == before
+
+
+def test_injected_nan_stops_the_run_and_keeps_the_last_good_checkpoint(tmp_path):
+    run = tmp_path / "run"
+    env = {**os.environ, "DADS_INJECT_NAN": "3"}
+    r = subprocess.run([sys.executable, "-m", "dads.cli", "train", "--run-dir", str(run), *FAST],
+                       capture_output=True, text=True, env=env, timeout=300)  # fmt: skip
+    assert r.returncode == 3
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in r.stderr
+    assert "non-finite skill-dynamics loss at iteration 3" in lines[0]
+    assert "ckpt_000002.npz" in lines[0]
+    assert [int(r["iteration"]) for r in _rows(run)] == [1, 2]
+    assert list_checkpoints(run)[0].name == "ckpt_000002.npz"
+    _assert_consistent(run)
+    # and the run resumes from there once the fault is gone
+    r = dads("train", "--resume", run, "--no-progress")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert int(_assert_consistent(run)[-1]["env_steps"]) == EXPECTED_STEPS
+
+
+def test_resume_into_a_different_architecture_fails_clearly(tmp_path):
+    run = tmp_path / "run"
+    assert dads("train", "--run-dir", run, *FAST).returncode == 0
+    cfg_before = (run / "config.json").read_text()
+    metrics_before = (run / "metrics.csv").read_text()
+    r = dads("train", "--resume", run, "--hidden", "64", "--total-env-steps", "5000")
+    assert one_line_error(r, "does not fit this model"), r.stderr
+    assert (run / "config.json").read_text() == cfg_before  # nothing overwritten
+    assert (run / "metrics.csv").read_text() == metrics_before
+    assert one_line_error(dads("train", "--resume", tmp_path / "nope"), "not a dads run directory")
+
+
+def test_a_run_directory_is_locked_against_a_second_process(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    with open(run / ".lock", "w") as f:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(ConfigError, match="in use"):
+            train(preset_config("point-mass", run_dir=str(run), total_env_steps=1, progress=False))
+
+
+def test_same_seed_same_metrics(tmp_path):
+    def run(name):
+        cfg = preset_config("point-mass", run_dir=str(tmp_path / name), total_env_steps=2200,
+                            hidden=32, num_alt_skills=16, eval_every=0, progress=False)  # fmt: skip
+        train(cfg)
+        return [{k: v for k, v in r.items() if k != "env_steps_per_s"} for r in _rows(tmp_path / name)]
+
+    a, b = run("a"), run("b")
+    assert len(a) == 3 and a == b
+
+
+class _NaNAfter(gym.Wrapper):
+    """Produces a non-finite observation at its 5th step."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.t = 0
+
+    def step(self, action):
+        self.t += 1
+        obs, r, term, trunc, info = self.env.step(action)
+        if self.t == 5:
+            obs = obs * np.nan
+        return obs, r, term, trunc, info
+
+
+def test_nonfinite_environment_state_is_reset_and_counted():
+    from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+    from dads.envs import PointMass
+
+    venv = SyncVectorEnv([lambda: gym.wrappers.TimeLimit(_NaNAfter(PointMass()), 50) for _ in range(2)],
+                         autoreset_mode=AutoresetMode.SAME_STEP)  # fmt: skip
+    cfg = preset_config("point-mass", hidden=16)
+    m = Models.build(cfg, _spec())
+    col = Collector(venv, _spec(), SkillPrior("continuous", 2), m.sac.act, seed=0)
+    tr = col.collect(m.sac.init(jax.random.PRNGKey(0)).actor, 10, jax.random.PRNGKey(0))
+    assert tr.nonfinite_resets == 2
+    assert np.isfinite(tr.obs).all() and np.isfinite(tr.next_obs).all()
+    assert len(tr.obs) == 20 - 2  # the broken transitions are never stored
+
+
+def test_load_latest_skips_corrupt_and_refuses_mismatch(tmp_path):
+    cfg = preset_config("point-mass", hidden=16, run_dir=str(tmp_path / "r"), total_env_steps=1,
+                        progress=False, eval_every=0, checkpoint_every=1)  # fmt: skip
+    train(cfg)
+    models = Models.build(cfg, _spec())
+    paths = list_checkpoints(tmp_path / "r")
+    assert len(paths) == 2  # iteration 0 and 1
+    paths[0].write_bytes(b"garbage")
+    with pytest.warns(UserWarning, match="skipping checkpoint"):
+        _, meta, _ = load_latest(models, tmp_path / "r")
+    assert meta["iteration"] == 0
+    other = Models.build(preset_config("point-mass", hidden=8), _spec())
+    with pytest.raises(checkpoint.CheckpointError, match="does not fit"):
+        load_latest(other, tmp_path / "r")

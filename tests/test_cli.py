@@ -36,6 +36,12 @@ def test_demo_writes_figure_and_summary(tmp_path):
      (["train", "--no-such-field", "1"], "unrecognized"),
      (["train", "--env", "Nope-v0"], "unknown env"),
      (["train", "--xy-dims", "a,b"], "--xy-dims"),
+     (["train", "--gamma", "nan"], "--gamma must be a finite number"),
+     (["train", "--tau", "0"], "--tau"),
+     (["train", "--skill-dim", "0"], "--skill-dim"),
+     (["train", "--resample-prob", "2"], "--resample-prob"),
+     (["train", "--skill-type", "discrete", "--skill-dim", "200"], "<= 128"),
+     (["train", "--preset", "point-mass", "--resume", "/nonexistent/run"], "--resume"),
      (["frobnicate"], "invalid choice")],
 )  # fmt: skip
 def test_bad_input_gives_one_line_and_exit_2(args, needle, tmp_path):

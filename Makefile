@@ -23,8 +23,16 @@ lint: $(STAMP)
 	$(PY) -m ruff check src tests $(wildcard bench)
 	$(PY) -m ruff format --check src tests $(wildcard bench)
 
-bench: $(STAMP)
-	$(PY) bench/run_all.py
+# Benchmarks (not tests): a separate venv with Stable-Baselines3 (torch CPU) as the SAC baseline.
+BENCH_VENV := .venv-bench
+$(BENCH_VENV)/.installed: pyproject.toml
+	@test -x $(BENCH_VENV)/bin/python || $(PYTHON) -m venv $(BENCH_VENV) || python3 -m venv $(BENCH_VENV)
+	$(BENCH_VENV)/bin/python -m pip install -q --upgrade pip
+	$(BENCH_VENV)/bin/python -m pip install -q torch==2.13.0 stable-baselines3==2.9.2 -e .
+	@touch $@
+
+bench: $(BENCH_VENV)/.installed
+	$(BENCH_VENV)/bin/python bench/run_all.py
 
 clean:
-	rm -rf $(VENV) runs .pytest_cache
+	rm -rf $(VENV) $(BENCH_VENV) runs .pytest_cache

@@ -123,3 +123,23 @@ def test_discrete_skills_use_the_exact_marginal():
     # deterministic: no sampling involved
     r2, _ = skill_rewards(lp, obs, z, nxt, jax.random.PRNGKey(9), prior, num_alt=100)
     np.testing.assert_allclose(r, r2)
+
+
+def test_bfloat16_rewards_are_close_to_float32():
+    # the opt-in bf16 path shares the parameters and stays within a small error of float32
+    from dataclasses import replace
+
+    dyn = SkillDynamics(input_dims=(2,), target_dims=(0, 1), skill_dim=2, hidden=64)
+    st = dyn.init(jax.random.PRNGKey(0))
+    fast = replace(dyn, compute_dtype="bfloat16")
+    rng = np.random.default_rng(0)
+    obs = jnp.asarray(rng.normal(size=(64, 3)))
+    nxt = obs + jnp.asarray(rng.normal(size=(64, 3)))
+    z = jnp.asarray(rng.uniform(-1, 1, (64, 2)))
+    prior = SkillPrior("continuous", 2)
+    key = jax.random.PRNGKey(3)
+    r32, _ = skill_rewards(lambda a, b, c: dyn.log_prob(st, a, b, c), obs, z, nxt, key, prior, 50)
+    r16, _ = skill_rewards(lambda a, b, c: fast.log_prob(st, a, b, c), obs, z, nxt, key, prior, 50)
+    assert r16.dtype == jnp.float32
+    err = float(jnp.max(jnp.abs(r16 - r32)))
+    assert 0 < err < 0.05, err  # not identical (bf16 really used), but close

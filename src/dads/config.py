@@ -74,6 +74,9 @@ class TrainConfig:
     """L: alternative skills per transition for the marginal (continuous skills)."""
     reward_form: str = "code"
     """'code' (log(L+1) - log(1 + sum exp(clip(dlogq)))) or 'paper' (eq. 6)."""
+    reward_dtype: str = "float32"
+    """Matmul dtype of the reward's skill-dynamics forward passes: 'float32' (exact) or
+    'bfloat16' (opt-in approximation, about 2x faster on AMX CPUs; see docs/benchmarks.md)."""
 
     # ---- SAC ---------------------------------------------------------------------------------
     hidden: int = 256
@@ -160,6 +163,10 @@ class TrainConfig:
             )
         if self.skill_type == "discrete" and self.skill_dim > 128:
             raise ConfigError(f"--skill-dim must be <= 128 for discrete skills, got {self.skill_dim}")
+        if self.reward_dtype not in ("float32", "bfloat16"):
+            raise ConfigError(
+                f"--reward-dtype must be 'float32' or 'bfloat16', got {self.reward_dtype!r}"
+            )
         if self.reward_form not in ("code", "paper"):
             raise ConfigError(f"--reward-form must be 'code' or 'paper', got {self.reward_form!r}")
         for name in ["global_dims", "xy_dims"]:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import partial
+from typing import Any
 
 import flax.linen as nn
 import jax
@@ -11,15 +13,28 @@ import jax.numpy as jnp
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 
 
+_F32_ACCUMULATE = partial(jax.lax.dot_general, preferred_element_type=jnp.float32)
+
+
+def dense(features: int, dtype: Any = None) -> nn.Dense:
+    """nn.Dense; with a low-precision ``dtype`` its matmul accumulates (and returns) float32,
+    the fast path of AMX/bf16 units (bf16 in, bf16 out runs slower than float32 on XLA:CPU)."""
+    if dtype is None:
+        return nn.Dense(features)
+    return nn.Dense(features, dtype=dtype, dot_general=_F32_ACCUMULATE)
+
+
 class MLP(nn.Module):
     """ReLU layers of the given widths (no activation after the last hidden layer is added)."""
 
     widths: Sequence[int]
+    dtype: Any = None
+    """Computation dtype of the matmuls (None: float32); parameters stay float32."""
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
         for w in self.widths:
-            x = nn.relu(nn.Dense(w)(x))
+            x = nn.relu(dense(w, self.dtype)(x))
         return x
 
 

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from dads.networks import MLP
+from dads.networks import MLP, dense
 
 BN_MOMENTUM, BN_EPS = 0.99, 1e-3
 STD_MIN, STD_MAX = 0.3, 10.0
@@ -50,6 +50,8 @@ class SkillDynamicsNet(nn.Module):
     num_experts: int = 4
     use_state: bool = True
     learn_variance: bool = False
+    dtype: Any = None
+    """Computation dtype of the dense layers (None: float32; jnp.bfloat16 for fast rewards)."""
 
     def setup(self):
         if self.use_state:
@@ -57,11 +59,11 @@ class SkillDynamicsNet(nn.Module):
         self.target_bn = nn.BatchNorm(
             momentum=BN_MOMENTUM, epsilon=BN_EPS, use_bias=False, use_scale=False
         )
-        self.trunk = MLP((self.hidden, self.hidden))
-        self.logits_head = nn.Dense(self.num_experts)
-        self.means_head = nn.Dense(self.num_experts * self.out_dim)
+        self.trunk = MLP((self.hidden, self.hidden), dtype=self.dtype)
+        self.logits_head = dense(self.num_experts, self.dtype)
+        self.means_head = dense(self.num_experts * self.out_dim, self.dtype)
         if self.learn_variance:
-            self.std_head = nn.Dense(self.num_experts * self.out_dim)
+            self.std_head = dense(self.num_experts * self.out_dim, self.dtype)
 
     def mixture(self, s_in: jax.Array, z: jax.Array, train: bool):
         """Gating logits (..., K), means (..., K, D) and std (..., K, D), normalised space."""
@@ -70,12 +72,13 @@ class SkillDynamicsNet(nn.Module):
         ) else z
         h = self.trunk(x)
         shape = h.shape[:-1] + (self.num_experts, self.out_dim)
-        means = self.means_head(h).reshape(shape)
+        f32 = lambda y: y.astype(jnp.float32)  # noqa: E731 - the mixture itself is float32
+        means = f32(self.means_head(h)).reshape(shape)
         if self.learn_variance:
-            std = jnp.clip(jax.nn.softplus(self.std_head(h)).reshape(shape), STD_MIN, STD_MAX)
+            std = jnp.clip(jax.nn.softplus(f32(self.std_head(h))).reshape(shape), STD_MIN, STD_MAX)
         else:
             std = jnp.ones(shape)
-        return self.logits_head(h), means, std
+        return f32(self.logits_head(h)), means, std
 
     def __call__(self, s_in: jax.Array, z: jax.Array, delta: jax.Array, train: bool) -> jax.Array:
         """log q(delta | s, z) in the normalised delta space."""
@@ -111,6 +114,8 @@ class SkillDynamics:
     num_experts: int = 4
     learn_variance: bool = False
     lr: float = 3e-4
+    compute_dtype: str = "float32"
+    """'float32', or 'bfloat16' for bf16 matmuls (opt-in, for the reward's forward passes)."""
 
     @property
     def net(self) -> SkillDynamicsNet:
@@ -120,6 +125,7 @@ class SkillDynamics:
             num_experts=self.num_experts,
             use_state=len(self.input_dims) > 0,
             learn_variance=self.learn_variance,
+            dtype=None if self.compute_dtype == "float32" else jnp.dtype(self.compute_dtype),
         )
 
     @property

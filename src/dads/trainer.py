@@ -19,7 +19,7 @@ import fcntl
 import json
 import os
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -50,6 +50,7 @@ KEEP_CHECKPOINTS = 3
 def make_phases(models: Models):
     """The two jitted update phases of an iteration, as pure functions."""
     cfg, spec, prior, sac, dyn = models.cfg, models.spec, models.prior, models.sac, models.dynamics
+    reward_dyn = replace(dyn, compute_dtype=cfg.reward_dtype)  # same parameters
     local = jnp.asarray(spec.local_dims, int)
 
     def dynamics_phase(dyn_state, actor, batches):
@@ -68,7 +69,7 @@ def make_phases(models: Models):
         return state, jax.tree_util.tree_map(jnp.mean, infos)
 
     def agent_phase(sac_state, dyn_state, batches, key):
-        log_prob = partial(dyn.log_prob, dyn_state)
+        log_prob = partial(reward_dyn.log_prob, dyn_state)
 
         def step(state, xs):
             b, k = xs

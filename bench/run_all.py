@@ -1,0 +1,15 @@
+"""Run every CPU benchmark in sequence (each one writes bench/results/<name>.json).
+
+    python bench/run_all.py        # or: make bench
+SAC against Stable-Baselines3 needs SB3 importable: `make bench` installs it in .venv-bench.
+"""
+
+import subprocess
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).parent
+for name in ("sac_throughput", "reward_throughput", "loop_throughput", "planner_latency",
+             "memory", "scaling"):  # fmt: skip
+    print(f"== {name}", flush=True)
+    subprocess.run([sys.executable, str(HERE / f"{name}.py")], check=True)

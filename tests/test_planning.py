@@ -95,3 +95,15 @@ def test_malformed_goals(bad):
     with pytest.raises(ValueError, match="--goal"):
         parse_goal(bad)
     assert parse_goal("10,-5.5") == (10.0, -5.5)
+
+
+def test_state_free_rollout_equals_step_by_step():
+    # linear_dynamics moves by 0.1 z whatever the state: both paths must agree
+    plans = jax.random.uniform(jax.random.PRNGKey(0), (7, 3, 2), minval=-1, maxval=1)
+    task = GoalNavigation(jnp.array([2.0, -1.0]))
+    slow = plan_returns(plans, jnp.zeros(2), linear_dynamics, task, 5)
+    fast = plan_returns(plans, jnp.zeros(2), linear_dynamics, task, 5, state_free=True)
+    np.testing.assert_allclose(fast, slow, rtol=1e-5)
+    sparse = GoalNavigation(jnp.array([0.3, 0.3]), sparse=True, eps=0.5)
+    np.testing.assert_allclose(plan_returns(plans, jnp.zeros(2), linear_dynamics, sparse, 5, True),
+                               plan_returns(plans, jnp.zeros(2), linear_dynamics, sparse, 5))  # fmt: skip

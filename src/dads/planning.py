@@ -73,27 +73,43 @@ def smooth(plans: jax.Array, beta: float) -> jax.Array:
 
 
 def plan_returns(plans: jax.Array, obs0: jax.Array, predict: PredictFn, reward: RewardFn,
-                 skill_steps: int) -> jax.Array:  # fmt: skip
-    """Sum of rewards of predicted states for each plan. plans (K, H_P, D), obs0 (obs_dim,)."""
-    k = plans.shape[0]
+                 skill_steps: int, state_free: bool = False) -> jax.Array:  # fmt: skip
+    """Sum of rewards of predicted states for each plan. plans (K, H_P, D), obs0 (obs_dim,).
+
+    ``state_free``: the prediction's step does not depend on the state (the faithful x-y prior,
+    q(delta | z)), so a held skill moves by the same delta every step: one network call per slot
+    instead of one per step, the same predicted states."""
+    k, slots = plans.shape[:2]
+    start = jnp.broadcast_to(obs0, (k,) + obs0.shape)
+    if state_free:
+        steps = jnp.arange(1, skill_steps + 1, dtype=obs0.dtype)[:, None, None]  # (H_Z, 1, 1)
+
+        def slot(obs, z):
+            delta = predict(obs, z) - obs  # (K, obs_dim), the same at every step of the slot
+            states = obs[None] + steps * delta[None]  # (H_Z, K, obs_dim)
+            return states[-1], jnp.sum(reward(states), 0)
+
+        _, rewards = jax.lax.scan(slot, start, jnp.moveaxis(plans, 1, 0))
+        return jnp.sum(rewards, 0)
     seq = jnp.repeat(jnp.moveaxis(plans, 1, 0), skill_steps, axis=0)  # (H, K, D)
 
     def step(obs, z):
         nxt = predict(obs, z)
         return nxt, reward(nxt)
 
-    _, rewards = jax.lax.scan(step, jnp.broadcast_to(obs0, (k,) + obs0.shape), seq)
+    _, rewards = jax.lax.scan(step, start, seq)
     return jnp.sum(rewards, 0)
 
 
 def mppi(key: jax.Array, mean: jax.Array, obs0: jax.Array, predict: PredictFn, reward: RewardFn,
-         cfg: MPPIConfig) -> tuple[jax.Array, dict[str, jax.Array]]:  # fmt: skip
-    """R refinements of the plan mean (H_P, D) from state obs0; returns (mean, info)."""
+         cfg: MPPIConfig, state_free: bool = False) -> tuple[jax.Array, dict[str, jax.Array]]:  # fmt: skip
+    """R refinements of the plan mean (H_P, D) from state obs0; returns (mean, info).
+    ``state_free`` as in ``plan_returns``."""
 
     def refine(mu, k):
         noise = jax.random.normal(k, (cfg.candidates,) + mu.shape)
         plans = smooth(jnp.clip(mu + jnp.sqrt(cfg.sigma) * noise, -1.0, 1.0), cfg.smoothing)
-        r = plan_returns(plans, obs0, predict, reward, cfg.skill_steps)
+        r = plan_returns(plans, obs0, predict, reward, cfg.skill_steps, state_free)
         w = jax.nn.softmax(cfg.temperature * r)
         return jnp.einsum("k,khd->hd", w, plans), jnp.max(r)
 
@@ -102,13 +118,13 @@ def mppi(key: jax.Array, mean: jax.Array, obs0: jax.Array, predict: PredictFn, r
 
 
 def enumerate_plan(skills: jax.Array, obs0: jax.Array, predict: PredictFn, reward: RewardFn,
-                   cfg: MPPIConfig) -> jax.Array:  # fmt: skip
+                   cfg: MPPIConfig, state_free: bool = False) -> jax.Array:  # fmt: skip
     """Discrete skills: greedy over slots, each slot the skill (of all D) whose H_Z-step predicted
     rollout from the current predicted state scores best. Returns (H_P, D) one-hot plan."""
 
     def slot(obs, _):
         plans = skills[:, None, :]
-        r = plan_returns(plans, obs, predict, reward, cfg.skill_steps)
+        r = plan_returns(plans, obs, predict, reward, cfg.skill_steps, state_free)
         best = skills[jnp.argmax(r)]
 
         def hold(o, _):

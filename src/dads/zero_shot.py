@@ -81,16 +81,17 @@ def navigate(
         def make_task(g):
             return GoalNavigation(g, xy_dims=spec.xy_dims, sparse=sparse)
     predict = dynamics_predictor(run)
+    state_free = len(run.models.dynamics.input_dims) == 0  # faithful x-y prior: q(delta | z)
 
     if random_skills:
         def decide(key, mean, obs, goal):
             return prior.sample(key, mean.shape[:1])
     elif prior.discrete:
         def decide(key, mean, obs, goal):
-            return enumerate_plan(prior.all_skills(), obs, predict, make_task(goal), planner)
+            return enumerate_plan(prior.all_skills(), obs, predict, make_task(goal), planner, state_free)
     else:
         def decide(key, mean, obs, goal):
-            return mppi(key, mean, obs, predict, make_task(goal), planner)[0]
+            return mppi(key, mean, obs, predict, make_task(goal), planner, state_free)[0]
 
     decide_all = jax.jit(jax.vmap(decide))
     env_cfg = replace(cfg, episode_length=steps)

@@ -12,9 +12,9 @@ from typing import Any
 import jax
 import numpy as np
 
-from dads.errors import CheckpointError
+from dads.errors import CheckpointError, CheckpointMismatch
 
-__all__ = ["CheckpointError", "atomic_write_bytes", "load", "save"]
+__all__ = ["CheckpointError", "CheckpointMismatch", "atomic_write_bytes", "load", "save"]
 
 FORMAT_VERSION = 1
 META_KEY = "__meta__"
@@ -85,10 +85,10 @@ def load(path: Path, template: Any) -> tuple[Any, dict[str, Any], dict[str, np.n
     for p, leaf in leaves:
         name = jax.tree_util.keystr(p)
         if name not in arrays:
-            raise CheckpointError(f"{path} does not fit this model: no array {name}")
+            raise CheckpointMismatch(f"{path} does not fit this model: no array {name}")
         value = arrays[name]
         if value.shape != np.shape(leaf):
-            raise CheckpointError(
+            raise CheckpointMismatch(
                 f"{path} does not fit this model: {name} has shape {value.shape}, "
                 f"the model needs {np.shape(leaf)}"
             )
@@ -96,5 +96,5 @@ def load(path: Path, template: Any) -> tuple[Any, dict[str, Any], dict[str, np.n
     expected = {jax.tree_util.keystr(p) for p, _ in leaves} | {f"extra/{k}" for k in extra}
     unexpected = sorted(set(arrays) - expected)
     if unexpected:
-        raise CheckpointError(f"{path} does not fit this model: unexpected array {unexpected[0]}")
+        raise CheckpointMismatch(f"{path} does not fit this model: unexpected array {unexpected[0]}")
     return jax.tree_util.tree_unflatten(treedef, restored), meta, extra

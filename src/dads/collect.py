@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dads.envs import EnvSpec
+from dads.replay import FIELDS
 from dads.skills import SkillPrior
 
 
@@ -28,8 +29,8 @@ class Trajectories:
     nonfinite_resets: int = 0
 
     def as_dict(self) -> dict[str, np.ndarray]:
-        keys = ("obs", "skill", "action", "logp", "next_obs", "terminated")
-        return {k: getattr(self, k) for k in keys}
+        """The transition fields, as ReplayBuffer.add takes them."""
+        return {k: getattr(self, k) for k in FIELDS}
 
 
 @dataclass
@@ -69,7 +70,7 @@ class Collector:
 
     def collect(self, params, steps: int, key: jax.Array) -> Trajectories:
         """Run ``steps`` lockstep steps (so steps * num_envs transitions)."""
-        out = {k: [] for k in ("obs", "skill", "action", "logp", "next_obs", "terminated")}
+        out = {k: [] for k in FIELDS}
         episodes = nonfinite = 0
         keys = jax.random.split(key, steps)
         for t in range(steps):

@@ -9,6 +9,7 @@ crosses an episode boundary.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -18,6 +19,8 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from dads.config import ConfigError, TrainConfig, parse_dims
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless offscreen rendering (read at first render)
 
 
 class PointMass(gym.Env):

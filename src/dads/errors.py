@@ -12,3 +12,7 @@ class CheckpointError(RuntimeError):
 class NumericsError(RuntimeError):
     """Training produced a non-finite loss or parameter; the run stops and its last good
     checkpoint stays (exit 3)."""
+
+
+class CheckpointMismatch(CheckpointError):
+    """A readable checkpoint written for a different architecture (never skipped silently)."""

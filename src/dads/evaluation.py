@@ -67,14 +67,9 @@ def skill_quality(dyn, dyn_state, prior, traj, alive, skills, num_alt: int, key,
     err = jnp.linalg.norm(pred - n[:, jnp.asarray(dyn.target_dims)], axis=-1)
     return {
         "eval_reward": float(jnp.mean(reward)),
-        "eval_distinctness": distinctness(final_positions(traj, alive, xy_dims)),
+        "eval_distinctness": distinctness(traj[-1][:, list(xy_dims)]),
         "eval_prediction_error": float(jnp.mean(err)),
     }
-
-
-def final_positions(traj: np.ndarray, alive: np.ndarray, dims) -> np.ndarray:
-    """The last observed position (given dims) of each rollout: (n, len(dims))."""
-    return traj[-1][:, list(dims)]
 
 
 def distinctness(points: np.ndarray) -> float:

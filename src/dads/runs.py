@@ -80,9 +80,9 @@ def load_latest(models: Models, run_dir: Path):
     for p in paths:
         try:
             return checkpoint.load(p, template)
+        except checkpoint.CheckpointMismatch:
+            raise
         except checkpoint.CheckpointError as e:
-            if "does not fit" in str(e):
-                raise
             warnings.warn(f"skipping checkpoint: {e}", stacklevel=2)
             last_error = e
     raise checkpoint.CheckpointError(f"no readable checkpoint in {run_dir}: {last_error}")

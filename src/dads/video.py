@@ -1,15 +1,13 @@
-"""MP4 videos of rollouts. MuJoCo renders offscreen (``MUJOCO_GL=egl`` by default, which works
-headless with Mesa's EGL on a CPU; ``MUJOCO_GL=osmesa`` is the fallback); the point-mass draws
-its own frames. Encoding uses imageio with the ffmpeg binary shipped by imageio-ffmpeg."""
+"""MP4 videos of rollouts. MuJoCo renders offscreen (``MUJOCO_GL=egl`` by default, set in
+``dads.envs``, which works headless with Mesa's EGL on a CPU; ``MUJOCO_GL=osmesa`` is the
+fallback); the point-mass draws its own frames. Encoding uses imageio with the ffmpeg binary
+shipped by imageio-ffmpeg."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
-
-os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 def write_mp4(frames: list[np.ndarray], path: Path, fps: int = 20) -> Path:

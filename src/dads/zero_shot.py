@@ -7,7 +7,6 @@ that plans for every goal at once (MPPI vmapped over goals, K candidates each).
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
@@ -21,8 +20,6 @@ from dads.evaluation import env_policy
 from dads.planning import DENSE, SPARSE, MPPIConfig, enumerate_plan, mppi, shift_plan
 from dads.runs import LoadedRun
 from dads.tasks import REACH_RADIUS, GoalNavigation, navigation_metrics
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless offscreen rendering
 
 
 def planner_defaults(sparse: bool) -> MPPIConfig:

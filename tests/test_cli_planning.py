@@ -16,7 +16,17 @@ def runs(tmp_path_factory):
     for preset in ("point-mass", "ant-xy-offpolicy"):
         r = dads("train", "--preset", preset, "--run-dir", root / preset, *TINY)
         assert r.returncode == 0, r.stderr[-2000:]
+    r = dads("train", "--run-dir", root / "discrete", "--skill-type", "discrete", "--skill-dim", "5", *TINY)
+    assert r.returncode == 0, r.stderr[-2000:]
     return root
+
+
+def test_discrete_skills_plan_with_the_enumeration_planner(runs):
+    r = dads("plan", "--run", runs / "discrete", "--goal", "2,-2", "--steps", "20")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert json.loads(r.stdout)["final_distance"] >= 0
+    cfg = json.loads((runs / "discrete" / "config.json").read_text())
+    assert cfg["skill_type"] == "discrete" and cfg["skill_dim"] == 5
 
 
 def test_plan_prints_metrics_and_writes_a_figure(runs):

@@ -107,3 +107,13 @@ def test_state_free_rollout_equals_step_by_step():
     sparse = GoalNavigation(jnp.array([0.3, 0.3]), sparse=True, eps=0.5)
     np.testing.assert_allclose(plan_returns(plans, jnp.zeros(2), linear_dynamics, sparse, 5, True),
                                plan_returns(plans, jnp.zeros(2), linear_dynamics, sparse, 5))  # fmt: skip
+
+
+def test_receding_horizon_shift():
+    from dads.planning import shift_plan
+
+    plan = jnp.array([[0.1, 0.2], [0.3, 0.4], [0.5, 0.6]])
+    new = shift_plan(plan, jax.random.PRNGKey(0))
+    np.testing.assert_array_equal(new[:2], plan[1:])  # the executed first slot is dropped
+    assert new.shape == plan.shape and np.all(np.abs(new[2]) <= 1.0)
+    assert not np.allclose(new[2], shift_plan(plan, jax.random.PRNGKey(1))[2])  # a fresh random slot

@@ -58,3 +58,12 @@ def test_zero_shot_planning_reaches_goals(trained, reward):
     assert delta < MAX_DELTA[reward], (delta, res.metrics)
     assert random_delta > MIN_RANDOM_DELTA, random_delta
     assert sum(m["success"] for m in res.metrics) >= 3
+
+
+def test_discrete_skills_learn_too(tmp_path):
+    cfg = preset_config("point-mass", run_dir=str(tmp_path / "d"), skill_type="discrete", skill_dim=6,
+                        total_env_steps=30_000, progress=False, eval_every=0)  # fmt: skip
+    summary = train(cfg)
+    assert summary["max_intrinsic_reward"] == pytest.approx(np.log(6))  # exact marginal over 6
+    assert summary["eval_reward"] > MIN_REWARD, summary
+    assert summary["eval_distinctness"] > MIN_DISTINCT, summary

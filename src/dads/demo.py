@@ -40,7 +40,7 @@ def run_demo(run_dir: Path, total_env_steps: int | None = None, seed: int = 0) -
     text = "\n".join([
         f"DADS demo: {cfg.env}, {summary['env_steps']} env steps in {summary['seconds']} s",
         f"predictability: mean intrinsic reward of {summary['eval_skills']} eval skills "
-        f"= {summary['eval_reward']:.2f} (0 = indistinguishable, max log(L+1) = "
+        f"= {summary['eval_reward']:.2f} (0 = indistinguishable, at most "
         f"{summary['max_intrinsic_reward']:.2f})",
         f"distinctness: mean pairwise distance of final x-y positions = "
         f"{summary['eval_distinctness']:.2f} (arena half-width {cfg.arena_size})",

@@ -279,7 +279,7 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
         "eval_skills": len(eval_skills),
         "seconds": round(time.time() - start, 1),
         "final_intrinsic_reward": row.get("intrinsic_reward"),
-        "max_intrinsic_reward": float(np.log(cfg.num_alt_skills + 1)),
+        "max_intrinsic_reward": float(np.log(cfg.skill_dim if prior.discrete else cfg.num_alt_skills + 1)),
         **{k: row[k] for k in ("eval_reward", "eval_distinctness", "eval_prediction_error")
            if k in row},
     }  # fmt: skip

@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dads.envs import EnvSpec
+from dads.envs import EnvSpec, to_env_action, true_next_obs
 from dads.replay import FIELDS
 from dads.skills import SkillPrior
 
@@ -51,9 +51,6 @@ class Collector:
     def __post_init__(self):
         self.rng = np.random.default_rng(self.seed)
         self.n = self.venv.num_envs
-        low = self.venv.single_action_space.low
-        high = self.venv.single_action_space.high
-        self._low, self._scale = np.asarray(low), np.asarray(high - low) / 2.0
         local = jnp.asarray(self.spec.local_dims, int)
         self._policy = jax.jit(lambda p, o, z, k: self.act(p, o[:, local], z, k))
         self.reset()
@@ -76,13 +73,9 @@ class Collector:
         for t in range(steps):
             a, logp = self._policy(params, self.obs, self.skill, keys[t])
             a, logp = np.asarray(a), np.asarray(logp)
-            next_obs, _, term, trunc, info = self.venv.step(self._low + (a + 1.0) * self._scale)
+            next_obs, _, term, trunc, info = self.venv.step(to_env_action(a, self.venv.single_action_space))
             done = term | trunc
-            true_next = next_obs.copy()
-            if done.any():
-                final = info["final_obs"]
-                for i in np.flatnonzero(done):
-                    true_next[i] = final[i]
+            true_next = true_next_obs(next_obs, done, info)
             ok = np.isfinite(true_next).all(-1) & np.isfinite(self.obs).all(-1)
             for name, v in (("obs", self.obs), ("skill", self.skill), ("action", a),
                             ("logp", logp), ("next_obs", true_next), ("terminated", term)):  # fmt: skip

@@ -181,7 +181,17 @@ def make_env(
     return venv, spec
 
 
-def action_bounds(venv: SyncVectorEnv) -> tuple[np.ndarray, np.ndarray]:
-    """Low and high of the single action space, used to rescale the policy's [-1, 1] output."""
-    space = venv.single_action_space
-    return np.asarray(space.low, np.float32), np.asarray(space.high, np.float32)
+def true_next_obs(next_obs: np.ndarray, done: np.ndarray, info: dict) -> np.ndarray:
+    """The observation each env actually reached. With same-step autoreset a finished env's
+    ``next_obs`` is already its reset observation; the episode's last one is in
+    ``info["final_obs"]``."""
+    out = next_obs.copy()
+    for i in np.flatnonzero(done):
+        out[i] = info["final_obs"][i]
+    return out
+
+
+def to_env_action(action: np.ndarray, space: gym.spaces.Box) -> np.ndarray:
+    """The policy's action in [-1, 1] mapped linearly onto the env's action box."""
+    low, high = np.asarray(space.low), np.asarray(space.high)
+    return low + (np.asarray(action) + 1.0) * (high - low) / 2.0

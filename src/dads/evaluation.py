@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from dads.envs import to_env_action, true_next_obs
 from dads.intrinsic_reward import skill_rewards
 
 
@@ -21,12 +22,11 @@ def env_policy(sac, actor, spec, action_space, deterministic: bool = False):
     """``policy(obs, skills, key) -> env actions`` for ``rollout``: the learned actor on the
     policy's view of the observation, its [-1, 1] output rescaled to the action box."""
     local = np.asarray(spec.local_dims, int)
-    low, high = np.asarray(action_space.low), np.asarray(action_space.high)
     act = jax.jit(sac.act, static_argnames="deterministic")
 
     def policy(obs, skills, key):
         a, _ = act(actor, obs[:, local], skills, key, deterministic=deterministic)
-        return low + (np.asarray(a) + 1.0) * (high - low) / 2.0
+        return to_env_action(a, action_space)
 
     return policy
 
@@ -42,9 +42,7 @@ def rollout(policy, venv, skills: np.ndarray, steps: int, key: jax.Array, seed: 
     for k in jax.random.split(key, steps):
         nxt, _, term, trunc, info = venv.step(np.asarray(policy(obs, skills, k)))
         done = term | trunc
-        shown = nxt.copy()
-        for i in np.flatnonzero(done):
-            shown[i] = info["final_obs"][i]
+        shown = true_next_obs(nxt, done, info)
         shown[~live] = traj[-1][~live]
         traj.append(shown)
         alive.append(live.copy())

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dads.config import ConfigError
-from dads.envs import make_env
+from dads.envs import make_env, true_next_obs
 from dads.evaluation import env_policy
 from dads.planning import DENSE, SPARSE, MPPIConfig, enumerate_plan, mppi, shift_plan
 from dads.runs import LoadedRun
@@ -112,10 +112,7 @@ def navigate(
             mean = jax.vmap(shift_plan)(plan, jax.random.split(k_shift, n))
             for k in jax.random.split(k_act, min(planner.skill_steps, steps - t)):
                 nxt, _, term, trunc, info = venv.step(policy(obs, skill, k))
-                shown = nxt.copy()
-                for i in np.flatnonzero(term | trunc):
-                    shown[i] = info["final_obs"][i]
-                pos = shown[:, xy]
+                pos = true_next_obs(nxt, term | trunc, info)[:, xy]
                 pos[~live] = positions[-1][~live]
                 positions.append(pos)
                 live &= ~term

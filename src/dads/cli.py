@@ -78,7 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--steps", type=int, default=None, help="rollout length (default: episode length)")
     an.add_argument("--seed", type=int, default=0)
     an.add_argument("--out", default=None, help="output directory (default RUN/analysis)")
-    d = sub.add_parser("demo", help="train point-mass skills (<5 min on 2 cores) and plot them")
+    d = sub.add_parser("demo", help="learn point-mass skills and plan with them (~2 min on 2 cores)")
     d.add_argument("--run-dir", default="runs/demo")
     d.add_argument("--total-env-steps", type=int, default=None)
     d.add_argument("--seed", type=int, default=0)

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 
+from dads.errors import ConfigError
+
 PredictFn = Callable[[jax.Array, jax.Array], jax.Array]
 """predict(obs (K, obs_dim), skill (K, D)) -> next obs (K, obs_dim): one deterministic step."""
 RewardFn = Callable[[jax.Array], jax.Array]
@@ -44,8 +46,6 @@ class MPPIConfig:
     """beta: plan smoothing z_i <- beta z_{i-1} + (1 - beta) z_i (0: none)."""
 
     def validate(self) -> MPPIConfig:
-        from dads.config import ConfigError
-
         for name in ("horizon_slots", "skill_steps", "candidates", "refinements"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"planner {name} must be >= 1, got {getattr(self, name)}")

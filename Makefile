@@ -23,7 +23,8 @@ lint: $(STAMP)
 	$(PY) -m ruff check src tests $(wildcard bench)
 	$(PY) -m ruff format --check src tests $(wildcard bench)
 
-# Benchmarks (not tests): a separate venv with Stable-Baselines3 (torch CPU) as the SAC baseline.
+# Benchmarks (not tests): a separate venv with Stable-Baselines3 (torch CPU) as the SAC baseline;
+# bench/check.py then fails on any number below its floor.
 BENCH_VENV := .venv-bench
 $(BENCH_VENV)/.installed: pyproject.toml
 	@test -x $(BENCH_VENV)/bin/python || $(PYTHON) -m venv $(BENCH_VENV) || python3 -m venv $(BENCH_VENV)
@@ -33,6 +34,7 @@ $(BENCH_VENV)/.installed: pyproject.toml
 
 bench: $(BENCH_VENV)/.installed
 	$(BENCH_VENV)/bin/python bench/run_all.py
+	$(BENCH_VENV)/bin/python bench/check.py
 
 clean:
 	rm -rf $(VENV) $(BENCH_VENV) runs .pytest_cache

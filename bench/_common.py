@@ -10,7 +10,8 @@ import sys
 import time
 from pathlib import Path
 
-RESULTS = Path(__file__).parent / "results"
+RESULTS = Path(os.environ.get("DADS_BENCH_RESULTS", Path(__file__).parent / "results"))
+"""Where results go: bench/results, or $DADS_BENCH_RESULTS (bench/gpu.sh uses bench/results/gpu)."""
 
 
 def machine() -> dict:
@@ -44,8 +45,40 @@ def timeit(fn, repeats: int = 5, warmup: int = 1) -> float:
     return statistics.median(times)
 
 
+def xla_flops(fn, *args) -> float:
+    """FLOPs of one call fn(*args) by XLA's cost model. XLA counts the body of a scan once, not
+    once per trip: pass one step's inputs (or multiply by the trip count)."""
+    import jax
+
+    cost = jax.jit(fn).lower(*args).compile().cost_analysis()
+    cost = cost[0] if isinstance(cost, list) else cost
+    return float(cost["flops"])
+
+
+def matmul_roofline(width: int, dtype: str = "float32", rows: int = 256, chain: int = 100) -> float:
+    """FLOP/s of dense (rows, width) x (width, width) matmuls alone, accumulating in float32: the
+    better of one (rows * chain)-row product and a chain of `chain` dependent rows-row products
+    (the shapes of the reward's and of SAC's layers), each the best of 24 timings. The most any
+    dense-layer computation of that width reaches on this machine with XLA."""
+    import jax
+    import jax.numpy as jnp
+
+    dt = jnp.dtype(dtype)
+    dot = lambda x, w: jnp.dot(x.astype(dt), w, preferred_element_type=jnp.float32)  # noqa: E731
+    w = jnp.full((width, width), 1.0 / width, dt)
+    big = jax.jit(dot)
+    step = lambda c, _: (jax.nn.relu(dot(c, w)), None)  # noqa: E731
+    chained = jax.jit(lambda x: jax.lax.scan(step, x, None, length=chain)[0])
+    x_big, x_small = jnp.ones((rows * chain, width), jnp.float32), jnp.ones((rows, width), jnp.float32)
+    best = []
+    for run in (lambda: big(x_big, w).block_until_ready(), lambda: chained(x_small).block_until_ready()):
+        run()
+        best.append(min(timeit(run, 3, 0) for _ in range(8)))
+    return 2.0 * rows * chain * width * width / min(best)
+
+
 def save(name: str, result: dict) -> None:
-    RESULTS.mkdir(exist_ok=True)
+    RESULTS.mkdir(parents=True, exist_ok=True)
     out = {"benchmark": name, "machine": machine(), **result}
     (RESULTS / f"{name}.json").write_text(json.dumps(out, indent=2))
     print(json.dumps(out, indent=2))

@@ -1,18 +1,22 @@
 """Whole training-loop throughput (env steps/s) of ant-xy-onpolicy and ant-xy-offpolicy, exact
-(float32 rewards) and with the opt-in bf16 rewards, against raw gymnasium Ant-v5 stepping with
-random actions measured in the same process; plus where an iteration's time goes.
+(float32) and with the opt-in bf16 rewards (and bf16 SAC), against raw gymnasium Ant-v5 stepping with
+random actions measured in the same process; plus where an iteration's time goes, the FLOPs of
+its update phases (XLA's cost model) and the ceiling those FLOPs put on the loop at the measured
+matmul roofline.
 
     python bench/loop_throughput.py
 """
 
 from __future__ import annotations
 
+import importlib
 import tempfile
 import time
+from contextlib import contextmanager
 
 import gymnasium as gym
 import numpy as np
-from _common import save
+from _common import matmul_roofline, save, timeit, xla_flops
 
 from dads.config import preset_config
 from dads.metrics import read_metrics
@@ -46,8 +50,25 @@ def loop(preset: str, iterations: int, **overrides) -> float:
     return float(np.median([r["env_steps_per_s"] for r in rows[1:]]))
 
 
-def profile(preset: str, reward_dtype: str) -> dict:
-    """Seconds of each part of one iteration, timed separately with the trainer's own pieces."""
+REWARD = importlib.import_module(
+    "dads.intrinsic_reward"
+)  # the module (dads.intrinsic_reward is the function)
+
+
+@contextmanager
+def one_reward_block():
+    """Rewards computed in one block while tracing (for FLOP counting only)."""
+    saved, REWARD.CPU_BLOCK_ROWS = REWARD.CPU_BLOCK_ROWS, 0
+    try:
+        yield
+    finally:
+        REWARD.CPU_BLOCK_ROWS = saved
+
+
+def profile(preset: str, raw: float, roof: float, **overrides) -> dict:
+    """Seconds of each part of one iteration, timed separately with the trainer's own pieces; the
+    GFLOP of each update phase and the env steps/s an iteration could reach if its updates ran at
+    the matmul roofline `roof` (FLOP/s) and its collection at the raw stepping rate `raw`."""
     import jax
 
     from dads.collect import Collector
@@ -56,7 +77,7 @@ def profile(preset: str, reward_dtype: str) -> dict:
     from dads.runs import Models
     from dads.trainer import make_phases
 
-    cfg = preset_config(preset, reward_dtype=reward_dtype)
+    cfg = preset_config(preset, **overrides)
     venv, spec = make_env(cfg)
     models = Models.build(cfg, spec)
     state = models.init(jax.random.PRNGKey(0))
@@ -65,7 +86,7 @@ def profile(preset: str, reward_dtype: str) -> dict:
     per_iter = -(-cfg.collect_steps // cfg.num_envs)
     buf = ReplayBuffer(10_000, spec.obs_dim, cfg.skill_dim, spec.act_dim)
     key = jax.random.PRNGKey(1)
-    col.collect(state["sac"].actor, 2, key)  # compile the policy
+    col.collect(state["sac"].actor, per_iter, key)  # compile the policy and the key split
     t = time.perf_counter()
     buf.add(**col.collect(state["sac"].actor, per_iter, key).as_dict())
     t_collect = time.perf_counter() - t
@@ -74,20 +95,37 @@ def profile(preset: str, reward_dtype: str) -> dict:
     ag_b = buf.sample(rng, cfg.agent_steps, cfg.batch_size)
     run_dyn = lambda: jax.block_until_ready(dynamics_phase(state["dynamics"], state["sac"].actor, dyn_b))  # noqa: E731
     run_ag = lambda: jax.block_until_ready(agent_phase(state["sac"], state["dynamics"], ag_b, key))  # noqa: E731
-    from _common import timeit
-
+    # FLOPs: XLA counts a loop body once, so count one step, with the reward in one block (the
+    # same arithmetic as the blocked lax.map the trainer runs on a CPU)
+    first = lambda b: {k: v[:1] for k, v in b.items()}  # noqa: E731
+    with one_reward_block():
+        count_dyn, count_ag = make_phases(models)
+        flops_dyn = cfg.dynamics_steps * xla_flops(count_dyn, state["dynamics"], state["sac"].actor,
+                                                   first(dyn_b))  # fmt: skip
+        flops_ag = cfg.agent_steps * xla_flops(count_ag, state["sac"], state["dynamics"], first(ag_b), key)
     out = {"collect_s": t_collect, "dynamics_phase_s": timeit(run_dyn, 3), "agent_phase_s": timeit(run_ag, 3)}
     venv.close()
-    return {k: round(v, 3) for k, v in out.items()}
+    out = {k: round(v, 3) for k, v in out.items()}
+    steps = per_iter * cfg.num_envs
+    return {
+        **out,
+        "dynamics_phase_gflop": round(flops_dyn / 1e9, 1),
+        "agent_phase_gflop": round(flops_ag / 1e9, 1),
+        "agent_phase_gflops": round(flops_ag / out["agent_phase_s"] / 1e9, 1),
+        "ceiling_env_steps_per_s": round(steps / ((flops_dyn + flops_ag) / roof + steps / raw), 1),
+    }
 
 
 if __name__ == "__main__":
     raw = raw_ant()
+    roof = matmul_roofline(512)  # the reward's dominant product, hidden 512
     rows = []
     for preset, iters in (("ant-xy-onpolicy", 3), ("ant-xy-offpolicy", 5)):
-        for dtype in ("float32", "bfloat16"):
-            sps = loop(preset, iters, reward_dtype=dtype)
-            rows.append({"preset": preset, "reward_dtype": dtype, "env_steps_per_s": round(sps, 1),
-                         "raw_ant_steps_per_s": round(raw), "ratio_to_raw": round(sps / raw, 3),
-                         "profile_one_iteration": profile(preset, dtype)})  # fmt: skip
-    save("loop_throughput", {"rows": rows})
+        for rdt, sdt in (("float32", "float32"), ("bfloat16", "float32"), ("bfloat16", "bfloat16")):
+            dtypes = {"reward_dtype": rdt, "sac_dtype": sdt}
+            sps = loop(preset, iters, **dtypes)
+            rows.append({"preset": preset, "reward_dtype": rdt, "sac_dtype": sdt,
+                         "env_steps_per_s": round(sps, 1), "raw_ant_steps_per_s": round(raw),
+                         "ratio_to_raw": round(sps / raw, 3),
+                         "profile_one_iteration": profile(preset, raw, roof, **dtypes)})  # fmt: skip
+    save("loop_throughput", {"f32_matmul_roofline_gflops": round(roof / 1e9, 1), "rows": rows})

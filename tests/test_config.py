@@ -47,7 +47,8 @@ def test_every_preset_validates():
     [({"num_alt_skills": 0}, "num-alt-skills"), ({"is_clip": 0.5}, "is-clip"),
      ({"batch_size": -3}, "batch-size"), ({"skill_type": "gaussian"}, "skill-type"),
      ({"gamma": 1.0}, "gamma"), ({"reward_form": "kl"}, "reward-form"),
-     ({"skill_type": "discrete", "skill_dim": 129}, "128")],
+     ({"skill_type": "discrete", "skill_dim": 129}, "128"), ({"sac_dtype": "float16"}, "sac-dtype"),
+     ({"reward_dtype": "fp8"}, "reward-dtype")],
 )  # fmt: skip
 def test_bad_values_are_rejected(override, match):
     with pytest.raises(ConfigError, match=match):

@@ -143,3 +143,27 @@ def test_bfloat16_rewards_are_close_to_float32():
     assert r16.dtype == jnp.float32
     err = float(jnp.max(jnp.abs(r16 - r32)))
     assert 0 < err < 0.05, err  # not identical (bf16 really used), but close
+
+
+@pytest.mark.parametrize("skill_type", ["continuous", "discrete"])
+@pytest.mark.parametrize("block_rows", [1, 7 * 5, 64, 10**6])
+def test_blocked_alternatives_give_the_same_rewards(skill_type, block_rows):
+    # blocking the alternatives' forward passes (for cache locality on CPUs) is exact, for any
+    # block size, including blocks that do not divide the batch (13 transitions) and one block
+    dyn = SkillDynamics(input_dims=(2,), target_dims=(0, 1), skill_dim=5, hidden=32)
+    st = dyn.init(jax.random.PRNGKey(0))
+    prior = SkillPrior(skill_type, 5)
+    rng = np.random.default_rng(1)
+    obs = jnp.asarray(rng.normal(size=(13, 3)))
+    nxt = obs + jnp.asarray(rng.normal(size=(13, 3)))
+    z = prior.sample(jax.random.PRNGKey(2), (13,))
+    lp = lambda o, s, n: dyn.log_prob(st, o, s, n)  # noqa: E731
+    key = jax.random.PRNGKey(3)
+    r0, i0 = skill_rewards(lp, obs, z, nxt, key, prior, 7, block_rows=0)
+    r1, i1 = jax.jit(lambda k: skill_rewards(lp, obs, z, nxt, k, prior, 7, block_rows=block_rows))(key)
+    np.testing.assert_allclose(r1, r0, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(i1["log_q_alt"], i0["log_q_alt"], rtol=1e-5)
+    # and the alternatives really are per transition: a different key changes every reward
+    r2, _ = skill_rewards(lp, obs, z, nxt, jax.random.PRNGKey(4), prior, 7, block_rows=block_rows)
+    if skill_type == "continuous":
+        assert np.all(np.asarray(r2) != np.asarray(r0))

@@ -59,13 +59,36 @@ def test_truncation_bootstraps_and_termination_cuts():
     assert not np.isclose(info_boot["critic_loss"], info_term["critic_loss"])
 
 
+def test_bfloat16_sac_shares_parameters_and_stays_close():
+    # the opt-in bf16 matmuls use the same float32 parameters (checkpoints are interchangeable),
+    # give values close to float32 but not identical (bf16 really used), and keep the state float32
+    f32 = SAC(obs_dim=5, skill_dim=2, act_dim=3, hidden=64)
+    bf16 = SAC(obs_dim=5, skill_dim=2, act_dim=3, hidden=64, compute_dtype="bfloat16")
+    st = f32.init(jax.random.PRNGKey(0))
+    assert jax.tree_util.tree_structure(st) == jax.tree_util.tree_structure(bf16.init(jax.random.PRNGKey(0)))
+    rng = np.random.default_rng(0)
+    obs, z = jnp.asarray(rng.normal(size=(256, 5))), jnp.asarray(rng.uniform(-1, 1, (256, 2)))
+    a = jnp.asarray(rng.uniform(-1, 1, (256, 3)))
+    q32, q16 = (s.critic_net.apply({"params": st.critic}, obs, z, a) for s in (f32, bf16))
+    assert q16.dtype == jnp.float32
+    assert 0 < float(jnp.max(jnp.abs(q16 - q32))) < 0.02
+    (m32, _), (m16, _) = (s.actor_net.apply({"params": st.actor}, obs, z) for s in (f32, bf16))
+    assert 0 < float(jnp.max(jnp.abs(m16 - m32))) < 0.02
+    batch = SACBatch(obs, z, a, jnp.ones(256), obs + 0.1, jnp.ones(256))
+    (n32, i32), (n16, i16) = (jax.jit(s.update)(st, batch, jax.random.PRNGKey(1)) for s in (f32, bf16))
+    assert all(x.dtype == jnp.float32 for x in jax.tree_util.tree_leaves(n16.critic))
+    np.testing.assert_allclose(i16["critic_loss"], i32["critic_loss"], rtol=0.02)
+
+
 @pytest.mark.slow
-def test_sac_learns_pendulum():
+@pytest.mark.parametrize("dtype", ["float32", "bfloat16"])
+def test_sac_learns_pendulum(dtype):
     """SAC alone on Pendulum-v1: published SAC reaches about -150 to -200; an untrained policy
-    scores about -1200."""
+    scores about -1200. The opt-in bf16 matmuls must learn it too."""
     env = gym.make("Pendulum-v1")
     sac = SAC(obs_dim=3, skill_dim=1, act_dim=1, hidden=128, gamma=0.99, reward_scale=1.0,
-              target_entropy_scale=1.0, actor_lr=1e-3, critic_lr=1e-3, alpha_lr=1e-3)  # fmt: skip
+              target_entropy_scale=1.0, actor_lr=1e-3, critic_lr=1e-3, alpha_lr=1e-3,
+              compute_dtype=dtype)  # fmt: skip
     key = jax.random.PRNGKey(0)
     st = sac.init(key)
     update = jax.jit(sac.update)

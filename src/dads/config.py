@@ -76,11 +76,14 @@ class TrainConfig:
     """'code' (log(L+1) - log(1 + sum exp(clip(dlogq)))) or 'paper' (eq. 6)."""
     reward_dtype: str = "float32"
     """Matmul dtype of the reward's skill-dynamics forward passes: 'float32' (exact) or
-    'bfloat16' (opt-in approximation, about 2x faster on AMX CPUs; see docs/benchmarks.md)."""
+    'bfloat16' (opt-in approximation, 1.5-4x faster on CPUs with bf16 units; docs/benchmarks.md)."""
 
     # ---- SAC ---------------------------------------------------------------------------------
     hidden: int = 256
     """Width of the two hidden ReLU layers of policy, critics and skill dynamics."""
+    sac_dtype: str = "float32"
+    """Matmul dtype of the policy's and critics' hidden layers (acting and updates): 'float32'
+    (exact) or 'bfloat16' (opt-in approximation, float32 accumulation; see docs/benchmarks.md)."""
     actor_lr: float = 3e-4
     """Adam learning rate of the actor."""
     critic_lr: float = 3e-4
@@ -163,10 +166,10 @@ class TrainConfig:
             )
         if self.skill_type == "discrete" and self.skill_dim > 128:
             raise ConfigError(f"--skill-dim must be <= 128 for discrete skills, got {self.skill_dim}")
-        if self.reward_dtype not in ("float32", "bfloat16"):
-            raise ConfigError(
-                f"--reward-dtype must be 'float32' or 'bfloat16', got {self.reward_dtype!r}"
-            )
+        for name in ("reward_dtype", "sac_dtype"):
+            if getattr(self, name) not in ("float32", "bfloat16"):
+                flag = "--" + name.replace("_", "-")
+                raise ConfigError(f"{flag} must be 'float32' or 'bfloat16', got {getattr(self, name)!r}")
         if self.reward_form not in ("code", "paper"):
             raise ConfigError(f"--reward-form must be 'code' or 'paper', got {self.reward_form!r}")
         for name in ["global_dims", "xy_dims"]:

@@ -44,6 +44,32 @@ def intrinsic_reward(log_q_true: jax.Array, log_q_alt: jax.Array, form: str = "c
 
 LogProbFn = Callable[[jax.Array, jax.Array, jax.Array], jax.Array]
 
+CPU_BLOCK_ROWS = 1024
+"""Rows (transition x alternative pairs) per block of the alternatives' forward passes on a CPU.
+Blocks keep a layer's activations in cache instead of streaming the whole (N * L, hidden) matrix
+through memory: the same numbers, 1.1-1.6x faster on 2-core CPUs (docs/benchmarks.md)."""
+
+
+def _default_block_rows() -> int:
+    return CPU_BLOCK_ROWS if jax.default_backend() == "cpu" else 0
+
+
+def alternatives_log_prob(
+    log_prob: LogProbFn, obs: jax.Array, alt: jax.Array, next_obs: jax.Array, block_rows: int
+) -> jax.Array:
+    """log q(s'_i | s_i, z_ij) of shape (N, K) for alternatives ``alt`` of shape (N, K, dim z),
+    in blocks of about ``block_rows`` pairs (whole transitions per block; 0: one block)."""
+    n, k = alt.shape[:2]
+    if block_rows <= 0 or block_rows >= n * k:
+        rep = lambda x: jnp.repeat(x, k, axis=0)  # noqa: E731
+        return log_prob(rep(obs), alt.reshape(n * k, -1), rep(next_obs)).reshape(n, k)
+
+    def one(xs):  # one transition against its K alternatives; lax.map vmaps these in blocks
+        o, a, nx = xs
+        return log_prob(jnp.broadcast_to(o, (k, o.shape[-1])), a, jnp.broadcast_to(nx, (k, nx.shape[-1])))
+
+    return jax.lax.map(one, (obs, alt, next_obs), batch_size=max(1, block_rows // k))
+
 
 def skill_rewards(
     log_prob: LogProbFn,
@@ -54,10 +80,12 @@ def skill_rewards(
     prior: SkillPrior,
     num_alt: int,
     form: str = "code",
+    block_rows: int | None = None,
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Rewards for a batch, with ``log_prob(obs, skill, next_obs)`` the current skill dynamics in
     inference mode. Continuous skills: L fresh alternatives per transition (a new draw on every
-    call). Discrete skills: the exact marginal over all D skills (paper form)."""
+    call). Discrete skills: the exact marginal over all D skills (paper form). ``block_rows``:
+    see ``alternatives_log_prob`` (None: ``CPU_BLOCK_ROWS`` on a CPU, one block elsewhere)."""
     n = obs.shape[0]
     log_q_true = log_prob(obs, skill, next_obs)
     if prior.discrete:
@@ -65,9 +93,8 @@ def skill_rewards(
         form = "paper"
     else:
         alt = prior.sample(key, (n, num_alt))
-    k = alt.shape[1]
-    rep = lambda x: jnp.repeat(x, k, axis=0)  # noqa: E731
-    log_q_alt = log_prob(rep(obs), alt.reshape(n * k, -1), rep(next_obs)).reshape(n, k)
+    block = _default_block_rows() if block_rows is None else block_rows
+    log_q_alt = alternatives_log_prob(log_prob, obs, alt, next_obs, block)
     reward = intrinsic_reward(log_q_true, log_q_alt, form)
     info = {
         "intrinsic_reward": jnp.mean(reward),

@@ -7,8 +7,9 @@ Metric names (columns):
 - ``dynamics_nll``: mean -log q on the dynamics training batches (normalised delta space);
 - ``is_weight``: mean importance weight of the dynamics loss (1 when off);
 - ``critic_loss``, ``actor_loss``, ``alpha_loss``, ``alpha``, ``entropy``, ``q_mean``: SAC;
-- ``env_steps_per_s``: whole-loop throughput of the iteration; ``nonfinite_resets``: envs reset
-  because they produced a non-finite state;
+- ``env_steps_per_s``: training throughput of the iteration (collection and both update phases;
+  evaluation and checkpoints excluded); ``nonfinite_resets``: envs reset because they produced a
+  non-finite state;
 - ``eval_*``: written on evaluation iterations only (see ``dads.evaluation``).
 """
 

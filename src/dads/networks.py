@@ -43,10 +43,12 @@ class Actor(nn.Module):
 
     act_dim: int
     hidden: int
+    dtype: Any = None
+    """Matmul dtype of the hidden layers (None: float32); the output heads stay float32."""
 
     @nn.compact
     def __call__(self, obs: jax.Array, skill: jax.Array) -> tuple[jax.Array, jax.Array]:
-        h = MLP((self.hidden, self.hidden))(jnp.concatenate([obs, skill], -1))
+        h = MLP((self.hidden, self.hidden), self.dtype)(jnp.concatenate([obs, skill], -1))
         mean = nn.Dense(self.act_dim)(h)
         log_std = jnp.clip(nn.Dense(self.act_dim)(h), LOG_STD_MIN, LOG_STD_MAX)
         return mean, log_std
@@ -56,11 +58,13 @@ class TwinCritic(nn.Module):
     """Q1(s, z, a), Q2(s, z, a) on concat(s, z, a); returns shape (2, batch)."""
 
     hidden: int
+    dtype: Any = None
+    """Matmul dtype of the hidden layers (None: float32); the output heads stay float32."""
 
     @nn.compact
     def __call__(self, obs: jax.Array, skill: jax.Array, action: jax.Array) -> jax.Array:
         x = jnp.concatenate([obs, skill, action], -1)
-        qs = [nn.Dense(1)(MLP((self.hidden, self.hidden))(x))[..., 0] for _ in range(2)]
+        qs = [nn.Dense(1)(MLP((self.hidden, self.hidden), self.dtype)(x))[..., 0] for _ in range(2)]
         return jnp.stack(qs)
 
 

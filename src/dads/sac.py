@@ -58,14 +58,21 @@ class SAC:
     tau: float = 0.005
     reward_scale: float = 1.0
     target_entropy_scale: float = 0.5
+    compute_dtype: str = "float32"
+    """Matmul dtype of the hidden layers of actor and critics: 'float32', or 'bfloat16' (opt-in:
+    bf16 inputs, float32 accumulation; parameters, optimiser state and losses stay float32)."""
+
+    @property
+    def _dtype(self) -> Any:
+        return None if self.compute_dtype == "float32" else jnp.dtype(self.compute_dtype)
 
     @property
     def actor_net(self) -> Actor:
-        return Actor(self.act_dim, self.hidden)
+        return Actor(self.act_dim, self.hidden, self._dtype)
 
     @property
     def critic_net(self) -> TwinCritic:
-        return TwinCritic(self.hidden)
+        return TwinCritic(self.hidden, self._dtype)
 
     @property
     def target_entropy(self) -> float:
@@ -163,4 +170,5 @@ def sac_for(cfg, spec) -> SAC:
         tau=cfg.tau,
         reward_scale=cfg.reward_scale,
         target_entropy_scale=cfg.target_entropy_scale,
+        compute_dtype=cfg.sac_dtype,
     )

@@ -251,13 +251,14 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
             dyn_state, sac_state = new_dyn, new_sac
             if cfg.on_policy:
                 buffer.clear()
+            train_s = time.time() - t0  # collection + updates; evaluation and checkpoints excluded
 
             row = {"iteration": iteration, "env_steps": env_steps, "episodes": episodes,
-                   "nonfinite_resets": traj.nonfinite_resets, **infos}  # fmt: skip
+                   "nonfinite_resets": traj.nonfinite_resets, **infos,
+                   "env_steps_per_s": len(traj.obs) / max(train_s, 1e-9)}  # fmt: skip
             last = env_steps >= cfg.total_env_steps
             if (cfg.eval_every and iteration % cfg.eval_every == 0) or last:
                 row.update(evaluate("final" if last else iteration, k_eval))
-            row["env_steps_per_s"] = len(traj.obs) / max(time.time() - t0, 1e-9)
             logger.log(row)
             if iteration % cfg.checkpoint_every == 0 or last:
                 save_checkpoint(iteration)

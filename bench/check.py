@@ -44,12 +44,13 @@ def _loop_agent_at_roofline(result: dict) -> bool:
 
 
 def _loop_bf16_speedup(result: dict) -> bool:
-    """bf16 rewards (SAC in float32) at least 1.3x the all-float32 loop, for each preset."""
+    """bf16 rewards (SAC in float32) at least 1.15x the all-float32 loop, for each preset (1.27-1.37x
+    on AVX512-BF16 CPUs, 2.1x on AMX ones; a bf16 path that fell back to float32 gives 1.0x)."""
     sps = {(r["preset"], r["reward_dtype"], r.get("sac_dtype", "float32")): r["env_steps_per_s"]
            for r in result["rows"]}  # fmt: skip
     presets = {p for p, _, _ in sps}
     f32, bf16 = ("float32", "float32"), ("bfloat16", "float32")
-    return bool(presets) and all(sps[(p, *bf16)] >= 1.3 * sps[(p, *f32)] for p in presets)
+    return bool(presets) and all(sps[(p, *bf16)] >= 1.15 * sps[(p, *f32)] for p in presets)
 
 
 def _bf16_learns_as_well(result: dict) -> bool:
@@ -99,7 +100,7 @@ GUARDS: dict[str, list[Guard]] = {
                 lambda r: r["env_steps_per_s"] >= 0.5 * _prof(r, "ceiling_env_steps_per_s"),
             ),
         ),
-        ("bf16 rewards at least 1.3x float32 end to end", _loop_bf16_speedup),
+        ("bf16 rewards at least 1.15x float32 end to end", _loop_bf16_speedup),
     ],
     "planner_latency": [
         (

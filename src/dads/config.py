@@ -76,7 +76,7 @@ class TrainConfig:
     """'code' (log(L+1) - log(1 + sum exp(clip(dlogq)))) or 'paper' (eq. 6)."""
     reward_dtype: str = "float32"
     """Matmul dtype of the reward's skill-dynamics forward passes: 'float32' (exact) or
-    'bfloat16' (opt-in approximation, 1.5-4x faster on CPUs with bf16 units; docs/benchmarks.md)."""
+    'bfloat16' (opt-in approximation, 1.7-4.4x faster on CPUs with bf16 units; docs/benchmarks.md)."""
 
     # ---- SAC ---------------------------------------------------------------------------------
     hidden: int = 256

@@ -47,7 +47,7 @@ LogProbFn = Callable[[jax.Array, jax.Array, jax.Array], jax.Array]
 CPU_BLOCK_ROWS = 1024
 """Rows (transition x alternative pairs) per block of the alternatives' forward passes on a CPU.
 Blocks keep a layer's activations in cache instead of streaming the whole (N * L, hidden) matrix
-through memory: the same numbers, 1.1-1.6x faster on 2-core CPUs (docs/benchmarks.md)."""
+through memory: the same numbers, 1.2-1.4x faster on 2-core CPUs (docs/benchmarks.md, section 2)."""
 
 
 def _default_block_rows() -> int:

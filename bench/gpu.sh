@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Benchmarks 1-4 on a GPU machine (JAX with CUDA), the same ratios as on CPU.
 # From the repository root on a machine with an NVIDIA GPU:
-#   bash bench/gpu.sh
+#   bash bench/gpu.sh [NAME ...]     # default: sac_throughput reward_throughput loop_throughput planner_latency
 # Python: $PYTHON (default python3) when its JAX already sees a GPU (the project's device image),
 # else a new .venv-gpu with jax[cuda12] from the index. The packages that Python lacks go to
 # $DADS_SITE (default /tmp/dads-site): from ./.whl when it exists (no index there: fill it first,
@@ -33,7 +33,9 @@ fi
 export XLA_PYTHON_CLIENT_PREALLOCATE=false MUJOCO_GL=${MUJOCO_GL:-egl}
 OUTDIR=bench/results/gpu
 mkdir -p "$OUTDIR"
-for b in sac_throughput reward_throughput loop_throughput planner_latency; do
+BENCHES=("$@")
+[ ${#BENCHES[@]} -gt 0 ] || BENCHES=(sac_throughput reward_throughput loop_throughput planner_latency)
+for b in "${BENCHES[@]}"; do
   echo "== $b"
   DADS_BENCH_RESULTS="$OUTDIR" "$PY" bench/$b.py
 done

@@ -15,7 +15,8 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-Rows = list[dict]
+from _common import RESULTS
+
 Guard = tuple[str, Callable[[dict], bool]]
 
 
@@ -140,7 +141,7 @@ def check(results: Path) -> tuple[list[str], list[str]]:
 
 
 def main(argv: list[str]) -> int:
-    results = Path(argv[0]) if argv else Path(__file__).parent / "results"
+    results = Path(argv[0]) if argv else RESULTS
     passed, failed = check(results)
     for line in passed:
         print(f"ok    {line}")

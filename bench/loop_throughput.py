@@ -9,10 +9,8 @@ matmul roofline.
 
 from __future__ import annotations
 
-import importlib
 import tempfile
 import time
-from contextlib import contextmanager
 
 import gymnasium as gym
 import numpy as np
@@ -50,21 +48,6 @@ def loop(preset: str, iterations: int, **overrides) -> float:
     return float(np.median([r["env_steps_per_s"] for r in rows[1:]]))
 
 
-REWARD = importlib.import_module(
-    "dads.intrinsic_reward"
-)  # the module (dads.intrinsic_reward is the function)
-
-
-@contextmanager
-def one_reward_block():
-    """Rewards computed in one block while tracing (for FLOP counting only)."""
-    saved, REWARD.CPU_BLOCK_ROWS = REWARD.CPU_BLOCK_ROWS, 0
-    try:
-        yield
-    finally:
-        REWARD.CPU_BLOCK_ROWS = saved
-
-
 def profile(preset: str, raw: float, roof: float, **overrides) -> dict:
     """Seconds of each part of one iteration, timed separately with the trainer's own pieces; the
     GFLOP of each update phase and the env steps/s an iteration could reach if its updates ran at
@@ -98,11 +81,11 @@ def profile(preset: str, raw: float, roof: float, **overrides) -> dict:
     # FLOPs: XLA counts a loop body once, so count one step, with the reward in one block (the
     # same arithmetic as the blocked lax.map the trainer runs on a CPU)
     first = lambda b: {k: v[:1] for k, v in b.items()}  # noqa: E731
-    with one_reward_block():
-        count_dyn, count_ag = make_phases(models)
-        flops_dyn = cfg.dynamics_steps * xla_flops(count_dyn, state["dynamics"], state["sac"].actor,
-                                                   first(dyn_b))  # fmt: skip
-        flops_ag = cfg.agent_steps * xla_flops(count_ag, state["sac"], state["dynamics"], first(ag_b), key)
+    _, count_ag = make_phases(models, reward_block_rows=0)
+    flops_dyn = cfg.dynamics_steps * xla_flops(
+        dynamics_phase, state["dynamics"], state["sac"].actor, first(dyn_b)
+    )
+    flops_ag = cfg.agent_steps * xla_flops(count_ag, state["sac"], state["dynamics"], first(ag_b), key)
     out = {"collect_s": t_collect, "dynamics_phase_s": timeit(run_dyn, 3), "agent_phase_s": timeit(run_ag, 3)}
     venv.close()
     out = {k: round(v, 3) for k, v in out.items()}

@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 CHECK = Path(__file__).parents[1] / "bench" / "check.py"
+sys.path.insert(0, str(CHECK.parent))  # check.py imports bench/_common.py, as when run as a script
 _spec = importlib.util.spec_from_file_location("bench_check", CHECK)
 bench_check = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(bench_check)

@@ -47,8 +47,9 @@ from dads.skill_dynamics import importance_weights
 KEEP_CHECKPOINTS = 3
 
 
-def make_phases(models: Models):
-    """The two jitted update phases of an iteration, as pure functions."""
+def make_phases(models: Models, reward_block_rows: int | None = None):
+    """The two jitted update phases of an iteration, as pure functions. ``reward_block_rows``: how
+    the rewards' alternatives are blocked (``skill_rewards``'s ``block_rows``; None: by backend)."""
     cfg, spec, prior, sac, dyn = models.cfg, models.spec, models.prior, models.sac, models.dynamics
     reward_dyn = replace(dyn, compute_dtype=cfg.reward_dtype)  # same parameters
     local = jnp.asarray(spec.local_dims, int)
@@ -75,7 +76,8 @@ def make_phases(models: Models):
             b, k = xs
             k_alt, k_upd = jax.random.split(k)
             reward, rinfo = skill_rewards(log_prob, b["obs"], b["skill"], b["next_obs"], k_alt,
-                                          prior, cfg.num_alt_skills, cfg.reward_form)  # fmt: skip
+                                          prior, cfg.num_alt_skills, cfg.reward_form,
+                                          reward_block_rows)  # fmt: skip
             sb = SACBatch(b["obs"][:, local], b["skill"], b["action"], reward,
                           b["next_obs"][:, local], 1.0 - b["terminated"])  # fmt: skip
             state, info = sac.update(state, sb, k_upd)

@@ -4,6 +4,8 @@ import csv
 import json
 
 import imageio.v2 as imageio
+import jax
+import numpy as np
 import pytest
 from cli_helpers import TINY, dads, one_line_error
 
@@ -52,15 +54,16 @@ def test_plan_video(runs, preset, tmp_path):
 @pytest.mark.parametrize("protocol", PROTOCOLS)
 def test_every_protocol(runs, protocol):
     r = dads("evaluate", "--run", runs / "point-mass", "--protocol", protocol, "--seeds", "1",
-             "--steps", "15", "--num-random", "3", "--random-baseline", "--scale", "0.3")  # fmt: skip
+             "--steps", "15", "--num-random", "3", "--random-baseline", "--scale", "0.3",
+             "--sparse-reward", "both")  # fmt: skip
     assert r.returncode == 0, r.stderr[-2000:]
     out = runs / "point-mass" / "eval" / protocol
     summary = json.loads((out / "summary.json").read_text())
-    assert set(summary["results"]) == {"dense/planner", "sparse/planner", "dense/random-skills",
-                                       "sparse/random-skills"}  # fmt: skip
+    assert set(summary["results"]) == {f"{w}/{m}" for w in ("dense", "sparse", "sparse-unit")
+                                       for m in ("planner", "random-skills")}  # fmt: skip
     with open(out / "episodes.csv") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == 4 * len(summary["goals"])
+    assert len(rows) == 6 * len(summary["goals"])
     for png in ("delta_vs_distance.png", "trajectories_dense_planner.png",
                 "trajectories_sparse_planner.png"):  # fmt: skip
         assert (out / png).stat().st_size > 1000
@@ -92,3 +95,25 @@ def test_clear_errors(runs, tmp_path):
     assert one_line_error(dads("evaluate", "--run", runs / "point-mass", "--protocol", "paper-goals",
                                "--seeds", "0"), "--seeds")  # fmt: skip
     assert one_line_error(dads("analyze", "--run", runs / "point-mass", "--steps", "-1"), "--steps")
+
+
+def test_export_writes_a_small_plan_only_run(runs, tmp_path):
+    out = tmp_path / "exported"
+    r = dads("export", "--run", runs / "ant-xy-offpolicy", "--out", out)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert {p.name for p in out.iterdir()} >= {"config.json", "env_spec.json", "metrics.csv", "model.npz"}
+    full = max((runs / "ant-xy-offpolicy" / "checkpoints").glob("ckpt_*.npz"))
+    assert (out / "model.npz").stat().st_size < full.stat().st_size / 3  # no critics, Adam, replay
+    # the exported run plans and analyses like the original, with the same parameters
+    from dads.runs import load_run
+
+    a, b = load_run(runs / "ant-xy-offpolicy"), load_run(out)
+    for x, y in ((a.sac_state.actor, b.sac_state.actor), (a.dynamics_state.params, b.dynamics_state.params),
+                 (a.dynamics_state.batch_stats, b.dynamics_state.batch_stats)):  # fmt: skip
+        for u, v in zip(jax.tree_util.tree_leaves(x), jax.tree_util.tree_leaves(y), strict=True):
+            np.testing.assert_array_equal(u, v)
+    r = dads("plan", "--run", out, "--goal", "3,3", "--steps", "10", "--out", tmp_path / "p")
+    assert r.returncode == 0, r.stderr[-2000:]
+    # but it cannot be resumed: one clear line
+    assert one_line_error(dads("train", "--resume", out, "--no-progress"), "no checkpoints")
+    assert one_line_error(dads("export", "--run", out, "--out", out), "--out")

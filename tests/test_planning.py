@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from dads.planning import DENSE, SPARSE, MPPIConfig, enumerate_plan, mppi, plan_returns, smooth
-from dads.tasks import GoalNavigation, navigation_metrics, parse_goal
+from dads.tasks import GoalNavigation, goal_task, navigation_metrics, parse_goal
 
 
 def linear_dynamics(obs, z):
@@ -78,6 +78,19 @@ def test_goal_rewards_dense_and_sparse():
     np.testing.assert_allclose(dense(obs), [-5.0, 0.0])
     sparse = GoalNavigation(jnp.array([3.0, 4.0]), sparse=True, eps=1.0)
     np.testing.assert_allclose(sparse(obs), [0.0, 1.0])
+
+
+def test_sparse_planning_rewards_released_and_unit():
+    # released planner: 5 * 1[d < 2] (strict); unit: 1[d <= 1.5]
+    goal = jnp.array([0.0, 0.0])
+    obs = jnp.array([[1.5, 0.0], [1.6, 0.0], [1.99, 0.0], [2.0, 0.0], [2.5, 0.0]])
+    released = goal_task(goal, (0, 1), sparse=True)
+    np.testing.assert_allclose(released(obs), [5.0, 5.0, 5.0, 0.0, 0.0])
+    unit = goal_task(goal, (0, 1), sparse=True, sparse_reward="unit")
+    np.testing.assert_allclose(unit(obs), [1.0, 0.0, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose(goal_task(goal, (0, 1))(obs), [-1.5, -1.6, -1.99, -2.0, -2.5])
+    with pytest.raises(ValueError, match="sparse reward"):
+        goal_task(goal, (0, 1), sparse=True, sparse_reward="huge")
 
 
 def test_navigation_metrics_on_a_hand_made_trajectory():

@@ -56,7 +56,11 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plan", help="zero-shot: plan in skill space to a goal and execute it")
     pl.add_argument("--run", required=True, help="a training run directory")
     pl.add_argument("--goal", required=True, help="goal x,y, e.g. 10,10 (write --goal=-5,3 for a minus)")
-    pl.add_argument("--sparse", action="store_true", help="sparse reward 1[||u-g|| <= 1.5]")
+    pl.add_argument("--sparse", action="store_true",
+                    help="sparse reward (default the released planner's 5 * 1[||u-g|| < 2])")
+    pl.add_argument("--sparse-reward", default="released", choices=["released", "unit"],
+                    help="sparse planning reward: 'released' 5 * 1[d < 2] (default) or 'unit' "
+                         "1[d <= 1.5]; success is measured at 1.5 either way")
     pl.add_argument("--steps", type=int, default=200, help="episode length (default 200)")
     pl.add_argument("--seed", type=int, default=0)
     pl.add_argument("--deterministic", action="store_true", help="policy mean instead of sampling")
@@ -66,6 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--run", required=True, help="a training run directory")
     ev.add_argument("--protocol", required=True, choices=["paper-goals", "random-goals", "distance-sweep"])
     ev.add_argument("--reward", default="both", choices=["dense", "sparse", "both"])
+    ev.add_argument("--sparse-reward", default="released", choices=["released", "unit", "both"],
+                    help="sparse planning reward: 'released' 5 * 1[d < 2] (default), 'unit' "
+                         "1[d <= 1.5], or both (results 'sparse' and 'sparse-unit')")
     ev.add_argument("--seeds", type=int, default=3, help="seeds per goal (default 3)")
     ev.add_argument("--steps", type=int, default=200, help="episode length (default 200)")
     ev.add_argument("--scale", type=float, default=1.0, help="multiply every goal (small arenas)")
@@ -78,6 +85,10 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--steps", type=int, default=None, help="rollout length (default: episode length)")
     an.add_argument("--seed", type=int, default=0)
     an.add_argument("--out", default=None, help="output directory (default RUN/analysis)")
+    ex = sub.add_parser("export", help="write a run's policy and skill dynamics as a small, "
+                        "plan-only run directory (what pretrained/ holds)")
+    ex.add_argument("--run", required=True, help="a training run directory")
+    ex.add_argument("--out", required=True, help="output run directory (created)")
     d = sub.add_parser("demo", help="learn point-mass skills and plan with them (~2 min on 2 cores)")
     d.add_argument("--run-dir", default="runs/demo")
     d.add_argument("--total-env-steps", type=int, default=None)
@@ -144,8 +155,9 @@ def cmd_plan(ns: argparse.Namespace) -> int:
     from dads.zero_shot import navigate
 
     res = navigate(run, [goal], sparse=ns.sparse, steps=ns.steps, seed=ns.seed,
-                   deterministic=ns.deterministic, render=ns.video)  # fmt: skip
-    reward = "sparse" if ns.sparse else "dense"
+                   deterministic=ns.deterministic, render=ns.video,
+                   sparse_reward=ns.sparse_reward)  # fmt: skip
+    reward = ("sparse" if ns.sparse_reward == "released" else "sparse-unit") if ns.sparse else "dense"
     stem = f"plan_{goal[0]:g}_{goal[1]:g}_{reward}"
     plot_navigation(res.positions, res.goals, out / f"{stem}.png",
                     f"goal {goal}, {reward} reward, Delta={res.metrics[0]['delta']:.3f}",
@@ -169,6 +181,8 @@ def cmd_evaluate(ns: argparse.Namespace) -> int:
     from dads.protocols import evaluate_protocol
 
     rewards = ("dense", "sparse") if ns.reward == "both" else (ns.reward,)
+    sparse = {"released": ("sparse",), "unit": ("sparse-unit",), "both": ("sparse", "sparse-unit")}
+    rewards = tuple(x for r in rewards for x in (sparse[ns.sparse_reward] if r == "sparse" else (r,)))
     summary = evaluate_protocol(run, ns.protocol, out, rewards, tuple(range(ns.seeds)), ns.steps,
                                 ns.scale, ns.random_baseline, ns.num_random)  # fmt: skip
     print(json.dumps({"out": str(out), **summary["results"]}, indent=2))
@@ -184,6 +198,19 @@ def cmd_analyze(ns: argparse.Namespace) -> int:
     from dads.analysis import analyze
 
     print(json.dumps({"out": str(out), **analyze(run, out, ns.steps, ns.seed)}, indent=2))
+    return 0
+
+
+def cmd_export(ns: argparse.Namespace) -> int:
+    _load(ns.run)  # the same checks and errors as plan/evaluate
+    out = Path(ns.out)
+    if out.resolve() == Path(ns.run).resolve():
+        raise ConfigError("--out must differ from --run")
+    _writable(out)
+    from dads.runs import export_run
+
+    path = export_run(ns.run, out)
+    print(json.dumps({"out": str(out), "model": str(path), "bytes": path.stat().st_size}, indent=2))
     return 0
 
 
@@ -206,7 +233,7 @@ def main(argv: list[str] | None = None) -> int:
     ns = build_parser().parse_args(argv)
     try:
         commands = {"train": cmd_train, "plan": cmd_plan, "evaluate": cmd_evaluate,
-                    "analyze": cmd_analyze, "demo": cmd_demo}  # fmt: skip
+                    "analyze": cmd_analyze, "export": cmd_export, "demo": cmd_demo}  # fmt: skip
         return commands[ns.command](ns)
     except (ConfigError, CheckpointError) as e:
         print(f"dads: error: {_one_line(e)}", file=sys.stderr)

@@ -78,6 +78,11 @@ class TrainConfig:
     """Matmul dtype of the reward's skill-dynamics forward passes: 'float32' (exact) or
     'bfloat16' (opt-in approximation, 1.7-4.4x faster on CPUs with bf16 units; docs/benchmarks.md)."""
 
+    alt_sharing: str = "per-transition"
+    """'per-transition' (released: L fresh alternatives for each transition) or 'batch' (opt-in,
+    state-free skill dynamics only: one pool of L fresh alternatives per reward computation,
+    shared by the batch; L forward passes instead of N x L, same per-transition distribution)."""
+
     # ---- SAC ---------------------------------------------------------------------------------
     hidden: int = 256
     """Width of the two hidden ReLU layers of policy, critics and skill dynamics."""
@@ -170,6 +175,15 @@ class TrainConfig:
             if getattr(self, name) not in ("float32", "bfloat16"):
                 flag = "--" + name.replace("_", "-")
                 raise ConfigError(f"{flag} must be 'float32' or 'bfloat16', got {getattr(self, name)!r}")
+        if self.alt_sharing not in ("per-transition", "batch"):
+            raise ConfigError(
+                f"--alt-sharing must be 'per-transition' or 'batch', got {self.alt_sharing!r}"
+            )
+        if self.alt_sharing == "batch" and (not self.xy_prior or self.prior_state_input):
+            why = "--no-xy-prior" if not self.xy_prior else "--prior-state-input"
+            raise ConfigError(f"--alt-sharing batch needs state-free skill dynamics (the faithful "
+                              f"x-y prior); with {why} the network sees each transition's state, "
+                              "so a shared pool saves no forward passes")  # fmt: skip
         if self.reward_form not in ("code", "paper"):
             raise ConfigError(f"--reward-form must be 'code' or 'paper', got {self.reward_form!r}")
         for name in ["global_dims", "xy_dims"]:

@@ -71,6 +71,13 @@ def alternatives_log_prob(
     return jax.lax.map(one, (obs, alt, next_obs), batch_size=max(1, block_rows // k))
 
 
+SharedLogProbFn = Callable[[jax.Array, jax.Array, jax.Array], jax.Array]
+"""``shared_log_prob(obs (N, .), pool (M, dim z), next_obs (N, .)) -> (N, M)``: every transition
+scored against one pool of skills (``SkillDynamics.log_prob_shared``)."""
+
+ALT_SHARING = ("per-transition", "batch")
+
+
 def skill_rewards(
     log_prob: LogProbFn,
     obs: jax.Array,
@@ -81,20 +88,32 @@ def skill_rewards(
     num_alt: int,
     form: str = "code",
     block_rows: int | None = None,
+    shared_log_prob: SharedLogProbFn | None = None,
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Rewards for a batch, with ``log_prob(obs, skill, next_obs)`` the current skill dynamics in
     inference mode. Continuous skills: L fresh alternatives per transition (a new draw on every
     call). Discrete skills: the exact marginal over all D skills (paper form). ``block_rows``:
-    see ``alternatives_log_prob`` (None: ``CPU_BLOCK_ROWS`` on a CPU, one block elsewhere)."""
+    see ``alternatives_log_prob`` (None: ``CPU_BLOCK_ROWS`` on a CPU, one block elsewhere).
+
+    ``shared_log_prob`` (state-free dynamics only; ``--alt-sharing batch``): one pool of L fresh
+    prior draws for the whole batch, scored against every transition with L forward passes
+    instead of N x L. Each transition's reward has the same distribution as with its own L draws
+    (its alternatives are still L i.i.d. prior samples, independent of it); only transitions of
+    one batch now share them. Discrete skills: the same exact marginal, computed this way."""
     n = obs.shape[0]
     log_q_true = log_prob(obs, skill, next_obs)
     if prior.discrete:
-        alt = jnp.broadcast_to(prior.all_skills(), (n, prior.dim, prior.dim))
         form = "paper"
+    if shared_log_prob is not None:
+        pool = prior.all_skills() if prior.discrete else prior.sample(key, (num_alt,))
+        log_q_alt = shared_log_prob(obs, pool, next_obs)
     else:
-        alt = prior.sample(key, (n, num_alt))
-    block = _default_block_rows() if block_rows is None else block_rows
-    log_q_alt = alternatives_log_prob(log_prob, obs, alt, next_obs, block)
+        if prior.discrete:
+            alt = jnp.broadcast_to(prior.all_skills(), (n, prior.dim, prior.dim))
+        else:
+            alt = prior.sample(key, (n, num_alt))
+        block = _default_block_rows() if block_rows is None else block_rows
+        log_q_alt = alternatives_log_prob(log_prob, obs, alt, next_obs, block)
     reward = intrinsic_reward(log_q_true, log_q_alt, form)
     info = {
         "intrinsic_reward": jnp.mean(reward),

@@ -67,8 +67,9 @@ def evaluate_protocol(run: LoadedRun, protocol: str, out_dir: Path,
     for reward in rewards:
         for mode in modes:
             for seed in seeds:
-                res = navigate(run, goals, sparse=reward == "sparse", steps=steps, seed=seed,
-                               random_skills=mode == "random-skills")  # fmt: skip
+                res = navigate(run, goals, sparse=reward != "dense", steps=steps, seed=seed,
+                               random_skills=mode == "random-skills",
+                               sparse_reward="unit" if reward == "sparse-unit" else "released")  # fmt: skip
                 for g, m in zip(goals, res.metrics, strict=True):
                     rows.append({"protocol": protocol, "reward": reward, "mode": mode, "seed": seed,
                                  "goal_x": g[0], "goal_y": g[1],

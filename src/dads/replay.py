@@ -41,12 +41,20 @@ class ReplayBuffer:
         self.size = 0
         self.pos = 0
 
-    def sample(self, rng: np.random.Generator, steps: int, batch_size: int) -> dict[str, np.ndarray]:
-        """``steps`` independent uniform batches, stacked: each field (steps, batch_size, ...)."""
+    def sample_indices(self, rng: np.random.Generator, steps: int, batch_size: int) -> np.ndarray:
+        """(steps, batch_size) uniform indices into ``contents()``, with replacement."""
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
-        idx = rng.integers(0, self.size, (steps, batch_size))
+        return rng.integers(0, self.size, (steps, batch_size))
+
+    def sample(self, rng: np.random.Generator, steps: int, batch_size: int) -> dict[str, np.ndarray]:
+        """``steps`` independent uniform batches, stacked: each field (steps, batch_size, ...)."""
+        idx = self.sample_indices(rng, steps, batch_size)
         return {k: v[idx] for k, v in self.data.items()}
+
+    def contents(self) -> dict[str, np.ndarray]:
+        """The stored transitions (views, each field (size, ...)); order is not meaningful."""
+        return {k: v[: self.size] for k, v in self.data.items()}
 
     def state_dict(self) -> dict[str, np.ndarray]:
         """Arrays that restore the buffer exactly (used by checkpoints)."""

@@ -6,6 +6,11 @@
     RUN/checkpoints/         ckpt_<iteration>.npz: SAC + skill dynamics + counters (+ replay)
     RUN/plots/               traces_<iteration>.png, traces_final.png: x-y traces of eval skills
     RUN/summary.json         final skill-quality numbers and timing
+
+An *exported* run (``export_run``; what ``pretrained/`` holds) has config.json, env_spec.json,
+metrics.csv and ``model.npz`` in place of checkpoints/: the policy's and the skill dynamics'
+parameters only (no critics, optimiser states or replay), enough to plan and analyse but not to
+resume training.
 """
 
 from __future__ import annotations
@@ -57,7 +62,11 @@ class Models:
     @classmethod
     def build(cls, cfg: TrainConfig, spec: EnvSpec) -> Models:
         prior = SkillPrior(cfg.skill_type, cfg.skill_dim)
-        return cls(cfg, spec, prior, sac_for(cfg, spec), dynamics_for(cfg, spec))
+        dynamics = dynamics_for(cfg, spec)
+        if cfg.alt_sharing == "batch" and not dynamics.state_free:
+            raise ConfigError(f"--alt-sharing batch needs state-free skill dynamics; here the x-y "
+                              f"dims {spec.xy_dims} include non-global dims the network sees")  # fmt: skip
+        return cls(cfg, spec, prior, sac_for(cfg, spec), dynamics)
 
     def init(self, key: jax.Array) -> dict[str, Any]:
         k1, k2, k3 = jax.random.split(key, 3)
@@ -98,6 +107,34 @@ class LoadedRun:
     meta: dict[str, Any]
 
 
+MODEL_FILE = "model.npz"
+
+
+def _inference_tree(tree: dict[str, Any]) -> dict[str, Any]:
+    """The parts of a run's state that planning and analysis use."""
+    return {"actor": tree["sac"].actor,
+            "dynamics": {"params": tree["dynamics"].params,
+                         "batch_stats": tree["dynamics"].batch_stats}}  # fmt: skip
+
+
+def export_run(run_dir: str | Path, out_dir: str | Path) -> Path:
+    """Write the newest good checkpoint of ``run_dir`` as an exported run in ``out_dir`` (see the
+    module docstring): a few MB instead of a training checkpoint's optimiser and replay state."""
+    import shutil
+
+    run_dir, out_dir = Path(run_dir), Path(out_dir)
+    run = load_run(run_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for name in ("config.json", "env_spec.json", "metrics.csv", "summary.json"):
+        if (run_dir / name).is_file():
+            shutil.copyfile(run_dir / name, out_dir / name)
+    tree = _inference_tree({"sac": run.sac_state, "dynamics": run.dynamics_state})
+    meta = {k: run.meta[k] for k in ("iteration", "env_steps", "episodes") if k in run.meta}
+    meta.update(config=run.meta.get("config"), env_spec=run.meta.get("env_spec"), exported_from=str(run_dir))
+    checkpoint.save(out_dir / MODEL_FILE, tree, meta)
+    return out_dir / MODEL_FILE
+
+
 def load_run(run_dir: str | Path) -> LoadedRun:
     """Load the config and newest good checkpoint of a run directory."""
     run_dir = Path(run_dir)
@@ -109,5 +146,11 @@ def load_run(run_dir: str | Path) -> LoadedRun:
     spec = EnvSpec(meta_spec["name"], meta_spec["obs_dim"], meta_spec["act_dim"],
                    tuple(meta_spec["global_dims"]), tuple(meta_spec["xy_dims"]))  # fmt: skip
     models = Models.build(cfg, spec)
+    if not list_checkpoints(run_dir) and (run_dir / MODEL_FILE).is_file():  # an exported run
+        full = models.init(jax.random.PRNGKey(0))
+        tree, meta, _ = checkpoint.load(run_dir / MODEL_FILE, _inference_tree(full))
+        sac_state = full["sac"].replace(actor=tree["actor"])
+        dyn = full["dynamics"].replace(**tree["dynamics"])
+        return LoadedRun(models, sac_state, dyn, meta)
     tree, meta, _ = load_latest(models, run_dir)
     return LoadedRun(models, tree["sac"], tree["dynamics"], meta)

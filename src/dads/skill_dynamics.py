@@ -85,6 +85,13 @@ class SkillDynamicsNet(nn.Module):
         delta_n = self.target_bn(delta, use_running_average=not train)
         return mixture_log_prob(delta_n, *self.mixture(s_in, z, train))
 
+    def log_prob_cross(self, delta: jax.Array, z: jax.Array) -> jax.Array:
+        """State-free networks only: log q(delta_i | z_j) for every delta (N, D) and every skill
+        z (M, dim z), shape (N, M), from M forward passes (not N x M); inference mode."""
+        delta_n = self.target_bn(delta, use_running_average=True)
+        logits, means, std = self.mixture(jnp.zeros((z.shape[0], 0)), z, train=False)
+        return mixture_log_prob(delta_n[:, None, :], logits[None], means[None], std[None])
+
     def predict_delta(self, s_in: jax.Array, z: jax.Array) -> jax.Array:
         """Deterministic prediction of delta: mixture mean, un-normalised with moving stats."""
         logits, means, _ = self.mixture(s_in, z, train=False)
@@ -152,6 +159,23 @@ class SkillDynamics:
         s_in, delta = self.split(obs, next_obs)
         variables = {"params": state.params, "batch_stats": state.batch_stats}
         return self.net.apply(variables, s_in, skill, delta, train=False)
+
+    @property
+    def state_free(self) -> bool:
+        """True when the network takes no state input (the faithful x-y prior, q(dxy | z))."""
+        return len(self.input_dims) == 0
+
+    def log_prob_shared(
+        self, state: DynamicsState, obs: jax.Array, skills: jax.Array, next_obs: jax.Array
+    ) -> jax.Array:
+        """log q(s'_i | s_i, z_j) of shape (N, M) for N transitions and one pool of M skills shared
+        by all of them (moving statistics). State-free dynamics only: then the network runs once
+        per pool member and the result equals ``log_prob`` on every (transition, skill) pair."""
+        if not self.state_free:
+            raise ValueError("log_prob_shared needs state-free skill dynamics (no state input)")
+        _, delta = self.split(obs, next_obs)
+        variables = {"params": state.params, "batch_stats": state.batch_stats}
+        return self.net.apply(variables, delta, skills, method=SkillDynamicsNet.log_prob_cross)
 
     def predict(self, state: DynamicsState, obs: jax.Array, skill: jax.Array) -> jax.Array:
         """Predicted next value of the target dims: s[target] + predicted delta."""

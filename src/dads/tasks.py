@@ -6,7 +6,11 @@ many goals at once it can be a pytree (``flax.struct.dataclass``) whose array fi
 over. ``GoalNavigation`` is the paper's task:
 
 - dense:  r(u) = -||g - u||
-- sparse: r(u) = 1[||u - g|| <= eps]
+- sparse, released (default): r(u) = 5 * 1[||u - g|| < 2], the released planner's score of
+  predicted states (the weight matters with MPPI's softmax temperature 10);
+- sparse, unit: r(u) = 1[||u - g|| <= 1.5], the paper's text.
+
+Success and steps-to-goal are measured at 1.5 whichever reward planned.
 
 with u the x-y position. Write your own the same way, e.g.
 ``lambda obs: -jnp.abs(obs[..., 0] - 5.0)`` to run along x to x = 5.
@@ -20,22 +24,43 @@ import numpy as np
 from flax import struct
 
 REACH_RADIUS = 1.5
-"""Distance at which a goal counts as reached (steps-to-goal, success, sparse reward default)."""
+"""Distance at which a goal counts as reached (steps-to-goal, success; the unit sparse reward)."""
+
+SPARSE_REWARDS = {"released": (2.0, 5.0, True), "unit": (REACH_RADIUS, 1.0, False)}
+"""Sparse planning rewards by name: (radius, weight, strict <). 'released': 5 * 1[d < 2]
+(dads_off.py); 'unit': 1[d <= 1.5]."""
 
 
 @struct.dataclass
 class GoalNavigation:
-    """Reach ``goal`` (x, y) with the x-y position at observation dims ``xy_dims``."""
+    """Reach ``goal`` (x, y) with the x-y position at observation dims ``xy_dims``. Sparse:
+    ``weight * 1[d < eps]`` (``strict``) or ``weight * 1[d <= eps]``; see ``sparse_goal``."""
 
     goal: jax.Array
     xy_dims: tuple[int, ...] = struct.field(pytree_node=False, default=(0, 1))
     sparse: bool = struct.field(pytree_node=False, default=False)
     eps: float = struct.field(pytree_node=False, default=REACH_RADIUS)
+    weight: float = struct.field(pytree_node=False, default=1.0)
+    strict: bool = struct.field(pytree_node=False, default=False)
 
     def __call__(self, obs: jax.Array) -> jax.Array:
         u = obs[..., jnp.asarray(self.xy_dims)]
         d = jnp.linalg.norm(self.goal - u, axis=-1)
-        return (d <= self.eps).astype(jnp.float32) if self.sparse else -d
+        if not self.sparse:
+            return -d
+        inside = d < self.eps if self.strict else d <= self.eps
+        return self.weight * inside.astype(jnp.float32)
+
+
+def goal_task(goal: jax.Array, xy_dims: tuple[int, ...], sparse: bool = False,
+              sparse_reward: str = "released") -> GoalNavigation:  # fmt: skip
+    """The navigation task: dense, or sparse with a reward named in ``SPARSE_REWARDS``."""
+    if not sparse:
+        return GoalNavigation(goal, xy_dims=xy_dims)
+    if sparse_reward not in SPARSE_REWARDS:
+        raise ValueError(f"sparse reward must be one of {', '.join(SPARSE_REWARDS)}, got {sparse_reward!r}")
+    eps, weight, strict = SPARSE_REWARDS[sparse_reward]
+    return GoalNavigation(goal, xy_dims=xy_dims, sparse=True, eps=eps, weight=weight, strict=strict)
 
 
 def parse_goal(text: str) -> tuple[float, float]:

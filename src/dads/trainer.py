@@ -5,8 +5,10 @@ Each iteration:
    episode (off-policy: first ``initial_collect_steps`` with the untrained policy);
 2. ``dynamics_steps`` updates of the skill dynamics on fresh uniform batches (off-policy with
    importance weights clip(pi_now/pi_old, 1/eps, eps) when asked);
-3. ``agent_steps`` SAC updates on fresh batches, each with intrinsic rewards recomputed by the
-   *updated* dynamics (moving BN statistics) and fresh alternative skills;
+3. intrinsic rewards from the *updated* dynamics (moving BN statistics) and fresh alternative
+   skills, then ``agent_steps`` SAC updates: off-policy on fresh batches, each with its rewards
+   recomputed; on-policy (as the released code) the rewards of all the iteration's transitions
+   are computed once and the SAC minibatches are drawn from them with those rewards;
 4. on-policy: clear the buffer.
 
 Both update phases are single jitted ``lax.scan`` calls over pre-sampled batches.
@@ -19,10 +21,11 @@ import fcntl
 import json
 import os
 import time
+from collections.abc import Callable
 from dataclasses import asdict, replace
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -47,12 +50,31 @@ from dads.skill_dynamics import importance_weights
 KEEP_CHECKPOINTS = 3
 
 
-def make_phases(models: Models, reward_block_rows: int | None = None):
-    """The two jitted update phases of an iteration, as pure functions. ``reward_block_rows``: how
-    the rewards' alternatives are blocked (``skill_rewards``'s ``block_rows``; None: by backend)."""
+class Phases(NamedTuple):
+    """The jitted update phases of an iteration (pure functions of states, data and keys).
+
+    - ``dynamics(dyn_state, actor, batches) -> (dyn_state, info)``: ``dynamics_steps`` updates;
+    - ``agent(sac_state, dyn_state, batches, key) -> (sac_state, info)``: off-policy, SAC updates
+      on stacked batches, each with its rewards recomputed (fresh alternatives per batch);
+    - ``rewards(dyn_state, data, key) -> (reward, info)``: on-policy, the rewards of all the
+      iteration's transitions, once, with the updated dynamics;
+    - ``agent_fixed(sac_state, data, reward, idx, key) -> (sac_state, info)``: on-policy, SAC
+      updates on minibatches ``data[idx[t]]`` with those fixed rewards.
+    """
+
+    dynamics: Callable
+    agent: Callable
+    rewards: Callable
+    agent_fixed: Callable
+
+
+def make_phases(models: Models, reward_block_rows: int | None = None) -> Phases:
+    """The jitted update phases of an iteration. ``reward_block_rows``: how the rewards'
+    alternatives are blocked (``skill_rewards``'s ``block_rows``; None: by backend)."""
     cfg, spec, prior, sac, dyn = models.cfg, models.spec, models.prior, models.sac, models.dynamics
     reward_dyn = replace(dyn, compute_dtype=cfg.reward_dtype)  # same parameters
     local = jnp.asarray(spec.local_dims, int)
+    shared = cfg.alt_sharing == "batch"
 
     def dynamics_phase(dyn_state, actor, batches):
         def step(state, b):
@@ -69,25 +91,40 @@ def make_phases(models: Models, reward_block_rows: int | None = None):
         state, infos = jax.lax.scan(step, dyn_state, batches)
         return state, jax.tree_util.tree_map(jnp.mean, infos)
 
-    def agent_phase(sac_state, dyn_state, batches, key):
-        log_prob = partial(reward_dyn.log_prob, dyn_state)
+    def rewards(dyn_state, b, key):
+        shared_log_prob = partial(reward_dyn.log_prob_shared, dyn_state) if shared else None
+        return skill_rewards(partial(reward_dyn.log_prob, dyn_state), b["obs"], b["skill"],
+                             b["next_obs"], key, prior, cfg.num_alt_skills, cfg.reward_form,
+                             reward_block_rows, shared_log_prob)  # fmt: skip
 
+    def sac_step(state, b, reward, key):
+        sb = SACBatch(b["obs"][:, local], b["skill"], b["action"], reward,
+                      b["next_obs"][:, local], 1.0 - b["terminated"])  # fmt: skip
+        return sac.update(state, sb, key)
+
+    def agent_phase(sac_state, dyn_state, batches, key):
         def step(state, xs):
             b, k = xs
             k_alt, k_upd = jax.random.split(k)
-            reward, rinfo = skill_rewards(log_prob, b["obs"], b["skill"], b["next_obs"], k_alt,
-                                          prior, cfg.num_alt_skills, cfg.reward_form,
-                                          reward_block_rows)  # fmt: skip
-            sb = SACBatch(b["obs"][:, local], b["skill"], b["action"], reward,
-                          b["next_obs"][:, local], 1.0 - b["terminated"])  # fmt: skip
-            state, info = sac.update(state, sb, k_upd)
+            reward, rinfo = rewards(dyn_state, b, k_alt)
+            state, info = sac_step(state, b, reward, k_upd)
             return state, {**info, **rinfo}
 
         steps = batches["obs"].shape[0]
         state, infos = jax.lax.scan(step, sac_state, (batches, jax.random.split(key, steps)))
         return state, jax.tree_util.tree_map(jnp.mean, infos)
 
-    return jax.jit(dynamics_phase), jax.jit(agent_phase)
+    def agent_fixed_phase(sac_state, data, reward, idx, key):
+        def step(state, xs):
+            i, k = xs
+            b = {name: v[i] for name, v in data.items()}
+            return sac_step(state, b, reward[i], k)
+
+        state, infos = jax.lax.scan(step, sac_state, (idx, jax.random.split(key, idx.shape[0])))
+        return state, jax.tree_util.tree_map(jnp.mean, infos)
+
+    return Phases(jax.jit(dynamics_phase), jax.jit(agent_phase), jax.jit(rewards),
+                  jax.jit(agent_fixed_phase))  # fmt: skip
 
 
 FAULT_ENV = "DADS_INJECT_NAN"
@@ -153,7 +190,7 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
 
     models = Models.build(cfg, spec)
     sac, prior = models.sac, models.prior
-    dynamics_phase, agent_phase = make_phases(models)
+    phases = make_phases(models)
     buffer = ReplayBuffer(
         cfg.buffer_size if not cfg.on_policy else max(cfg.collect_steps + cfg.num_envs, 1),
         spec.obs_dim, cfg.skill_dim, spec.act_dim,
@@ -243,9 +280,17 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
             batches = buffer.sample(sample_rng, cfg.dynamics_steps, cfg.batch_size)
             if iteration == fault_at:
                 batches["next_obs"][:] = np.nan
-            new_dyn, dinfo = dynamics_phase(dyn_state, sac_state.actor, batches)
-            batches = buffer.sample(sample_rng, cfg.agent_steps, cfg.batch_size)
-            new_sac, ainfo = agent_phase(sac_state, new_dyn, batches, k_agent)
+            new_dyn, dinfo = phases.dynamics(dyn_state, sac_state.actor, batches)
+            if cfg.on_policy:  # rewards once over the iteration's transitions (spec section 4)
+                data = buffer.contents()
+                k_rew, k_upd = jax.random.split(k_agent)
+                reward, rinfo = phases.rewards(new_dyn, data, k_rew)
+                idx = buffer.sample_indices(sample_rng, cfg.agent_steps, cfg.batch_size)
+                new_sac, ainfo = phases.agent_fixed(sac_state, data, reward, idx, k_upd)
+                ainfo = {**ainfo, **rinfo}
+            else:  # rewards recomputed for every batch
+                batches = buffer.sample(sample_rng, cfg.agent_steps, cfg.batch_size)
+                new_sac, ainfo = phases.agent(sac_state, new_dyn, batches, k_agent)
             infos = {k: float(v) for k, v in {**dinfo, **ainfo}.items()}
             _check_finite(iteration, infos, {
                 "skill-dynamics parameters": new_dyn.params, "actor parameters": new_sac.actor,

@@ -19,7 +19,7 @@ from dads.envs import make_env, true_next_obs
 from dads.evaluation import env_policy
 from dads.planning import DENSE, SPARSE, MPPIConfig, enumerate_plan, mppi, shift_plan
 from dads.runs import LoadedRun
-from dads.tasks import REACH_RADIUS, GoalNavigation, navigation_metrics
+from dads.tasks import REACH_RADIUS, goal_task, navigation_metrics
 
 
 def planner_defaults(sparse: bool) -> MPPIConfig:
@@ -61,13 +61,15 @@ def navigate(
     make_task: Callable[[jax.Array], Callable] | None = None,
     render: bool = False,
     random_skills: bool = False,
+    sparse_reward: str = "released",
 ) -> NavigationResult:
     """Plan and execute towards each goal (n, 2) for ``steps`` environment steps.
 
     ``make_task(goal) -> reward`` plugs in another task (default: GoalNavigation, dense or
-    sparse). ``render`` records RGB frames of the first goal's episode. ``random_skills``
-    replaces the planner by skills drawn from the prior at each decision (the baseline that
-    planning must beat)."""
+    sparse; ``sparse_reward`` names the sparse planning reward: 'released' 5 * 1[d < 2] or
+    'unit' 1[d <= 1.5]). ``render`` records RGB frames of the first goal's episode.
+    ``random_skills`` replaces the planner by skills drawn from the prior at each decision (the
+    baseline that planning must beat)."""
     cfg, spec, prior = run.models.cfg, run.models.spec, run.models.prior
     if len(spec.xy_dims) < 2:
         raise ConfigError(f"goal navigation needs x-y coordinates; {spec.name} declares {spec.xy_dims}")
@@ -76,7 +78,7 @@ def navigate(
     n = len(goals)
     if make_task is None:
         def make_task(g):
-            return GoalNavigation(g, xy_dims=spec.xy_dims, sparse=sparse)
+            return goal_task(g, spec.xy_dims, sparse, sparse_reward)
     predict = dynamics_predictor(run)
     state_free = len(run.models.dynamics.input_dims) == 0  # faithful x-y prior: q(delta | z)
 

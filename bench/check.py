@@ -3,8 +3,8 @@ one line per broken guard, when a number falls below its floor. `make bench` run
 
     python bench/check.py [RESULTS_DIR]
 
-The floors are ratios measured in the same run (machine-independent as far as they can be) or the
-issue's absolute targets, set with room for the noise of shared 2-core machines: they catch a
+The floors are ratios measured in the same run (machine-independent as far as they can be) or
+absolute targets (named in each guard), set with room for the noise of shared 2-core machines: they catch a
 regression (a lost jit, a host round trip, a reward that stops fusing), not a 10% wobble.
 """
 
@@ -38,20 +38,50 @@ def _prof(row: dict, key: str) -> float:
     return row["profile_one_iteration"][key]
 
 
+def _per_transition(r: dict) -> bool:
+    return r.get("alt_sharing", "per-transition") == "per-transition"
+
+
 def _loop_agent_at_roofline(result: dict) -> bool:
+    """The reward-bound agent phases (per-transition alternatives, float32) at 0.6 of the roofline."""
     roof = result["f32_matmul_roofline_gflops"]
-    return _rows(lambda r: r["reward_dtype"] == "float32",
+    return _rows(lambda r: r["reward_dtype"] == "float32" and _per_transition(r),
                  lambda r: _prof(r, "agent_phase_gflops") >= 0.6 * roof)(result)  # fmt: skip
 
 
+def _loop_sps(result: dict, preset: str, sharing: str, L: int = 100, dtype: str = "float32") -> float:
+    (row,) = [r for r in result["rows"] if (r["preset"], r.get("alt_sharing", "per-transition"),
+              r.get("num_alt_skills", 100), r["reward_dtype"]) == (preset, sharing, L, dtype)]  # fmt: skip
+    return row["env_steps_per_s"]
+
+
 def _loop_bf16_speedup(result: dict) -> bool:
-    """bf16 rewards (SAC in float32) at least 1.15x the all-float32 loop, for each preset (1.27-1.37x
-    on AVX512-BF16 CPUs, 2.1x on AMX ones; a bf16 path that fell back to float32 gives 1.0x)."""
-    sps = {(r["preset"], r["reward_dtype"], r.get("sac_dtype", "float32")): r["env_steps_per_s"]
-           for r in result["rows"]}  # fmt: skip
-    presets = {p for p, _, _ in sps}
-    f32, bf16 = ("float32", "float32"), ("bfloat16", "float32")
-    return bool(presets) and all(sps[(p, *bf16)] >= 1.15 * sps[(p, *f32)] for p in presets)
+    """bf16 rewards (SAC in float32) at least 1.15x the all-float32 off-policy loop with
+    per-transition alternatives, whose time is the reward's (1.3x on AVX512-BF16 CPUs, 2.1x on
+    AMX ones; a bf16 path that fell back to float32 gives 1.0x). Elsewhere SAC dominates."""
+    off = "ant-xy-offpolicy", "per-transition"
+    return _loop_sps(result, *off, dtype="bfloat16") >= 1.15 * _loop_sps(result, *off)
+
+
+def _onpolicy_rewards_once(result: dict) -> bool:
+    """On-policy: rewards once per iteration make the agent phase at least 2x faster than the
+    per-batch schedule, timed in the same run (3.2x measured: ~8x less reward arithmetic)."""
+    return _rows(lambda r: r["preset"] == "ant-xy-onpolicy" and r["reward_dtype"] == "float32"
+                 and _per_transition(r),
+                 lambda r: _prof(r, "agent_phase_per_batch_rewards_s")
+                 >= 2.0 * _prof(r, "agent_phase_s"))(result)  # fmt: skip
+
+
+def _shared_speedup(result: dict) -> bool:
+    """Off-policy, float32: shared alternatives (L = 100) at least 2.5x per-transition (4.2x)."""
+    off = "ant-xy-offpolicy"
+    return _loop_sps(result, off, "batch") >= 2.5 * _loop_sps(result, off, "per-transition")
+
+
+def _shared_large_L_cheap(result: dict) -> bool:
+    """Shared alternatives make L nearly free: L = 1000 at least 0.5x the steps/s of L = 100."""
+    off = "ant-xy-offpolicy", "batch"
+    return _loop_sps(result, *off, L=1000) >= 0.5 * _loop_sps(result, *off, L=100)
 
 
 def _bf16_learns_as_well(result: dict) -> bool:
@@ -60,6 +90,15 @@ def _bf16_learns_as_well(result: dict) -> bool:
     ref = rows.pop("float32")
     return bool(rows) and all(r[k]["mean"] >= 0.8 * ref[k]["mean"] for r in rows.values()
                               for k in ("eval_reward", "eval_distinctness"))  # fmt: skip
+
+
+def _shared_learns_as_well(result: dict) -> bool:
+    """Shared alternatives: mean eval reward and distinctness at least 0.8 of per-transition's, and
+    planning Delta at most 1.25x of it."""
+    rows = {r["variant"]: r for r in result["rows"]}
+    ref, shared = rows["per-transition"], rows["batch"]
+    return (all(shared[k]["mean"] >= 0.8 * ref[k]["mean"] for k in ("eval_reward", "eval_distinctness"))
+            and shared["planning_delta"]["mean"] <= 1.25 * ref["planning_delta"]["mean"])  # fmt: skip
 
 
 def _scaling_linear_in_L(result: dict) -> bool:
@@ -80,7 +119,7 @@ GUARDS: dict[str, list[Guard]] = {
     ],
     "reward_throughput": [
         (
-            "float32 full-observation reward at least 0.5 of the roofline (the issue's target)",
+            "float32 full-observation reward at least 0.5 of the roofline (target: half the roofline)",
             _rows(lambda r: r["model"] == "humanoid-full", lambda r: r["f32_fraction_of_roofline"] >= 0.5),
         ),
         (
@@ -102,10 +141,20 @@ GUARDS: dict[str, list[Guard]] = {
             ),
         ),
         ("bf16 rewards at least 1.15x float32 end to end", _loop_bf16_speedup),
+        ("on-policy rewards once per iteration at least 2x the per-batch agent phase",
+         _onpolicy_rewards_once),
+        ("shared alternatives at least 2.5x per-transition off-policy", _shared_speedup),
+        ("shared alternatives: L = 1000 at least 0.5x the speed of L = 100", _shared_large_L_cheap),
+        (
+            "shared alternatives (L = 100, float32): agent phase SAC-bound (SAC at least 0.7 of it)",
+            _rows(lambda r: r.get("alt_sharing") == "batch" and r.get("num_alt_skills") == 100
+                  and r["reward_dtype"] == "float32",
+                  lambda r: _prof(r, "sac_fraction_of_agent_phase") >= 0.7),
+        ),
     ],
     "planner_latency": [
         (
-            "dense MPPI decision (x-y prior, 1 goal) under 20 ms (the issue's target)",
+            "dense MPPI decision (x-y prior, 1 goal) under 20 ms (target: 20 ms on a CPU)",
             _rows(
                 lambda r: r["planner"] == "dense" and r["goals"] == 1,
                 lambda r: r["ms_per_decision_state_free"] < 20.0,
@@ -119,6 +168,9 @@ GUARDS: dict[str, list[Guard]] = {
     "memory": [("every preset under 4 GiB peak RSS", _rows(_any, lambda r: r["peak_rss_mib"] < 4096))],
     "scaling": [("iteration time linear in L (100 -> 500: 2.5x to 7x)", _scaling_linear_in_L)],
     "bf16_effect": [("bf16 opt-ins learn the point-mass 0.8 as well as float32", _bf16_learns_as_well)],
+    "alt_sharing_learning": [
+        ("shared alternatives learn the point-mass 0.8 as well as per-transition", _shared_learns_as_well)
+    ],
 }
 
 

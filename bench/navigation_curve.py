@@ -52,12 +52,14 @@ def main() -> None:
     rows_m = read_metrics(run_dir)
     steps_of = {int(r["iteration"]): int(r["env_steps"]) for r in rows_m}
     # training seconds up to each iteration: env steps / env_steps_per_s summed (collection and
-    # updates; evaluation and checkpoints excluded)
+    # updates; evaluation and checkpoints excluded); an iteration slower than 5x the median (a
+    # paused or suspended process) counts as the median
     secs, total = {}, 0.0
-    prev = rows_m[0]["env_steps"] - 500 if rows_m else 0
-    for r in rows_m:
-        total += (r["env_steps"] - prev) / max(r["env_steps_per_s"], 1e-9)
-        prev = r["env_steps"]
+    per_iter = [(r["env_steps"] - p["env_steps"]) / max(r["env_steps_per_s"], 1e-9)
+                for p, r in zip(rows_m, rows_m[1:], strict=False)]  # fmt: skip
+    med = float(np.median(per_iter)) if per_iter else 0.0
+    for i, r in enumerate(rows_m):
+        total += min(per_iter[i - 1], 5 * med) if i else 0.0
         secs[int(r["iteration"])] = total
     csv_path = out / "navigation_curve.csv"
     done = {}
@@ -65,7 +67,8 @@ def main() -> None:
         with open(csv_path) as f:
             done = {int(r["iteration"]): r for r in csv.DictReader(f)}
     goals = goal_set("paper-goals")
-    ckpts = sorted(Path(ns.checkpoints).glob("ckpt_*.npz"), key=lambda q: int(CKPT_RE.search(q.name).group(1)))
+    ckpts = sorted(Path(ns.checkpoints).glob("ckpt_*.npz"),
+                   key=lambda q: int(CKPT_RE.search(q.name).group(1)))  # fmt: skip
     rows, last = list(done.values()), -(10**12)
     for c in ckpts:
         it = int(CKPT_RE.search(c.name).group(1))
@@ -101,9 +104,8 @@ def main() -> None:
         summary["random_skills"] = {"delta_mean": mean, "delta_std": std, "reached": reached}
     for thr in (0.5, 0.35):
         first = next((r for r in rows if float(r["delta_mean"]) < thr), None)
-        summary[f"first_below_{thr}"] = (
-            {"env_steps": int(first["env_steps"]), "train_hours": float(first["train_hours"])} if first else None
-        )
+        summary[f"first_below_{thr}"] = None if first is None else {
+            "env_steps": int(first["env_steps"]), "train_hours": float(first["train_hours"])}
     summary["rows"] = len(rows)
     summary_path.write_text(json.dumps(summary, indent=2))
     import matplotlib

@@ -10,6 +10,6 @@ from pathlib import Path
 
 HERE = Path(__file__).parent
 for name in ("sac_throughput", "reward_throughput", "loop_throughput", "planner_latency",
-             "memory", "scaling", "bf16_effect"):  # fmt: skip
+             "memory", "scaling", "bf16_effect", "alt_sharing_learning"):  # fmt: skip
     print(f"== {name}", flush=True)
     subprocess.run([sys.executable, str(HERE / f"{name}.py")], check=True)

@@ -1,0 +1,45 @@
+"""The shipped Ant skills (``pretrained/ant-xy``): they load from a fresh clone, and zero-shot
+planning with them reaches paper goals that random skills do not."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from cli_helpers import dads
+
+from dads.runs import load_run
+from dads.zero_shot import navigate
+
+ANT = Path(__file__).parents[1] / "pretrained" / "ant-xy"
+GOALS = [(10.0, 10.0), (0.0, -10.0)]  # two of the six paper goals (spec section 7)
+
+
+@pytest.fixture(scope="module")
+def ant():
+    assert (ANT / "model.npz").is_file(), "pretrained/ant-xy is part of the repository"
+    return load_run(ANT)
+
+
+def test_pretrained_ant_is_small_and_documented(ant):
+    assert (ANT / "model.npz").stat().st_size < 8 * 2**20  # a few MB: no optimiser, no replay
+    cfg = json.loads((ANT / "config.json").read_text())
+    assert cfg["env"] == "ant" and cfg["xy_prior"] and not cfg["prior_state_input"]
+    assert ant.meta["env_steps"] >= 1_000_000
+    assert len((ANT / "metrics.csv").read_text().splitlines()) > 100
+    assert "dads train" in (ANT / "README.md").read_text()
+
+
+def test_pretrained_ant_plans_to_paper_goals(ant):
+    res = navigate(ant, GOALS, steps=200, seed=0)
+    deltas = [m["delta"] for m in res.metrics]
+    rnd = navigate(ant, GOALS, steps=200, seed=0, random_skills=True)
+    assert max(deltas) < 0.5, (deltas, res.metrics)
+    assert np.mean([m["delta"] for m in rnd.metrics]) > 0.8  # random skills do not get there
+
+
+def test_pretrained_ant_cli(tmp_path):
+    r = dads("plan", "--run", ANT, "--goal", "10,10", "--steps", "40", "--out", tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    report = json.loads(r.stdout)
+    assert report["final_distance"] < np.hypot(10, 10)  # it went towards the goal

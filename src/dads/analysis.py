@@ -10,6 +10,9 @@ its data in a CSV of the same name, in ``RUN/analysis/``:
 - ``prediction_error``: open-loop skill-dynamics rollout against the real trajectory, error
   normalised by the norm of the actual position, against the horizon (appendix);
 - ``coverage``: distinct 1x1 x-y cells visited by 48 skills drawn from the prior.
+
+``compare`` (``dads analyze --compare RUN ...``) puts several runs side by side (paper fig. 6:
+DADS against DIAYN): the skill variance of each, on the same skills, and their x-y traces.
 """
 
 from __future__ import annotations
@@ -23,9 +26,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from dads.config import ConfigError
 from dads.envs import make_env
 from dads.evaluation import env_policy, rollout
-from dads.plots import plot_curves, plot_heatmap, plot_traces
+from dads.plots import plot_curves, plot_heatmap, plot_traces, plot_traces_side_by_side
 from dads.runs import LoadedRun
 from dads.zero_shot import dynamics_predictor
 
@@ -117,9 +121,28 @@ def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int =
     plot_traces(tr, al, xy, zi, out / "interpolation.png", "interpolation between two skills")
     _write_csv(out / "interpolation.csv", ["skill", *zcols, "t", *pos_cols], _trace_rows(tr, zi, xy))
 
-    # prediction error vs horizon: open-loop dynamics vs the real trajectory
-    zp = prior.sample_np(np.random.default_rng(seed + 2), 16)
+    # prediction error vs horizon: open-loop dynamics vs the real trajectory (DADS runs only:
+    # DIAYN learns no dynamics)
+    if cfg.algorithm != "diayn":
+        results.update(_prediction_error(run, out, steps, seed, xy))
+
+    # coverage: distinct 1x1 cells over 48 skills from the prior
+    zc = prior.sample_np(np.random.default_rng(seed + 3), coverage_skills)
+    tr, al = rollout_skills(run, zc, steps, seed + 3)
+    cells = np.unique(np.floor(tr[:, :, xy][al]).astype(int), axis=0)
+    results["coverage_cells"] = int(len(cells))
+    plot_traces(tr, al, xy, zc, out / "coverage.png",
+                f"coverage: {len(cells)} distinct 1x1 cells, {coverage_skills} skills")  # fmt: skip
+    _write_csv(out / "coverage.csv", [f"cell_{c}" for c in pos_cols], cells.tolist())
+    (out / "analysis.json").write_text(json.dumps(results, indent=2))
+    return results
+
+
+def _prediction_error(run: LoadedRun, out: Path, steps: int, seed: int, xy: list[int]) -> dict:
+    """Open-loop skill-dynamics rollouts of 16 skills against their real trajectories."""
+    zp = run.models.prior.sample_np(np.random.default_rng(seed + 2), 16)
     tr, al = rollout_skills(run, zp, steps, seed + 2)
+    t = np.arange(steps + 1)
     predict = dynamics_predictor(run)
 
     def open_loop(o, _):
@@ -136,15 +159,57 @@ def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int =
                 "skill-dynamics prediction error")  # fmt: skip
     _write_csv(out / "prediction_error.csv", ["horizon", "error_mean", "error_std"],
                zip(t[1:], err_mean, err_std, strict=True))  # fmt: skip
-    results["prediction_error_at_horizon"] = float(err_mean[-1])
+    return {"prediction_error_at_horizon": float(err_mean[-1])}
 
-    # coverage: distinct 1x1 cells over 48 skills from the prior
-    zc = prior.sample_np(np.random.default_rng(seed + 3), coverage_skills)
-    tr, al = rollout_skills(run, zc, steps, seed + 3)
-    cells = np.unique(np.floor(tr[:, :, xy][al]).astype(int), axis=0)
-    results["coverage_cells"] = int(len(cells))
-    plot_traces(tr, al, xy, zc, out / "coverage.png",
-                f"coverage: {len(cells)} distinct 1x1 cells, {coverage_skills} skills")  # fmt: skip
-    _write_csv(out / "coverage.csv", [f"cell_{c}" for c in pos_cols], cells.tolist())
-    (out / "analysis.json").write_text(json.dumps(results, indent=2))
-    return results
+
+def skill_variance(run: LoadedRun, skills: np.ndarray, repeats: int, steps: int, seed: int) -> np.ndarray:
+    """(steps + 1,) std of the x-y position over ``repeats`` stochastic rollouts of each skill,
+    as a norm over x-y, divided by the norm of the mean position, averaged over the skills."""
+    xy = list(run.models.spec.xy_dims)
+    tr, _ = rollout_skills(run, np.repeat(skills, repeats, 0), steps, seed)
+    pos = tr[:, :, xy].reshape(steps + 1, len(skills), repeats, len(xy))
+    spread = np.linalg.norm(pos.std(2), axis=-1)
+    norm = np.linalg.norm(pos.mean(2), axis=-1)
+    return np.where(norm > 1e-6, spread / np.maximum(norm, 1e-6), 0.0).mean(1)
+
+
+def compare(runs: list[LoadedRun], labels: list[str], out_dir: Path, steps: int | None = None,
+            seed: int = 0, skills: int = 20, repeats: int = 10) -> dict:  # fmt: skip
+    """Skill variance (paper fig. 6) and x-y traces of several runs on the same skills. Runs with
+    the same label (e.g. seeds of one method) are one curve: mean and std over them.
+
+    Writes ``skill_variance.png|csv`` (one row per run, label and step) and ``traces.png`` (a
+    3 x 3 skill grid, one panel per run). Returns the final normalised std per label."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    prior = runs[0].models.prior
+    if any(r.models.prior != prior for r in runs):
+        raise ConfigError("--compare needs runs with the same skill prior (type and dimension)")
+    if any(r.models.spec.xy_dims != runs[0].models.spec.xy_dims for r in runs):
+        raise ConfigError("--compare needs runs with the same x-y dims")
+    steps = steps or runs[0].models.cfg.episode_length
+    base = prior.grid(skills) if prior.discrete else prior.sample_np(np.random.default_rng(seed), skills)
+    curves = [skill_variance(r, base, repeats, steps, seed + 1) for r in runs]
+    t = np.arange(steps + 1)
+    grouped: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for label in dict.fromkeys(labels):
+        c = np.stack([v for v, lab in zip(curves, labels, strict=True) if lab == label])
+        n = len(c)
+        grouped[f"{label} ({n} run{'s' if n > 1 else ''})"] = (c.mean(0)[1:], c.std(0)[1:])
+    plot_curves(t[1:], grouped, out / "skill_variance.png", "time step",
+                "std of x-y / ||mean x-y||",
+                f"skill variance: {skills} skills x {repeats} rollouts")  # fmt: skip
+    _write_csv(out / "skill_variance.csv", ["run", "label", "t", "normalised_std"],
+               [[i, lab, int(k), float(v[k])] for i, (v, lab) in enumerate(zip(curves, labels, strict=True))
+                for k in t])  # fmt: skip
+    grid = prior.grid(9)
+    panels = []
+    for r, lab in zip(runs, labels, strict=True):
+        tr, al = rollout_skills(r, grid, steps, seed)
+        panels.append((tr, al, lab))
+    plot_traces_side_by_side(panels, list(runs[0].models.spec.xy_dims), grid, out / "traces.png")
+    result = {lab: float(np.mean([v[-1] for v, x in zip(curves, labels, strict=True) if x == lab]))
+              for lab in dict.fromkeys(labels)}  # fmt: skip
+    summary = {"final_normalised_std": result, "labels": labels}
+    (out / "compare.json").write_text(json.dumps(summary, indent=2))
+    return {"final_normalised_std": result}

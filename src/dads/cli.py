@@ -81,7 +81,13 @@ def build_parser() -> argparse.ArgumentParser:
                     help="also run random skills instead of the planner")
     ev.add_argument("--out", default=None, help="output directory (default RUN/eval/PROTOCOL)")
     an = sub.add_parser("analyze", help="figures about the skills (paper fig. 5, 6, appendix)")
-    an.add_argument("--run", required=True, help="a training run directory")
+    an.add_argument("--run", default=None, help="a training run directory")
+    an.add_argument("--compare", nargs="+", metavar="RUN", default=None,
+                    help="instead of --run: skill variance and traces of several runs side by side "
+                         "(paper fig. 6); runs with the same label are averaged")
+    an.add_argument("--labels", default=None,
+                    help="with --compare: comma-separated labels, one per run (default: each run's "
+                         "--algorithm)")
     an.add_argument("--steps", type=int, default=None, help="rollout length (default: episode length)")
     an.add_argument("--seed", type=int, default=0)
     an.add_argument("--out", default=None, help="output directory (default RUN/analysis)")
@@ -192,6 +198,10 @@ def cmd_evaluate(ns: argparse.Namespace) -> int:
 def cmd_analyze(ns: argparse.Namespace) -> int:
     if ns.steps is not None:
         _positive("steps", ns.steps)
+    if (ns.run is None) == (ns.compare is None):
+        raise ConfigError("give either --run RUN or --compare RUN [RUN ...]")
+    if ns.compare is not None:
+        return _compare(ns)
     run = _load(ns.run)
     out = Path(ns.out or Path(ns.run) / "analysis")
     _writable(out)
@@ -211,6 +221,21 @@ def cmd_export(ns: argparse.Namespace) -> int:
 
     path = export_run(ns.run, out)
     print(json.dumps({"out": str(out), "model": str(path), "bytes": path.stat().st_size}, indent=2))
+    return 0
+
+
+def _compare(ns: argparse.Namespace) -> int:
+    runs = [_load(r) for r in ns.compare]
+    labels = ns.labels.split(",") if ns.labels else [r.models.cfg.algorithm for r in runs]
+    if len(labels) != len(runs) or not all(labels):
+        raise ConfigError(f"--labels must give one non-empty label per run ({len(runs)}), got {ns.labels!r}")
+    if ns.out is None:
+        raise ConfigError("--compare needs --out DIR")
+    out = Path(ns.out)
+    _writable(out)
+    from dads.analysis import compare
+
+    print(json.dumps({"out": str(out), **compare(runs, labels, out, ns.steps, ns.seed)}, indent=2))
     return 0
 
 

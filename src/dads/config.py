@@ -23,6 +23,11 @@ __all__ = ["PRESETS", "ConfigError", "TrainConfig", "parse_dims", "preset_config
 
 @dataclass
 class TrainConfig:
+    # ---- method ------------------------------------------------------------------------------
+    algorithm: str = "dads"
+    """'dads' (skill dynamics, the DADS reward) or 'diayn' (the DIAYN baseline: a skill
+    discriminator q(z | s') in the skill dynamics' place, reward log q(z | s') - log p(z))."""
+
     # ---- environment -------------------------------------------------------------------------
     env: str = "point-mass"
     """Environment: point-mass, ant, halfcheetah, humanoid, or any gymnasium id (then give
@@ -175,6 +180,11 @@ class TrainConfig:
             if getattr(self, name) not in ("float32", "bfloat16"):
                 flag = "--" + name.replace("_", "-")
                 raise ConfigError(f"{flag} must be 'float32' or 'bfloat16', got {getattr(self, name)!r}")
+        if self.algorithm not in ("dads", "diayn"):
+            raise ConfigError(f"--algorithm must be 'dads' or 'diayn', got {self.algorithm!r}")
+        if self.algorithm == "diayn" and self.alt_sharing != "per-transition":
+            raise ConfigError("--alt-sharing applies to the DADS reward only (DIAYN's reward has no "
+                              "alternative skills)")  # fmt: skip
         if self.alt_sharing not in ("per-transition", "batch"):
             raise ConfigError(
                 f"--alt-sharing must be 'per-transition' or 'batch', got {self.alt_sharing!r}"
@@ -280,6 +290,11 @@ PRESETS: dict[str, dict[str, Any]] = {
         checkpoint_every=20, eval_every=20,
     ),
 }  # fmt: skip
+
+# DIAYN baselines (paper section 6): the DADS presets' schedules, networks and SAC,
+# with the skill discriminator in the skill dynamics' place.
+PRESETS["ant-xy-diayn-offpolicy"] = dict(PRESETS["ant-xy-offpolicy"], algorithm="diayn")
+PRESETS["point-mass-diayn"] = dict(PRESETS["point-mass"], algorithm="diayn")
 
 
 def preset_config(name: str, **overrides: Any) -> TrainConfig:

@@ -11,6 +11,11 @@ Metric names (columns):
   evaluation and checkpoints excluded); ``nonfinite_resets``: envs reset because they produced a
   non-finite state;
 - ``eval_*``: written on evaluation iterations only (see ``dads.evaluation``).
+
+DIAYN runs (``--algorithm diayn``) have ``discriminator_loss`` (-mean w log q(z | s')),
+``discriminator_log_lik`` (mean log q(z | s') on its training batches) and, for discrete skills,
+``discriminator_accuracy`` in place of ``dynamics_nll``, and no ``log_q_alt`` or
+``eval_prediction_error``; ``intrinsic_reward`` is then the DIAYN reward log q(z | s') - log p(z).
 """
 
 from __future__ import annotations
@@ -29,14 +34,19 @@ COLUMNS = [
 ]  # fmt: skip
 
 
+DIAYN_COLUMNS = [c for c in COLUMNS if c not in ("log_q_alt", "dynamics_nll", "eval_prediction_error")]
+DIAYN_COLUMNS[DIAYN_COLUMNS.index("is_weight"):DIAYN_COLUMNS.index("is_weight")] = [
+    "discriminator_loss", "discriminator_log_lik", "discriminator_accuracy"]  # fmt: skip
+
+
 class MetricsLogger:
     """Appends rows to ``metrics.csv`` and scalars to TensorBoard events in ``run_dir/tb``."""
 
-    def __init__(self, run_dir: Path, tensorboard: bool = True):
+    def __init__(self, run_dir: Path, tensorboard: bool = True, columns: list[str] = COLUMNS):
         self.path = Path(run_dir) / "metrics.csv"
         new = not self.path.exists()
         self._file = open(self.path, "a", newline="")
-        self._csv = csv.DictWriter(self._file, fieldnames=COLUMNS, extrasaction="ignore")
+        self._csv = csv.DictWriter(self._file, fieldnames=columns, extrasaction="ignore")
         if new:
             self._csv.writeheader()
         self._tb = SummaryWriter(str(Path(run_dir) / "tb")) if tensorboard else None

@@ -18,10 +18,7 @@ def _save(fig, path: Path) -> None:
     plt.close(fig)
 
 
-def plot_traces(traj: np.ndarray, alive: np.ndarray, xy_dims, skills: np.ndarray, path: Path,
-                title: str = "") -> None:  # fmt: skip
-    """x-y traces of the skills (x against time when only one coordinate is declared)."""
-    fig, ax = plt.subplots(figsize=(5, 5))
+def _draw_traces(ax, traj: np.ndarray, alive: np.ndarray, xy_dims, skills: np.ndarray, title: str) -> None:
     colors = plt.cm.hsv(np.linspace(0, 1, len(skills), endpoint=False))
     for i in range(traj.shape[1]):
         steps = int(alive[:, i].sum())
@@ -44,6 +41,22 @@ def plot_traces(traj: np.ndarray, alive: np.ndarray, xy_dims, skills: np.ndarray
         ax.legend(fontsize=6, loc="best", title="z", title_fontsize=7)
     ax.set_title(title)
     ax.grid(alpha=0.3)
+
+
+def plot_traces(traj: np.ndarray, alive: np.ndarray, xy_dims, skills: np.ndarray, path: Path,
+                title: str = "") -> None:  # fmt: skip
+    """x-y traces of the skills (x against time when only one coordinate is declared)."""
+    fig, ax = plt.subplots(figsize=(5, 5))
+    _draw_traces(ax, traj, alive, xy_dims, skills, title)
+    _save(fig, path)
+
+
+def plot_traces_side_by_side(panels: list[tuple[np.ndarray, np.ndarray, str]], xy_dims,
+                             skills: np.ndarray, path: Path) -> None:  # fmt: skip
+    """One x-y trace panel per (traj, alive, title), the same skills in each, side by side."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.5 * len(panels), 4.8), squeeze=False)
+    for ax, (traj, alive, title) in zip(axes[0], panels, strict=True):
+        _draw_traces(ax, traj, alive, xy_dims, skills, title)
     _save(fig, path)
 
 

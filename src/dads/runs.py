@@ -25,6 +25,7 @@ from typing import Any
 import jax
 
 from dads import checkpoint
+from dads.baselines.diayn import DiscriminatorState, SkillDiscriminator, discriminator_for
 from dads.config import ConfigError, TrainConfig
 from dads.envs import EnvSpec
 from dads.sac import SAC, SACState, sac_for
@@ -51,26 +52,43 @@ def list_checkpoints(run_dir: Path) -> list[Path]:
 
 @dataclass
 class Models:
-    """The learned objects of a run, rebuilt from its config."""
+    """The learned objects of a run, rebuilt from its config. ``skill_model`` is what the trainer
+    fits before the agent and what the intrinsic reward comes from: the skill dynamics (DADS) or
+    the skill discriminator (``--algorithm diayn``)."""
 
     cfg: TrainConfig
     spec: EnvSpec
     prior: SkillPrior
     sac: SAC
-    dynamics: SkillDynamics
+    skill_model: SkillDynamics | SkillDiscriminator
 
     @classmethod
     def build(cls, cfg: TrainConfig, spec: EnvSpec) -> Models:
         prior = SkillPrior(cfg.skill_type, cfg.skill_dim)
+        if cfg.algorithm == "diayn":
+            return cls(cfg, spec, prior, sac_for(cfg, spec), discriminator_for(cfg, spec))
         dynamics = dynamics_for(cfg, spec)
         if cfg.alt_sharing == "batch" and not dynamics.state_free:
             raise ConfigError(f"--alt-sharing batch needs state-free skill dynamics; here the x-y "
                               f"dims {spec.xy_dims} include non-global dims the network sees")  # fmt: skip
         return cls(cfg, spec, prior, sac_for(cfg, spec), dynamics)
 
+    @property
+    def skill_key(self) -> str:
+        """The skill model's name in checkpoints: 'dynamics' (DADS) or 'discriminator' (DIAYN)."""
+        return "discriminator" if self.cfg.algorithm == "diayn" else "dynamics"
+
+    @property
+    def dynamics(self) -> SkillDynamics:
+        """The skill dynamics; a DIAYN run has none (ConfigError, one line)."""
+        if not isinstance(self.skill_model, SkillDynamics):
+            raise ConfigError("this is a DIAYN run: it learns a skill discriminator, not skill dynamics, "
+                              "so it cannot plan zero-shot (plan with a DADS run)")  # fmt: skip
+        return self.skill_model
+
     def init(self, key: jax.Array) -> dict[str, Any]:
         k1, k2, k3 = jax.random.split(key, 3)
-        return {"sac": self.sac.init(k1), "dynamics": self.dynamics.init(k2), "key": k3}
+        return {"sac": self.sac.init(k1), self.skill_key: self.skill_model.init(k2), "key": k3}
 
 
 def spec_to_json(spec: EnvSpec) -> dict[str, Any]:
@@ -103,18 +121,21 @@ class LoadedRun:
 
     models: Models
     sac_state: SACState
-    dynamics_state: DynamicsState
+    dynamics_state: DynamicsState | DiscriminatorState
+    """The skill model's state: skill dynamics (DADS) or discriminator (DIAYN)."""
     meta: dict[str, Any]
 
 
 MODEL_FILE = "model.npz"
 
 
-def _inference_tree(tree: dict[str, Any]) -> dict[str, Any]:
-    """The parts of a run's state that planning and analysis use."""
-    return {"actor": tree["sac"].actor,
-            "dynamics": {"params": tree["dynamics"].params,
-                         "batch_stats": tree["dynamics"].batch_stats}}  # fmt: skip
+def _inference_tree(models: Models, sac_state: SACState, skill_state: Any) -> dict[str, Any]:
+    """The parts of a run's state that planning and analysis use: the actor and the skill model's
+    parameters (and BatchNorm statistics), no optimiser states."""
+    skill = {"params": skill_state.params}
+    if hasattr(skill_state, "batch_stats"):
+        skill["batch_stats"] = skill_state.batch_stats
+    return {"actor": sac_state.actor, models.skill_key: skill}
 
 
 def export_run(run_dir: str | Path, out_dir: str | Path) -> Path:
@@ -128,7 +149,7 @@ def export_run(run_dir: str | Path, out_dir: str | Path) -> Path:
     for name in ("config.json", "env_spec.json", "metrics.csv", "summary.json"):
         if (run_dir / name).is_file():
             shutil.copyfile(run_dir / name, out_dir / name)
-    tree = _inference_tree({"sac": run.sac_state, "dynamics": run.dynamics_state})
+    tree = _inference_tree(run.models, run.sac_state, run.dynamics_state)
     meta = {k: run.meta[k] for k in ("iteration", "env_steps", "episodes") if k in run.meta}
     meta.update(config=run.meta.get("config"), env_spec=run.meta.get("env_spec"), exported_from=str(run_dir))
     checkpoint.save(out_dir / MODEL_FILE, tree, meta)
@@ -148,9 +169,10 @@ def load_run(run_dir: str | Path) -> LoadedRun:
     models = Models.build(cfg, spec)
     if not list_checkpoints(run_dir) and (run_dir / MODEL_FILE).is_file():  # an exported run
         full = models.init(jax.random.PRNGKey(0))
-        tree, meta, _ = checkpoint.load(run_dir / MODEL_FILE, _inference_tree(full))
+        template = _inference_tree(models, full["sac"], full[models.skill_key])
+        tree, meta, _ = checkpoint.load(run_dir / MODEL_FILE, template)
         sac_state = full["sac"].replace(actor=tree["actor"])
-        dyn = full["dynamics"].replace(**tree["dynamics"])
-        return LoadedRun(models, sac_state, dyn, meta)
+        skill_state = full[models.skill_key].replace(**tree[models.skill_key])
+        return LoadedRun(models, sac_state, skill_state, meta)
     tree, meta, _ = load_latest(models, run_dir)
-    return LoadedRun(models, tree["sac"], tree["dynamics"], meta)
+    return LoadedRun(models, tree["sac"], tree[models.skill_key], meta)

@@ -37,9 +37,9 @@ from dads.collect import Collector
 from dads.config import ConfigError, TrainConfig
 from dads.envs import make_env
 from dads.errors import NumericsError
-from dads.evaluation import env_policy, rollout, skill_quality
+from dads.evaluation import discriminator_quality, env_policy, rollout, skill_quality
 from dads.intrinsic_reward import skill_rewards
-from dads.metrics import MetricsLogger, truncate_metrics
+from dads.metrics import COLUMNS, DIAYN_COLUMNS, MetricsLogger, truncate_metrics
 from dads.networks import tanh_gaussian_log_prob_of_action
 from dads.plots import plot_traces
 from dads.replay import ReplayBuffer
@@ -53,7 +53,8 @@ KEEP_CHECKPOINTS = 3
 class Phases(NamedTuple):
     """The jitted update phases of an iteration (pure functions of states, data and keys).
 
-    - ``dynamics(dyn_state, actor, batches) -> (dyn_state, info)``: ``dynamics_steps`` updates;
+    - ``dynamics(dyn_state, actor, batches) -> (dyn_state, info)``: ``dynamics_steps`` updates of
+      the skill model (skill dynamics; the discriminator for ``--algorithm diayn``);
     - ``agent(sac_state, dyn_state, batches, key) -> (sac_state, info)``: off-policy, SAC updates
       on stacked batches, each with its rewards recomputed (fresh alternatives per batch);
     - ``rewards(dyn_state, data, key) -> (reward, info)``: on-policy, the rewards of all the
@@ -71,8 +72,10 @@ class Phases(NamedTuple):
 def make_phases(models: Models, reward_block_rows: int | None = None) -> Phases:
     """The jitted update phases of an iteration. ``reward_block_rows``: how the rewards'
     alternatives are blocked (``skill_rewards``'s ``block_rows``; None: by backend)."""
-    cfg, spec, prior, sac, dyn = models.cfg, models.spec, models.prior, models.sac, models.dynamics
-    reward_dyn = replace(dyn, compute_dtype=cfg.reward_dtype)  # same parameters
+    cfg, spec, prior, sac = models.cfg, models.spec, models.prior, models.sac
+    model = models.skill_model  # skill dynamics (DADS) or skill discriminator (DIAYN)
+    diayn = cfg.algorithm == "diayn"
+    reward_dyn = None if diayn else replace(model, compute_dtype=cfg.reward_dtype)  # same parameters
     local = jnp.asarray(spec.local_dims, int)
     shared = cfg.alt_sharing == "batch"
 
@@ -85,13 +88,15 @@ def make_phases(models: Models, reward_block_rows: int | None = None) -> Phases:
                 w = importance_weights(logp_now, b["logp"], cfg.is_clip)
             else:
                 w = jnp.ones_like(b["logp"])
-            state, info = dyn.update(state, b["obs"], b["skill"], b["next_obs"], w)
+            state, info = model.update(state, b["obs"], b["skill"], b["next_obs"], w)
             return state, {**info, "is_weight": jnp.mean(w)}
 
         state, infos = jax.lax.scan(step, dyn_state, batches)
         return state, jax.tree_util.tree_map(jnp.mean, infos)
 
     def rewards(dyn_state, b, key):
+        if diayn:  # log q(z | s') - log p(z) with the current discriminator (no alternatives)
+            return model.rewards(dyn_state, b["next_obs"], b["skill"])
         shared_log_prob = partial(reward_dyn.log_prob_shared, dyn_state) if shared else None
         return skill_rewards(partial(reward_dyn.log_prob, dyn_state), b["obs"], b["skill"],
                              b["next_obs"], key, prior, cfg.num_alt_skills, cfg.reward_form,
@@ -165,8 +170,9 @@ def _check_finite(iteration: int, infos: dict, states: dict) -> None:
     """Raise NumericsError naming the first non-finite loss or parameter set."""
     losses = {"skill-dynamics loss": "dynamics_loss", "critic loss": "critic_loss",
               "actor loss": "actor_loss", "temperature loss": "alpha_loss"}  # fmt: skip
+    losses["discriminator loss"] = "discriminator_loss"
     for name, k in losses.items():
-        if not np.isfinite(infos[k]):
+        if k in infos and not np.isfinite(infos[k]):
             raise NumericsError(f"non-finite {name} at iteration {iteration}")
     for name, tree in states.items():
         if not bool(_finite(tree)):
@@ -190,6 +196,8 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
 
     models = Models.build(cfg, spec)
     sac, prior = models.sac, models.prior
+    diayn = cfg.algorithm == "diayn"
+    skill_name = "discriminator" if diayn else "skill-dynamics"
     phases = make_phases(models)
     buffer = ReplayBuffer(
         cfg.buffer_size if not cfg.on_policy else max(cfg.collect_steps + cfg.num_envs, 1),
@@ -205,7 +213,7 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
 
     if resume:
         tree, meta, extra = load_latest(models, run_dir)  # nothing is written before this fits
-        sac_state, dyn_state, key = tree["sac"], tree["dynamics"], tree["key"]
+        sac_state, dyn_state, key = tree["sac"], tree[models.skill_key], tree["key"]
         iteration, env_steps, episodes = meta["iteration"], meta["env_steps"], meta["episodes"]
         collector.rng.bit_generator.state = meta["rng"]["collector"]
         sample_rng.bit_generator.state = meta["rng"]["sample"]
@@ -217,7 +225,7 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
                 newer.rename(newer.with_name(newer.name + ".corrupt"))
     else:
         state = models.init(jax.random.PRNGKey(cfg.seed))
-        sac_state, dyn_state, key = state["sac"], state["dynamics"], state["key"]
+        sac_state, dyn_state, key = state["sac"], state[models.skill_key], state["key"]
         iteration = env_steps = episodes = 0
     checkpoint.atomic_write_bytes(run_dir / "config.json", lambda f: f.write(cfg.to_json().encode()))
     (run_dir / "env_spec.json").write_text(json.dumps(spec_to_json(spec), indent=2))
@@ -228,8 +236,11 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
                             cfg.eval_deterministic)  # fmt: skip
         traj, alive = rollout(policy, eval_venv, eval_skills, cfg.episode_length, k_roll,
                               seed=cfg.seed + 12345)  # fmt: skip
-        q = skill_quality(models.dynamics, dyn_state, prior, traj, alive, eval_skills,
-                          cfg.num_alt_skills, k_q, spec.xy_dims)  # fmt: skip
+        if diayn:
+            q = discriminator_quality(models.skill_model, dyn_state, traj, alive, eval_skills, spec.xy_dims)
+        else:
+            q = skill_quality(models.dynamics, dyn_state, prior, traj, alive, eval_skills,
+                              cfg.num_alt_skills, k_q, spec.xy_dims)  # fmt: skip
         name = f"{iteration:06d}" if isinstance(iteration, int) else iteration
         title = f"{cfg.env}: {env_steps} steps, r={q['eval_reward']:.2f}"
         plot_traces(traj, alive, spec.xy_dims, eval_skills, run_dir / "plots" / f"traces_{name}.png",
@@ -239,7 +250,7 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
         return q
 
     def save_checkpoint(iteration: int) -> None:
-        tree = {"sac": sac_state, "dynamics": dyn_state, "key": key}
+        tree = {"sac": sac_state, models.skill_key: dyn_state, "key": key}
         meta = {"config": asdict(cfg), "iteration": iteration, "env_steps": env_steps,
                 "episodes": episodes, "env_spec": spec_to_json(spec),
                 "rng": {"collector": collector.rng.bit_generator.state,
@@ -249,7 +260,7 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
         for old in list_checkpoints(run_dir)[KEEP_CHECKPOINTS:]:
             old.unlink(missing_ok=True)
 
-    logger = MetricsLogger(run_dir)
+    logger = MetricsLogger(run_dir, columns=DIAYN_COLUMNS if diayn else COLUMNS)
     stack.callback(logger.close)
     per_iter = -(-cfg.collect_steps // cfg.num_envs)
     fault_at = int(os.environ.get(FAULT_ENV, "0") or 0)
@@ -293,7 +304,7 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
                 new_sac, ainfo = phases.agent(sac_state, new_dyn, batches, k_agent)
             infos = {k: float(v) for k, v in {**dinfo, **ainfo}.items()}
             _check_finite(iteration, infos, {
-                "skill-dynamics parameters": new_dyn.params, "actor parameters": new_sac.actor,
+                f"{skill_name} parameters": new_dyn.params, "actor parameters": new_sac.actor,
                 "critic parameters": new_sac.critic, "temperature": new_sac.log_alpha})  # fmt: skip
             dyn_state, sac_state = new_dyn, new_sac
             if cfg.on_policy:
@@ -310,7 +321,8 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
             if iteration % cfg.checkpoint_every == 0 or last:
                 save_checkpoint(iteration)
             bar.update(len(traj.obs))
-            bar.set_postfix(r=f"{row['intrinsic_reward']:.2f}", nll=f"{row['dynamics_nll']:.2f}",
+            loss = row["discriminator_loss"] if diayn else row["dynamics_nll"]
+            bar.set_postfix(r=f"{row['intrinsic_reward']:.2f}", nll=f"{loss:.2f}",
                             alpha=f"{row['alpha']:.3f}")  # fmt: skip
     except NumericsError as e:
         good = list_checkpoints(run_dir)
@@ -327,7 +339,8 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
         "eval_skills": len(eval_skills),
         "seconds": round(time.time() - start, 1),
         "final_intrinsic_reward": row.get("intrinsic_reward"),
-        "max_intrinsic_reward": float(np.log(cfg.skill_dim if prior.discrete else cfg.num_alt_skills + 1)),
+        "max_intrinsic_reward": (float(np.log(cfg.skill_dim)) if prior.discrete else
+                                 None if diayn else float(np.log(cfg.num_alt_skills + 1))),
         **{k: row[k] for k in ("eval_reward", "eval_distinctness", "eval_prediction_error")
            if k in row},
     }  # fmt: skip

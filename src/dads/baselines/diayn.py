@@ -1,0 +1,135 @@
+"""DIAYN (Eysenbach et al. 2018) with our conventions: a skill discriminator q(z | s') whose reward
+log q(z | s') - log p(z) replaces the DADS reward in the same trainer loop.
+
+- input: the same selection as the skill dynamics: the x-y coordinates of s' under the x-y prior
+  (global coordinates included: where the agent is, is what the discriminator reads), else the
+  whole state s' without its global coordinates; two ReLU layers, no BatchNorm;
+- continuous skills (Uniform(-1, 1)^D): a diagonal Gaussian over atanh(z) with learned std
+  clipped to [0.3, 10], squashed by tanh into (-1, 1), as in the released code; so
+  log q(z | s') = log N(atanh z; mu, sigma) - sum log(1 - z^2), and log p(z) = -D log 2;
+- discrete skills (one-hot of D): a categorical over the D skills, log p(z) = -log D;
+- trained (before the agent in each iteration, like the skill dynamics) by Adam on
+  -mean(w * log q(z | s')), w the importance weights when the run uses them;
+- the reward is recomputed with the current discriminator for every SAC batch.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from dads.networks import MLP
+
+STD_MIN, STD_MAX = 0.3, 10.0
+Z_EPS = 1e-3
+"""Skills are clipped to [-1 + eps, 1 - eps] before atanh: the prior's edges have measure zero,
+but evaluation grids include them (atanh(1 - 1e-3) = 3.8)."""
+
+
+def squashed_gaussian_log_prob(z: jax.Array, mean: jax.Array, std: jax.Array) -> jax.Array:
+    """log density at z in (-1, 1)^D of tanh(u), u ~ N(mean, diag(std^2)), summed over D."""
+    z = jnp.clip(z, -1.0 + Z_EPS, 1.0 - Z_EPS)
+    u = jnp.arctanh(z)
+    gauss = -0.5 * ((u - mean) / std) ** 2 - jnp.log(std) - 0.5 * jnp.log(2 * jnp.pi)
+    return jnp.sum(gauss - jnp.log1p(-(z**2)), -1)
+
+
+class DiscriminatorNet(nn.Module):
+    """q(z | s'): Gaussian parameters (continuous) or logits (discrete) from the input dims."""
+
+    skill_dim: int
+    hidden: int
+    discrete: bool
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> tuple[jax.Array, jax.Array]:
+        h = MLP((self.hidden, self.hidden))(x)
+        if self.discrete:
+            return nn.Dense(self.skill_dim)(h), jnp.zeros(())
+        mean = nn.Dense(self.skill_dim)(h)
+        std = jnp.clip(jax.nn.softplus(nn.Dense(self.skill_dim)(h)), STD_MIN, STD_MAX)
+        return mean, std
+
+
+@struct.dataclass
+class DiscriminatorState:
+    params: dict
+    opt_state: optax.OptState
+
+
+@dataclass(frozen=True)
+class SkillDiscriminator:
+    """Pure functions around DiscriminatorNet; ``input_dims`` index s' (see module docstring)."""
+
+    input_dims: tuple[int, ...]
+    skill_dim: int
+    hidden: int
+    discrete: bool
+    lr: float = 3e-4
+
+    @property
+    def net(self) -> DiscriminatorNet:
+        return DiscriminatorNet(self.skill_dim, self.hidden, self.discrete)
+
+    @property
+    def optimizer(self) -> optax.GradientTransformation:
+        return optax.adam(self.lr)
+
+    def init(self, key: jax.Array) -> DiscriminatorState:
+        params = self.net.init(key, jnp.zeros((1, len(self.input_dims))))["params"]
+        return DiscriminatorState(params, self.optimizer.init(params))
+
+    def log_prior(self) -> float:
+        """log p(z): -log D (discrete) or -D log 2 (Uniform(-1, 1)^D)."""
+        return -math.log(self.skill_dim) if self.discrete else -self.skill_dim * math.log(2.0)
+
+    def _log_q(self, params, next_obs: jax.Array, skill: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """(log q(z | s'), 1[argmax q == z] for discrete skills, else zeros)."""
+        x = next_obs[..., jnp.asarray(self.input_dims, int)]
+        a, b = self.net.apply({"params": params}, x)
+        if self.discrete:
+            logp = jax.nn.log_softmax(a, -1)
+            hit = (jnp.argmax(a, -1) == jnp.argmax(skill, -1)).astype(jnp.float32)
+            return jnp.sum(logp * skill, -1), hit
+        return squashed_gaussian_log_prob(skill, a, b), jnp.zeros(skill.shape[:-1])
+
+    def log_prob(self, state: DiscriminatorState, next_obs: jax.Array, skill: jax.Array) -> jax.Array:
+        """log q(z | s') for a batch."""
+        return self._log_q(state.params, next_obs, skill)[0]
+
+    def rewards(self, state: DiscriminatorState, next_obs: jax.Array, skill: jax.Array):
+        """DIAYN's reward log q(z | s') - log p(z), and the same logging keys as DADS's."""
+        logq = self.log_prob(state, next_obs, skill)
+        reward = logq - self.log_prior()
+        return reward, {"intrinsic_reward": jnp.mean(reward), "log_q_true": jnp.mean(logq)}
+
+    def update(self, state: DiscriminatorState, obs: jax.Array, skill: jax.Array, next_obs: jax.Array,
+               weights: jax.Array) -> tuple[DiscriminatorState, dict[str, jax.Array]]:  # fmt: skip
+        """One Adam step on -mean(w * log q(z | s')). ``obs`` is unused (the signature of the skill
+        dynamics' update, so that the trainer's first phase serves both)."""
+        del obs
+
+        def loss_fn(params):
+            logq, hit = self._log_q(params, next_obs, skill)
+            return -jnp.mean(weights * logq), (logq, hit)
+
+        (loss, (logq, hit)), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params)
+        updates, opt_state = self.optimizer.update(grads, state.opt_state, state.params)
+        info = {"discriminator_loss": loss, "discriminator_log_lik": jnp.mean(logq)}
+        if self.discrete:
+            info["discriminator_accuracy"] = jnp.mean(hit)
+        return DiscriminatorState(optax.apply_updates(state.params, updates), opt_state), info
+
+
+def discriminator_for(cfg, spec) -> SkillDiscriminator:
+    """The discriminator a config asks for: x-y of s' under the x-y prior, else s' without its
+    global coordinates."""
+    inputs = spec.xy_dims if cfg.xy_prior else spec.local_dims
+    return SkillDiscriminator(tuple(inputs), cfg.skill_dim, cfg.hidden, cfg.skill_type == "discrete",
+                              cfg.dynamics_lr)  # fmt: skip

@@ -82,3 +82,35 @@ def save(name: str, result: dict) -> None:
     out = {"benchmark": name, "machine": machine(), **result}
     (RESULTS / f"{name}.json").write_text(json.dumps(out, indent=2))
     print(json.dumps(out, indent=2))
+
+
+def point_mass_seeds(variants: dict[str, dict], seeds: int, keys: tuple[str, ...], after=None) -> list[dict]:
+    """Train the point-mass preset once per (variant, seed) and summarise each key of the runs'
+    summaries over the seeds (mean, std, min, max, values). ``after(run_dir, seed, summary)``
+    may add keys to a summary while the run directory still exists."""
+    import tempfile
+
+    import numpy as np
+
+    from dads.config import preset_config
+    from dads.trainer import train
+
+    rows = []
+    for name, overrides in variants.items():
+        runs = []
+        for seed in range(seeds):
+            with tempfile.TemporaryDirectory() as d:
+                cfg = preset_config("point-mass", run_dir=f"{d}/run", seed=seed, progress=False, **overrides)
+                summary = train(cfg)
+                if after is not None:
+                    after(f"{d}/run", seed, summary)
+                runs.append(summary)
+        row = {"variant": name, "seeds": seeds}
+        for k in keys:
+            vals = [r[k] for r in runs]
+            row[k] = {"mean": round(float(np.mean(vals)), 3), "std": round(float(np.std(vals)), 3),
+                      "min": round(float(np.min(vals)), 3), "max": round(float(np.max(vals)), 3),
+                      "values": [round(float(v), 3) for v in vals]}  # fmt: skip
+        rows.append(row)
+        print(row, flush=True)
+    return rows

@@ -10,13 +10,8 @@ reward_throughput.py and loop_throughput.py.
 from __future__ import annotations
 
 import sys
-import tempfile
 
-import numpy as np
-from _common import save
-
-from dads.config import preset_config
-from dads.trainer import train
+from _common import point_mass_seeds, save
 
 VARIANTS = {
     "float32": {},
@@ -27,18 +22,4 @@ KEYS = ("eval_reward", "eval_distinctness", "eval_prediction_error", "seconds")
 
 if __name__ == "__main__":
     seeds = int(sys.argv[1]) if len(sys.argv) > 1 else 3
-    rows = []
-    for name, overrides in VARIANTS.items():
-        runs = []
-        for seed in range(seeds):
-            with tempfile.TemporaryDirectory() as d:
-                cfg = preset_config("point-mass", run_dir=f"{d}/run", seed=seed, progress=False, **overrides)
-                runs.append(train(cfg))
-        row = {"variant": name, "seeds": seeds}
-        for k in KEYS:
-            vals = [r[k] for r in runs]
-            row[k] = {"mean": round(float(np.mean(vals)), 3), "min": round(float(np.min(vals)), 3),
-                      "max": round(float(np.max(vals)), 3)}  # fmt: skip
-        rows.append(row)
-        print(row, flush=True)
-    save("bf16_effect", {"preset": "point-mass", "rows": rows})
+    save("bf16_effect", {"preset": "point-mass", "rows": point_mass_seeds(VARIANTS, seeds, KEYS)})

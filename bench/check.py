@@ -186,7 +186,7 @@ def check(results: Path) -> tuple[list[str], list[str]]:
         for text, guard in guards:
             try:
                 ok = guard(result)
-            except (KeyError, TypeError, ZeroDivisionError) as e:
+            except (KeyError, TypeError, ValueError, ZeroDivisionError) as e:
                 ok, text = False, f"{text} (result file lacks {e})"
             (passed if ok else failed).append(f"{name}: {text}")
     return passed, failed

@@ -1,3 +1,4 @@
+import csv
 import zipfile
 
 import jax
@@ -7,6 +8,8 @@ import pytest
 
 from dads import checkpoint
 from dads.checkpoint import CheckpointError
+from dads.metrics import DIAYN_COLUMNS, HIERARCHICAL_COLUMNS, MetricsLogger, truncate_metrics
+from dads.replay import ReplayBuffer
 from dads.sac import SAC
 
 
@@ -63,3 +66,27 @@ def test_a_checkpoint_never_unpickles(tmp_path):
             with z.open(name) as f:
                 header = f.read(128)
             assert b"'descr': '|O'" not in header  # no object arrays stored
+
+
+def test_replay_keeps_the_env_reward_and_restores_old_buffers_without_it():
+    buf = ReplayBuffer(10, obs_dim=3, skill_dim=2, act_dim=2)
+    batch = {k: np.ones((4, *v.shape[1:]), np.float32) for k, v in buf.data.items()}
+    batch["reward"] = np.array([-1.0, -2.0, -3.0, -4.0], np.float32)
+    buf.add(**batch)
+    np.testing.assert_array_equal(buf.contents()["reward"], [-1, -2, -3, -4])
+    old = {k: v for k, v in buf.state_dict().items() if k != "reward"}  # a checkpoint from before
+    fresh = ReplayBuffer(10, obs_dim=3, skill_dim=2, act_dim=2)
+    fresh.load_state_dict(old)
+    assert len(fresh) == 4 and not fresh.contents()["reward"].any()
+    np.testing.assert_array_equal(fresh.contents()["obs"], buf.contents()["obs"])
+
+
+@pytest.mark.parametrize("columns", [DIAYN_COLUMNS, HIERARCHICAL_COLUMNS])
+def test_truncating_metrics_keeps_the_runs_own_columns(tmp_path, columns):
+    logger = MetricsLogger(tmp_path, tensorboard=False, columns=columns)
+    for i in range(1, 5):
+        logger.log({"iteration": i, "env_steps": 100 * i})
+    logger.close()
+    truncate_metrics(tmp_path, 2)
+    rows = list(csv.DictReader(open(tmp_path / "metrics.csv")))
+    assert list(rows[0]) == columns and [r["iteration"] for r in rows] == ["1", "2"]

@@ -13,6 +13,10 @@ its data in a CSV of the same name, in ``RUN/analysis/``:
 
 ``compare`` (``dads analyze --compare RUN ...``) puts several runs side by side (paper fig. 6:
 DADS against DIAYN): the skill variance of each, on the same skills, and their x-y traces.
+
+``hierarchical_figure`` (``dads analyze --figure hierarchical --compare RUN ...``, paper fig. 8
+left): Delta against meta-training environment steps of meta-controller runs, with zero-shot
+MPPI on the DADS skills runs they use, on the same goals and episode length, for reference.
 """
 
 from __future__ import annotations
@@ -26,10 +30,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dads.config import ConfigError
+from dads.config import ConfigError, TrainConfig
 from dads.envs import make_env
 from dads.evaluation import env_policy, rollout
-from dads.plots import plot_curves, plot_heatmap, plot_traces, plot_traces_side_by_side
+from dads.plots import plot_curves, plot_heatmap, plot_learning_curves, plot_traces, plot_traces_side_by_side
 from dads.runs import LoadedRun
 from dads.zero_shot import dynamics_predictor
 
@@ -213,3 +217,73 @@ def compare(runs: list[LoadedRun], labels: list[str], out_dir: Path, steps: int 
     summary = {"final_normalised_std": result, "labels": labels}
     (out / "compare.json").write_text(json.dumps(summary, indent=2))
     return {"final_normalised_std": result}
+
+
+def _eval_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(env_steps, eval_delta) of a meta-controller run's evaluation rows."""
+    with open(run_dir / "metrics.csv", newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r.get("eval_delta")]
+    if not rows:
+        raise ConfigError(f"{run_dir} has no evaluation rows yet (eval_delta) in metrics.csv")
+    return (np.array([float(r["env_steps"]) for r in rows]),
+            np.array([float(r["eval_delta"]) for r in rows]))  # fmt: skip
+
+
+def hierarchical_figure(run_dirs: list[Path], out_dir: Path, labels: list[str] | None = None,
+                        seeds: tuple[int, ...] = (0, 1, 2)) -> dict:  # fmt: skip
+    """Paper fig. 8 (left). ``run_dirs``: meta-controller runs (any goals, seeds and skills runs);
+    runs with the same label (default 'hierarchical DADS' / 'hierarchical DIAYN', from the
+    skills run's algorithm) are one curve, the mean and std of eval_delta over them, each run
+    interpolated onto the evaluation steps of the label's first run. References, on the DADS
+    skills runs among them, each on the goals of the meta-controllers that use it, with the
+    meta-controllers' episode length, over ``seeds``: zero-shot MPPI (dense) and random skills.
+
+    Writes ``hierarchical.png``, ``hierarchical.csv`` (label, env_steps, delta mean/std, runs)
+    and ``hierarchical.json``; returns the final Delta per label and the references."""
+    from dads.runs import load_run
+    from dads.tasks import parse_goal
+    from dads.zero_shot import navigate
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    def config(d) -> TrainConfig:
+        return TrainConfig.from_dict(json.loads((Path(d) / "config.json").read_text()))
+
+    cfgs = [config(d) for d in run_dirs]
+    skills = [config(c.skills_run) for c in cfgs]
+    labels = labels or [f"hierarchical {s.algorithm.upper()}" for s in skills]
+    curves_raw = [_eval_curve(Path(d)) for d in run_dirs]
+    curves, table, final = {}, [], {}
+    for label in dict.fromkeys(labels):
+        members = [c for c, lab in zip(curves_raw, labels, strict=True) if lab == label]
+        x = members[0][0]
+        ys = np.stack([np.interp(x, cx, cy) for cx, cy in members])
+        n = len(members)
+        curves[f"{label} ({n} run{'s' if n > 1 else ''})"] = (x, ys.mean(0), ys.std(0))
+        table += [[label, int(xi), float(m), float(sd), n]
+                  for xi, m, sd in zip(x, ys.mean(0), ys.std(0), strict=True)]  # fmt: skip
+        final[label] = float(ys.mean(0)[-1])
+    goals_of: dict[str, list] = {}
+    for c, s in zip(cfgs, skills, strict=True):
+        if s.algorithm == "dads":
+            goals_of.setdefault(c.skills_run, []).append((parse_goal(c.goal), c.episode_length))
+    references: dict[str, float] = {}
+    if goals_of:
+        mppi, rnd = [], []
+        for skills_run, items in goals_of.items():
+            run = load_run(skills_run)
+            goals = np.unique(np.array([g for g, _ in items]), axis=0)
+            steps = items[0][1]
+            for seed in seeds:
+                mppi += [m["delta"] for m in navigate(run, goals, steps=steps, seed=seed).metrics]
+                rnd += [m["delta"] for m in navigate(run, goals, steps=steps, seed=seed,
+                                                       random_skills=True).metrics]  # fmt: skip
+        references = {"zero-shot MPPI on DADS skills": float(np.mean(mppi)),
+                      "random DADS skills": float(np.mean(rnd))}  # fmt: skip
+    plot_learning_curves(curves, references, out / "hierarchical.png", "meta-training environment steps",
+                         "Delta (lower is better)", "hierarchical control on frozen skills")  # fmt: skip
+    _write_csv(out / "hierarchical.csv", ["label", "env_steps", "delta_mean", "delta_std", "runs"], table)
+    summary = {"final_delta": final, "references": references, "runs": [str(d) for d in run_dirs],
+               "labels": labels, "seeds": list(seeds)}  # fmt: skip
+    (out / "hierarchical.json").write_text(json.dumps(summary, indent=2))
+    return {"final_delta": final, "references": references}

@@ -1,4 +1,5 @@
-"""Command line: ``dads train``, ``dads plan``, ``dads evaluate``, ``dads analyze``, ``dads demo``.
+"""Command line: ``dads train``, ``dads plan``, ``dads evaluate``, ``dads analyze``, ``dads export``,
+``dads hierarchical``, ``dads demo``.
 
 Every TrainConfig field is a flag (``--total-env-steps 200000``); booleans take
 ``--flag``/``--no-flag``. Bad input gives one line on stderr and exit status 2.
@@ -30,9 +31,19 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"dads: error: {_one_line(message)}\n")
 
 
-def _add_config_flags(p: argparse.ArgumentParser) -> None:
+HIERARCHICAL_FLAGS = ("total_env_steps", "run_dir", "seed", "hold_steps", "episode_length", "num_envs",
+                      "hidden", "agent_steps", "batch_size", "collect_steps", "initial_collect_steps",
+                      "buffer_size", "reward_scale", "gamma", "eval_every", "checkpoint_every",
+                      "progress")  # fmt: skip
+"""The TrainConfig fields ``dads hierarchical`` takes as flags (the rest are the skills run's or
+``dads.baselines.hierarchical.DEFAULTS``)."""
+
+
+def _add_config_flags(p: argparse.ArgumentParser, only: tuple[str, ...] | None = None) -> None:
     docs = field_docs()
     for f in dataclasses.fields(TrainConfig):
+        if only is not None and f.name not in only:
+            continue
         flag = "--" + f.name.replace("_", "-")
         kw = {"help": docs.get(f.name, ""), "default": argparse.SUPPRESS, "dest": f.name}
         if f.type in (bool, "bool"):
@@ -91,6 +102,21 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--steps", type=int, default=None, help="rollout length (default: episode length)")
     an.add_argument("--seed", type=int, default=0)
     an.add_argument("--out", default=None, help="output directory (default RUN/analysis)")
+    h = sub.add_parser("hierarchical", help="train a meta-controller that composes a run's frozen "
+                       "skills to reach a goal (paper fig. 8 left)")
+    h.add_argument("--run", default=None, help="the skills run (DADS or DIAYN) whose policy is frozen")
+    h.add_argument("--goal", default=None, help="goal x,y (write --goal=-5,3 for a minus)")
+    h.add_argument("--resume", metavar="RUN", default=None,
+                   help="continue the meta-controller run in RUN from its newest good checkpoint")
+    h.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
+    _add_config_flags(h, HIERARCHICAL_FLAGS)
+    an.add_argument("--figure", default=None, choices=["hierarchical"],
+                    help="with --compare: 'hierarchical' plots Delta against meta-training env "
+                         "steps of meta-controller runs, grouped by label (default: the skills "
+                         "run's algorithm), with zero-shot MPPI and random skills on the DADS "
+                         "skills runs for reference")
+    an.add_argument("--seeds", type=int, default=3, help="--figure hierarchical: seeds of the "
+                    "reference MPPI and random-skills episodes (default 3)")
     ex = sub.add_parser("export", help="write a run's policy and skill dynamics as a small, "
                         "plan-only run directory (what pretrained/ holds)")
     ex.add_argument("--run", required=True, help="a training run directory")
@@ -107,21 +133,20 @@ def _overrides(ns: argparse.Namespace) -> dict:
     return {k: v for k, v in vars(ns).items() if k in names}
 
 
-def cmd_train(ns: argparse.Namespace) -> int:
-    overrides = _overrides(ns)
-    if ns.resume is not None:
-        cfg_path = Path(ns.resume) / "config.json"
-        if not cfg_path.is_file():
-            raise ConfigError(f"--resume {ns.resume}: not a dads run directory (no config.json)")
-        try:
-            saved = json.loads(cfg_path.read_text())
-        except (OSError, ValueError):
-            raise ConfigError(f"--resume {ns.resume}: config.json is unreadable") from None
-        if "run_dir" in overrides and Path(overrides["run_dir"]) != Path(ns.resume):
-            raise ConfigError("--run-dir cannot differ from --resume RUN")
-        cfg = TrainConfig.from_dict({**saved, **overrides, "run_dir": ns.resume}).validate()
-    else:
-        cfg = preset_config(ns.preset, **overrides).validate()
+def _resume_config(resume: str, overrides: dict) -> TrainConfig:
+    cfg_path = Path(resume) / "config.json"
+    if not cfg_path.is_file():
+        raise ConfigError(f"--resume {resume}: not a dads run directory (no config.json)")
+    try:
+        saved = json.loads(cfg_path.read_text())
+    except (OSError, ValueError):
+        raise ConfigError(f"--resume {resume}: config.json is unreadable") from None
+    if "run_dir" in overrides and Path(overrides["run_dir"]) != Path(resume):
+        raise ConfigError("--run-dir cannot differ from --resume RUN")
+    return TrainConfig.from_dict({**saved, **overrides, "run_dir": resume}).validate()
+
+
+def _run_training(cfg: TrainConfig, ns: argparse.Namespace) -> int:
     if ns.print_config:
         print(cfg.to_json())
         return 0
@@ -130,6 +155,40 @@ def cmd_train(ns: argparse.Namespace) -> int:
     summary = train(cfg, resume=ns.resume is not None)
     print(json.dumps(summary, indent=2))
     return 0
+
+
+def cmd_train(ns: argparse.Namespace) -> int:
+    overrides = _overrides(ns)
+    if ns.resume is not None:
+        cfg = _resume_config(ns.resume, overrides)
+    else:
+        cfg = preset_config(ns.preset, **overrides)
+        if cfg.algorithm == "hierarchical":
+            raise ConfigError("a meta-controller is trained with `dads hierarchical --run SKILLS_RUN "
+                              "--goal X,Y`")  # fmt: skip
+        cfg.validate()
+    return _run_training(cfg, ns)
+
+
+def cmd_hierarchical(ns: argparse.Namespace) -> int:
+    overrides = {k: v for k, v in _overrides(ns).items() if k != "goal"}
+    if ns.resume is not None:
+        if ns.run is not None or ns.goal is not None:
+            raise ConfigError("--resume takes the skills run and goal from the run's config.json; "
+                              "drop --run and --goal")  # fmt: skip
+        cfg = _resume_config(ns.resume, overrides)
+        if cfg.algorithm != "hierarchical":
+            raise ConfigError(f"--resume {ns.resume}: not a meta-controller run (resume it with dads train)")
+        return _run_training(cfg, ns)
+    if ns.run is None or ns.goal is None:
+        raise ConfigError("dads hierarchical needs --run SKILLS_RUN and --goal X,Y (or --resume RUN)")
+    if not Path(ns.run).is_dir():
+        raise ConfigError(f"--run {ns.run}: no such run directory")
+    from dads.baselines.hierarchical import hierarchical_config
+
+    overrides.setdefault("run_dir", "runs/hierarchical")
+    cfg = hierarchical_config(ns.run, ns.goal, **overrides).validate()
+    return _run_training(cfg, ns)
 
 
 def _positive(name: str, value: float) -> None:
@@ -200,9 +259,14 @@ def cmd_analyze(ns: argparse.Namespace) -> int:
         _positive("steps", ns.steps)
     if (ns.run is None) == (ns.compare is None):
         raise ConfigError("give either --run RUN or --compare RUN [RUN ...]")
+    if ns.figure is not None and ns.compare is None:
+        raise ConfigError("--figure needs --compare RUN [RUN ...]")
     if ns.compare is not None:
         return _compare(ns)
     run = _load(ns.run)
+    if run.models.skill_model is None:
+        raise ConfigError(f"{ns.run} is a meta-controller run; analyze it with --figure hierarchical "
+                          "--compare RUN ...")  # fmt: skip
     out = Path(ns.out or Path(ns.run) / "analysis")
     _writable(out)
     from dads.analysis import analyze
@@ -225,7 +289,11 @@ def cmd_export(ns: argparse.Namespace) -> int:
 
 
 def _compare(ns: argparse.Namespace) -> int:
+    if ns.figure == "hierarchical":
+        return _hierarchical_figure(ns)
     runs = [_load(r) for r in ns.compare]
+    if any(r.models.skill_model is None for r in runs):
+        raise ConfigError("meta-controller runs are compared with --figure hierarchical")
     labels = ns.labels.split(",") if ns.labels else [r.models.cfg.algorithm for r in runs]
     if len(labels) != len(runs) or not all(labels):
         raise ConfigError(f"--labels must give one non-empty label per run ({len(runs)}), got {ns.labels!r}")
@@ -236,6 +304,26 @@ def _compare(ns: argparse.Namespace) -> int:
     from dads.analysis import compare
 
     print(json.dumps({"out": str(out), **compare(runs, labels, out, ns.steps, ns.seed)}, indent=2))
+    return 0
+
+
+def _hierarchical_figure(ns: argparse.Namespace) -> int:
+    _positive("seeds", ns.seeds)
+    runs = [_load(r) for r in ns.compare]
+    bad = [r for r, run in zip(ns.compare, runs, strict=True) if run.models.cfg.algorithm != "hierarchical"]
+    if bad:
+        raise ConfigError(f"--figure hierarchical compares meta-controller runs; {bad[0]} is not one")
+    labels = ns.labels.split(",") if ns.labels else None
+    if labels is not None and (len(labels) != len(runs) or not all(labels)):
+        raise ConfigError(f"--labels must give one non-empty label per run ({len(runs)}), got {ns.labels!r}")
+    if ns.out is None:
+        raise ConfigError("--compare needs --out DIR")
+    out = Path(ns.out)
+    _writable(out)
+    from dads.analysis import hierarchical_figure
+
+    result = hierarchical_figure([Path(r) for r in ns.compare], out, labels, seeds=tuple(range(ns.seeds)))
+    print(json.dumps({"out": str(out), **result}, indent=2))
     return 0
 
 
@@ -258,7 +346,8 @@ def main(argv: list[str] | None = None) -> int:
     ns = build_parser().parse_args(argv)
     try:
         commands = {"train": cmd_train, "plan": cmd_plan, "evaluate": cmd_evaluate,
-                    "analyze": cmd_analyze, "export": cmd_export, "demo": cmd_demo}  # fmt: skip
+                    "analyze": cmd_analyze, "export": cmd_export, "demo": cmd_demo,
+                    "hierarchical": cmd_hierarchical}  # fmt: skip
         return commands[ns.command](ns)
     except (ConfigError, CheckpointError) as e:
         print(f"dads: error: {_one_line(e)}", file=sys.stderr)

@@ -25,6 +25,7 @@ class Trajectories:
     logp: np.ndarray
     next_obs: np.ndarray
     terminated: np.ndarray
+    reward: np.ndarray
     episodes: int = 0
     nonfinite_resets: int = 0
 
@@ -73,12 +74,14 @@ class Collector:
         for t in range(steps):
             a, logp = self._policy(params, self.obs, self.skill, keys[t])
             a, logp = np.asarray(a), np.asarray(logp)
-            next_obs, _, term, trunc, info = self.venv.step(to_env_action(a, self.venv.single_action_space))
+            env_action = to_env_action(a, self.venv.single_action_space)
+            next_obs, reward, term, trunc, info = self.venv.step(env_action)
             done = term | trunc
             true_next = true_next_obs(next_obs, done, info)
             ok = np.isfinite(true_next).all(-1) & np.isfinite(self.obs).all(-1)
             for name, v in (("obs", self.obs), ("skill", self.skill), ("action", a),
-                            ("logp", logp), ("next_obs", true_next), ("terminated", term)):  # fmt: skip
+                            ("logp", logp), ("next_obs", true_next), ("terminated", term),
+                            ("reward", reward)):  # fmt: skip
                 out[name].append(np.asarray(v, np.float32)[ok])
             if not ok.all():  # a broken simulator state: reset that env, never store it
                 nonfinite += int((~ok).sum())

@@ -25,8 +25,17 @@ __all__ = ["PRESETS", "ConfigError", "TrainConfig", "parse_dims", "preset_config
 class TrainConfig:
     # ---- method ------------------------------------------------------------------------------
     algorithm: str = "dads"
-    """'dads' (skill dynamics, the DADS reward) or 'diayn' (the DIAYN baseline: a skill
-    discriminator q(z | s') in the skill dynamics' place, reward log q(z | s') - log p(z))."""
+    """'dads' (skill dynamics, the DADS reward), 'diayn' (the DIAYN baseline: a skill
+    discriminator q(z | s') in the skill dynamics' place, reward log q(z | s') - log p(z)) or
+    'hierarchical' (a meta-controller choosing the skills of the frozen policy of --skills-run
+    to reach --goal; see ``dads hierarchical``)."""
+    skills_run: str = ""
+    """Hierarchical only: the run directory (DADS or DIAYN) whose frozen skill policy the
+    meta-controller commands."""
+    goal: str = ""
+    """Hierarchical only: the goal 'x,y' the meta-controller is trained to reach."""
+    hold_steps: int = 10
+    """Hierarchical only: H_Z, environment steps each chosen skill is held (the paper: 10)."""
 
     # ---- environment -------------------------------------------------------------------------
     env: str = "point-mass"
@@ -180,8 +189,14 @@ class TrainConfig:
             if getattr(self, name) not in ("float32", "bfloat16"):
                 flag = "--" + name.replace("_", "-")
                 raise ConfigError(f"{flag} must be 'float32' or 'bfloat16', got {getattr(self, name)!r}")
-        if self.algorithm not in ("dads", "diayn"):
-            raise ConfigError(f"--algorithm must be 'dads' or 'diayn', got {self.algorithm!r}")
+        if self.algorithm not in ("dads", "diayn", "hierarchical"):
+            raise ConfigError(
+                f"--algorithm must be 'dads', 'diayn' or 'hierarchical', got {self.algorithm!r}"
+            )
+        if self.algorithm == "hierarchical":
+            self._validate_hierarchical()
+        elif self.skills_run or self.goal:
+            raise ConfigError("--skills-run and --goal are for meta-controller runs (dads hierarchical)")
         if self.algorithm == "diayn" and self.alt_sharing != "per-transition":
             raise ConfigError("--alt-sharing applies to the DADS reward only (DIAYN's reward has no "
                               "alternative skills)")  # fmt: skip
@@ -201,6 +216,26 @@ class TrainConfig:
         if not self.run_dir:
             raise ConfigError("--run-dir must not be empty")
         return self
+
+    def _validate_hierarchical(self) -> None:
+        if not self.skills_run:
+            raise ConfigError("a hierarchical run needs --skills-run (a DADS or DIAYN run directory)")
+        if self.hold_steps < 1:
+            raise ConfigError(f"--hold-steps must be >= 1, got {self.hold_steps}")
+        if self.episode_length % self.hold_steps:
+            raise ConfigError(f"--episode-length ({self.episode_length}) must be a multiple of "
+                              f"--hold-steps ({self.hold_steps})")  # fmt: skip
+        from dads.tasks import parse_goal
+
+        try:
+            parse_goal(self.goal)
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
+
+    @property
+    def steps_per_transition(self) -> int:
+        """Environment steps behind one stored transition: H_Z for a meta-controller, else 1."""
+        return self.hold_steps if self.algorithm == "hierarchical" else 1
 
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), indent=2, sort_keys=True)

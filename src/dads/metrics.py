@@ -16,6 +16,12 @@ DIAYN runs (``--algorithm diayn``) have ``discriminator_loss`` (-mean w log q(z 
 ``discriminator_log_lik`` (mean log q(z | s') on its training batches) and, for discrete skills,
 ``discriminator_accuracy`` in place of ``dynamics_nll``, and no ``log_q_alt`` or
 ``eval_prediction_error``; ``intrinsic_reward`` is then the DIAYN reward log q(z | s') - log p(z).
+
+Hierarchical runs (``--algorithm hierarchical``, a meta-controller) have ``task_reward`` (mean
+stored reward of the SAC batches: the dense reward summed over H_Z steps), the SAC columns, and
+on evaluation iterations ``eval_delta``, ``eval_success``, ``eval_final_distance`` (the
+meta-controller's episodes to its goal, see ``dads.baselines.hierarchical``); ``env_steps``
+counts low-level environment steps.
 """
 
 from __future__ import annotations
@@ -37,6 +43,13 @@ COLUMNS = [
 DIAYN_COLUMNS = [c for c in COLUMNS if c not in ("log_q_alt", "dynamics_nll", "eval_prediction_error")]
 DIAYN_COLUMNS[DIAYN_COLUMNS.index("is_weight"):DIAYN_COLUMNS.index("is_weight")] = [
     "discriminator_loss", "discriminator_log_lik", "discriminator_accuracy"]  # fmt: skip
+
+
+HIERARCHICAL_COLUMNS = [
+    "iteration", "env_steps", "episodes", "task_reward", "critic_loss", "actor_loss", "alpha_loss",
+    "alpha", "entropy", "q_mean", "env_steps_per_s", "nonfinite_resets", "eval_delta",
+    "eval_success", "eval_final_distance",
+]  # fmt: skip
 
 
 class MetricsLogger:
@@ -75,8 +88,9 @@ def read_metrics(run_dir: Path) -> list[dict[str, float]]:
 
 
 def truncate_metrics(run_dir: Path, iteration: int) -> None:
-    """Keep the header and the rows up to ``iteration`` (a resumed run continues after it); a row
-    torn by a kill is dropped. Rewritten atomically."""
+    """Keep the file's header (the run's own columns: DADS, DIAYN or meta-controller) and the rows
+    up to ``iteration`` (a resumed run continues after it); a row torn by a kill is dropped.
+    Rewritten atomically."""
     from dads.checkpoint import atomic_write_bytes
 
     path = Path(run_dir) / "metrics.csv"
@@ -84,6 +98,7 @@ def truncate_metrics(run_dir: Path, iteration: int) -> None:
         return
     with open(path, newline="") as f:
         rows = list(csv.reader(f))
-    keep = [r for r in rows[1:] if len(r) == len(COLUMNS) and r[0].isdigit() and int(r[0]) <= iteration]
-    lines = [",".join(COLUMNS)] + [",".join(r) for r in keep]
+    header = rows[0] if rows else COLUMNS
+    keep = [r for r in rows[1:] if len(r) == len(header) and r[0].isdigit() and int(r[0]) <= iteration]
+    lines = [",".join(header)] + [",".join(r) for r in keep]
     atomic_write_bytes(path, lambda f: f.write(("\n".join(lines) + "\n").encode()))

@@ -5,21 +5,23 @@ from __future__ import annotations
 
 import numpy as np
 
-FIELDS = ("obs", "skill", "action", "logp", "next_obs", "terminated")
+FIELDS = ("obs", "skill", "action", "logp", "next_obs", "terminated", "reward")
 
 
 class ReplayBuffer:
-    """Fixed-capacity FIFO of transitions (obs, skill, action, logp, next_obs, terminated).
+    """Fixed-capacity FIFO of transitions (obs, skill, action, logp, next_obs, terminated, reward).
 
     ``obs``/``next_obs`` are full observations (global coordinates included), ``action`` is in the
-    policy's [-1, 1] space and ``logp`` is the behaviour log-probability log pi_old(a | s, z).
+    policy's [-1, 1] space, ``logp`` is the behaviour log-probability log pi_old(a | s, z) and
+    ``reward`` the environment's (what task-reward methods such as the meta-controller learn
+    from; DADS and DIAYN recompute theirs).
     """
 
     def __init__(self, capacity: int, obs_dim: int, skill_dim: int, act_dim: int):
         self.capacity = capacity
         shapes = {
             "obs": (obs_dim,), "skill": (skill_dim,), "action": (act_dim,), "logp": (),
-            "next_obs": (obs_dim,), "terminated": (),
+            "next_obs": (obs_dim,), "terminated": (), "reward": (),
         }  # fmt: skip
         self.data = {k: np.zeros((capacity, *s), np.float32) for k, s in shapes.items()}
         self.size = 0
@@ -64,6 +66,6 @@ class ReplayBuffer:
 
     def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
         size = len(state["obs"])
-        for k in FIELDS:
-            self.data[k][:size] = state[k]
+        for k in FIELDS:  # checkpoints written before a field existed restore it as zeros
+            self.data[k][:size] = state[k] if k in state else 0.0
         self.size, self.pos = size, int(state["pos"])

@@ -18,7 +18,7 @@ from __future__ import annotations
 import json
 import re
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -53,18 +53,22 @@ def list_checkpoints(run_dir: Path) -> list[Path]:
 @dataclass
 class Models:
     """The learned objects of a run, rebuilt from its config. ``skill_model`` is what the trainer
-    fits before the agent and what the intrinsic reward comes from: the skill dynamics (DADS) or
-    the skill discriminator (``--algorithm diayn``)."""
+    fits before the agent and what the intrinsic reward comes from: the skill dynamics (DADS),
+    the skill discriminator (``--algorithm diayn``), or None for a task-reward method (the
+    meta-controller of ``--algorithm hierarchical``: SAC on the environment's reward, with no
+    skill input, so ``prior`` is then 0-dimensional)."""
 
     cfg: TrainConfig
     spec: EnvSpec
     prior: SkillPrior
     sac: SAC
-    skill_model: SkillDynamics | SkillDiscriminator
+    skill_model: SkillDynamics | SkillDiscriminator | None
 
     @classmethod
     def build(cls, cfg: TrainConfig, spec: EnvSpec) -> Models:
         prior = SkillPrior(cfg.skill_type, cfg.skill_dim)
+        if cfg.algorithm == "hierarchical":  # the policy's input: the meta-observation only
+            return cls(cfg, spec, SkillPrior("continuous", 0), replace(sac_for(cfg, spec), skill_dim=0), None)
         if cfg.algorithm == "diayn":
             return cls(cfg, spec, prior, sac_for(cfg, spec), discriminator_for(cfg, spec))
         dynamics = dynamics_for(cfg, spec)
@@ -74,13 +78,18 @@ class Models:
         return cls(cfg, spec, prior, sac_for(cfg, spec), dynamics)
 
     @property
-    def skill_key(self) -> str:
-        """The skill model's name in checkpoints: 'dynamics' (DADS) or 'discriminator' (DIAYN)."""
-        return "discriminator" if self.cfg.algorithm == "diayn" else "dynamics"
+    def skill_key(self) -> str | None:
+        """The skill model's name in checkpoints: 'dynamics' (DADS), 'discriminator' (DIAYN),
+        None (hierarchical: no skill model)."""
+        return {"diayn": "discriminator", "hierarchical": None}.get(self.cfg.algorithm, "dynamics")
 
     @property
     def dynamics(self) -> SkillDynamics:
         """The skill dynamics; a DIAYN run has none (ConfigError, one line)."""
+        if self.skill_model is None:
+            raise ConfigError("this is a hierarchical run: a meta-controller for one goal, with no "
+                              "skill dynamics to plan with (see its metrics.csv eval_delta, or "
+                              "dads analyze --figure hierarchical)")  # fmt: skip
         if not isinstance(self.skill_model, SkillDynamics):
             raise ConfigError("this is a DIAYN run: it learns a skill discriminator, not skill dynamics, "
                               "so it cannot plan zero-shot (plan with a DADS run)")  # fmt: skip
@@ -88,6 +97,8 @@ class Models:
 
     def init(self, key: jax.Array) -> dict[str, Any]:
         k1, k2, k3 = jax.random.split(key, 3)
+        if self.skill_model is None:
+            return {"sac": self.sac.init(k1), "key": k3}
         return {"sac": self.sac.init(k1), self.skill_key: self.skill_model.init(k2), "key": k3}
 
 
@@ -121,8 +132,8 @@ class LoadedRun:
 
     models: Models
     sac_state: SACState
-    dynamics_state: DynamicsState | DiscriminatorState
-    """The skill model's state: skill dynamics (DADS) or discriminator (DIAYN)."""
+    dynamics_state: DynamicsState | DiscriminatorState | None
+    """The skill model's state: skill dynamics (DADS), discriminator (DIAYN), None (hierarchical)."""
     meta: dict[str, Any]
 
 
@@ -132,6 +143,8 @@ MODEL_FILE = "model.npz"
 def _inference_tree(models: Models, sac_state: SACState, skill_state: Any) -> dict[str, Any]:
     """The parts of a run's state that planning and analysis use: the actor and the skill model's
     parameters (and BatchNorm statistics), no optimiser states."""
+    if models.skill_key is None:
+        return {"actor": sac_state.actor}
     skill = {"params": skill_state.params}
     if hasattr(skill_state, "batch_stats"):
         skill["batch_stats"] = skill_state.batch_stats
@@ -169,10 +182,11 @@ def load_run(run_dir: str | Path) -> LoadedRun:
     models = Models.build(cfg, spec)
     if not list_checkpoints(run_dir) and (run_dir / MODEL_FILE).is_file():  # an exported run
         full = models.init(jax.random.PRNGKey(0))
-        template = _inference_tree(models, full["sac"], full[models.skill_key])
+        template = _inference_tree(models, full["sac"], full.get(models.skill_key))
         tree, meta, _ = checkpoint.load(run_dir / MODEL_FILE, template)
         sac_state = full["sac"].replace(actor=tree["actor"])
-        skill_state = full[models.skill_key].replace(**tree[models.skill_key])
+        key = models.skill_key
+        skill_state = full[key].replace(**tree[key]) if key else None
         return LoadedRun(models, sac_state, skill_state, meta)
     tree, meta, _ = load_latest(models, run_dir)
-    return LoadedRun(models, tree["sac"], tree[models.skill_key], meta)
+    return LoadedRun(models, tree["sac"], tree.get(models.skill_key) if models.skill_key else None, meta)

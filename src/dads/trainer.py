@@ -12,6 +12,12 @@ Each iteration:
 4. on-policy: clear the buffer.
 
 Both update phases are single jitted ``lax.scan`` calls over pre-sampled batches.
+
+The same loop trains the baselines: where the reward comes from is the run's skill model
+(``Models.skill_model``): the skill dynamics (DADS), the skill discriminator (DIAYN,
+``dads.baselines.diayn``), or none for a task-reward method (the meta-controller of
+``dads.baselines.hierarchical``: phase 2 is skipped and SAC learns from the environment rewards
+stored at collection).
 """
 
 from __future__ import annotations
@@ -33,19 +39,21 @@ import numpy as np
 from tqdm import tqdm
 
 from dads import checkpoint
+from dads.baselines.hierarchical import EVAL_EPISODES, evaluate_controller
 from dads.collect import Collector
 from dads.config import ConfigError, TrainConfig
 from dads.envs import make_env
 from dads.errors import NumericsError
 from dads.evaluation import discriminator_quality, env_policy, rollout, skill_quality
 from dads.intrinsic_reward import skill_rewards
-from dads.metrics import COLUMNS, DIAYN_COLUMNS, MetricsLogger, truncate_metrics
+from dads.metrics import COLUMNS, DIAYN_COLUMNS, HIERARCHICAL_COLUMNS, MetricsLogger, truncate_metrics
 from dads.networks import tanh_gaussian_log_prob_of_action
-from dads.plots import plot_traces
+from dads.plots import plot_navigation, plot_traces
 from dads.replay import ReplayBuffer
 from dads.runs import CKPT_RE, Models, checkpoint_path, list_checkpoints, load_latest, spec_to_json
 from dads.sac import SACBatch
 from dads.skill_dynamics import importance_weights
+from dads.tasks import REACH_RADIUS, parse_goal
 
 KEEP_CHECKPOINTS = 3
 
@@ -54,7 +62,8 @@ class Phases(NamedTuple):
     """The jitted update phases of an iteration (pure functions of states, data and keys).
 
     - ``dynamics(dyn_state, actor, batches) -> (dyn_state, info)``: ``dynamics_steps`` updates of
-      the skill model (skill dynamics; the discriminator for ``--algorithm diayn``);
+      the skill model (skill dynamics; the discriminator for ``--algorithm diayn``; a no-op for a
+      task-reward method);
     - ``agent(sac_state, dyn_state, batches, key) -> (sac_state, info)``: off-policy, SAC updates
       on stacked batches, each with its rewards recomputed (fresh alternatives per batch);
     - ``rewards(dyn_state, data, key) -> (reward, info)``: on-policy, the rewards of all the
@@ -73,9 +82,10 @@ def make_phases(models: Models, reward_block_rows: int | None = None) -> Phases:
     """The jitted update phases of an iteration. ``reward_block_rows``: how the rewards'
     alternatives are blocked (``skill_rewards``'s ``block_rows``; None: by backend)."""
     cfg, spec, prior, sac = models.cfg, models.spec, models.prior, models.sac
-    model = models.skill_model  # skill dynamics (DADS) or skill discriminator (DIAYN)
+    model = models.skill_model  # skill dynamics (DADS), skill discriminator (DIAYN) or None
     diayn = cfg.algorithm == "diayn"
-    reward_dyn = None if diayn else replace(model, compute_dtype=cfg.reward_dtype)  # same parameters
+    task_reward = model is None  # the environment's reward, stored at collection
+    reward_dyn = None if diayn or task_reward else replace(model, compute_dtype=cfg.reward_dtype)
     local = jnp.asarray(spec.local_dims, int)
     shared = cfg.alt_sharing == "batch"
 
@@ -95,6 +105,8 @@ def make_phases(models: Models, reward_block_rows: int | None = None) -> Phases:
         return state, jax.tree_util.tree_map(jnp.mean, infos)
 
     def rewards(dyn_state, b, key):
+        if task_reward:
+            return b["reward"], {"task_reward": jnp.mean(b["reward"])}
         if diayn:  # log q(z | s') - log p(z) with the current discriminator (no alternatives)
             return model.rewards(dyn_state, b["next_obs"], b["skill"])
         shared_log_prob = partial(reward_dyn.log_prob_shared, dyn_state) if shared else None
@@ -128,8 +140,8 @@ def make_phases(models: Models, reward_block_rows: int | None = None) -> Phases:
         state, infos = jax.lax.scan(step, sac_state, (idx, jax.random.split(key, idx.shape[0])))
         return state, jax.tree_util.tree_map(jnp.mean, infos)
 
-    return Phases(jax.jit(dynamics_phase), jax.jit(agent_phase), jax.jit(rewards),
-                  jax.jit(agent_fixed_phase))  # fmt: skip
+    dynamics = jax.jit(dynamics_phase) if not task_reward else (lambda state, actor, batches: (state, {}))
+    return Phases(dynamics, jax.jit(agent_phase), jax.jit(rewards), jax.jit(agent_fixed_phase))
 
 
 FAULT_ENV = "DADS_INJECT_NAN"
@@ -175,7 +187,7 @@ def _check_finite(iteration: int, infos: dict, states: dict) -> None:
         if k in infos and not np.isfinite(infos[k]):
             raise NumericsError(f"non-finite {name} at iteration {iteration}")
     for name, tree in states.items():
-        if not bool(_finite(tree)):
+        if tree is not None and not bool(_finite(tree)):
             raise NumericsError(f"non-finite {name} at iteration {iteration}")
 
 
@@ -196,24 +208,25 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
 
     models = Models.build(cfg, spec)
     sac, prior = models.sac, models.prior
-    diayn = cfg.algorithm == "diayn"
+    diayn, meta = cfg.algorithm == "diayn", cfg.algorithm == "hierarchical"
     skill_name = "discriminator" if diayn else "skill-dynamics"
     phases = make_phases(models)
+    per_transition = cfg.steps_per_transition  # env steps behind a stored transition
     buffer = ReplayBuffer(
         cfg.buffer_size if not cfg.on_policy else max(cfg.collect_steps + cfg.num_envs, 1),
-        spec.obs_dim, cfg.skill_dim, spec.act_dim,
+        spec.obs_dim, prior.dim, spec.act_dim,
     )  # fmt: skip
     collector = Collector(venv, spec, prior, sac.act, seed=cfg.seed,
                           resample_prob=cfg.resample_prob,
                           resample_min_steps=cfg.resample_min_steps)  # fmt: skip
     sample_rng = np.random.default_rng(cfg.seed + 1)
-    eval_skills = prior.grid(cfg.eval_skills)
+    eval_skills = prior.grid(cfg.eval_skills) if not meta else np.zeros((EVAL_EPISODES, 0), np.float32)
     eval_venv, _ = make_env(cfg, num_envs=len(eval_skills))
     stack.callback(eval_venv.close)
 
     if resume:
         tree, meta, extra = load_latest(models, run_dir)  # nothing is written before this fits
-        sac_state, dyn_state, key = tree["sac"], tree[models.skill_key], tree["key"]
+        sac_state, dyn_state, key = tree["sac"], tree.get(models.skill_key), tree["key"]
         iteration, env_steps, episodes = meta["iteration"], meta["env_steps"], meta["episodes"]
         collector.rng.bit_generator.state = meta["rng"]["collector"]
         sample_rng.bit_generator.state = meta["rng"]["sample"]
@@ -225,12 +238,20 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
                 newer.rename(newer.with_name(newer.name + ".corrupt"))
     else:
         state = models.init(jax.random.PRNGKey(cfg.seed))
-        sac_state, dyn_state, key = state["sac"], state[models.skill_key], state["key"]
+        sac_state, dyn_state, key = state["sac"], state.get(models.skill_key), state["key"]
         iteration = env_steps = episodes = 0
     checkpoint.atomic_write_bytes(run_dir / "config.json", lambda f: f.write(cfg.to_json().encode()))
     (run_dir / "env_spec.json").write_text(json.dumps(spec_to_json(spec), indent=2))
 
     def evaluate(iteration: int | str, k: jax.Array) -> dict[str, float]:
+        name = f"{iteration:06d}" if isinstance(iteration, int) else iteration
+        if meta:  # the meta-controller's episodes to its goal
+            q, positions = evaluate_controller(sac, sac_state.actor, eval_venv, cfg, k, cfg.seed + 12345)
+            plot_navigation(positions, np.repeat([parse_goal(cfg.goal)], len(eval_skills), 0),
+                            run_dir / "plots" / f"navigation_{name}.png",
+                            f"meta-controller, {env_steps} steps, Delta={q['eval_delta']:.2f}",
+                            REACH_RADIUS)  # fmt: skip
+            return q
         k_roll, k_q = jax.random.split(k)
         policy = env_policy(sac, sac_state.actor, spec, eval_venv.single_action_space,
                             cfg.eval_deterministic)  # fmt: skip
@@ -241,7 +262,6 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
         else:
             q = skill_quality(models.dynamics, dyn_state, prior, traj, alive, eval_skills,
                               cfg.num_alt_skills, k_q, spec.xy_dims)  # fmt: skip
-        name = f"{iteration:06d}" if isinstance(iteration, int) else iteration
         title = f"{cfg.env}: {env_steps} steps, r={q['eval_reward']:.2f}"
         plot_traces(traj, alive, spec.xy_dims, eval_skills, run_dir / "plots" / f"traces_{name}.png",
                     title)  # fmt: skip
@@ -250,7 +270,9 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
         return q
 
     def save_checkpoint(iteration: int) -> None:
-        tree = {"sac": sac_state, models.skill_key: dyn_state, "key": key}
+        tree = {"sac": sac_state, "key": key}
+        if models.skill_key:
+            tree[models.skill_key] = dyn_state
         meta = {"config": asdict(cfg), "iteration": iteration, "env_steps": env_steps,
                 "episodes": episodes, "env_spec": spec_to_json(spec),
                 "rng": {"collector": collector.rng.bit_generator.state,
@@ -260,9 +282,10 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
         for old in list_checkpoints(run_dir)[KEEP_CHECKPOINTS:]:
             old.unlink(missing_ok=True)
 
-    logger = MetricsLogger(run_dir, columns=DIAYN_COLUMNS if diayn else COLUMNS)
+    columns = DIAYN_COLUMNS if diayn else HIERARCHICAL_COLUMNS if meta else COLUMNS
+    logger = MetricsLogger(run_dir, columns=columns)
     stack.callback(logger.close)
-    per_iter = -(-cfg.collect_steps // cfg.num_envs)
+    per_iter = -(-cfg.collect_steps // (cfg.num_envs * per_transition))
     fault_at = int(os.environ.get(FAULT_ENV, "0") or 0)
     bar = tqdm(total=cfg.total_env_steps, initial=min(env_steps, cfg.total_env_steps), unit="step",
                disable=not cfg.progress, dynamic_ncols=True, mininterval=1.0)  # fmt: skip
@@ -273,11 +296,12 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
         if not resume:
             if not cfg.on_policy and cfg.initial_collect_steps > 0:
                 key, k = jax.random.split(key)
-                traj = collector.collect(sac_state.actor, -(-cfg.initial_collect_steps // cfg.num_envs), k)
+                initial = -(-cfg.initial_collect_steps // (cfg.num_envs * per_transition))
+                traj = collector.collect(sac_state.actor, initial, k)
                 buffer.add(**traj.as_dict())
-                env_steps += len(traj.obs)
+                env_steps += len(traj.obs) * per_transition
                 episodes += traj.episodes
-                bar.update(len(traj.obs))
+                bar.update(len(traj.obs) * per_transition)
             save_checkpoint(0)
         while iteration == 0 or env_steps < cfg.total_env_steps:
             t0 = time.time()
@@ -285,7 +309,7 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
             key, k_col, k_agent, k_eval = jax.random.split(key, 4)
             traj = collector.collect(sac_state.actor, per_iter, k_col)
             buffer.add(**traj.as_dict())
-            env_steps += len(traj.obs)
+            env_steps += len(traj.obs) * per_transition
             episodes += traj.episodes
 
             batches = buffer.sample(sample_rng, cfg.dynamics_steps, cfg.batch_size)
@@ -304,7 +328,8 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
                 new_sac, ainfo = phases.agent(sac_state, new_dyn, batches, k_agent)
             infos = {k: float(v) for k, v in {**dinfo, **ainfo}.items()}
             _check_finite(iteration, infos, {
-                f"{skill_name} parameters": new_dyn.params, "actor parameters": new_sac.actor,
+                f"{skill_name} parameters": getattr(new_dyn, "params", None),
+                "actor parameters": new_sac.actor,
                 "critic parameters": new_sac.critic, "temperature": new_sac.log_alpha})  # fmt: skip
             dyn_state, sac_state = new_dyn, new_sac
             if cfg.on_policy:
@@ -313,17 +338,20 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
 
             row = {"iteration": iteration, "env_steps": env_steps, "episodes": episodes,
                    "nonfinite_resets": traj.nonfinite_resets, **infos,
-                   "env_steps_per_s": len(traj.obs) / max(train_s, 1e-9)}  # fmt: skip
+                   "env_steps_per_s": len(traj.obs) * per_transition / max(train_s, 1e-9)}  # fmt: skip
             last = env_steps >= cfg.total_env_steps
             if (cfg.eval_every and iteration % cfg.eval_every == 0) or last:
                 row.update(evaluate("final" if last else iteration, k_eval))
             logger.log(row)
             if iteration % cfg.checkpoint_every == 0 or last:
                 save_checkpoint(iteration)
-            bar.update(len(traj.obs))
-            loss = row["discriminator_loss"] if diayn else row["dynamics_nll"]
-            bar.set_postfix(r=f"{row['intrinsic_reward']:.2f}", nll=f"{loss:.2f}",
-                            alpha=f"{row['alpha']:.3f}")  # fmt: skip
+            bar.update(len(traj.obs) * per_transition)
+            if meta:
+                bar.set_postfix(r=f"{row['task_reward']:.1f}", alpha=f"{row['alpha']:.3f}")
+            else:
+                loss = row["discriminator_loss"] if diayn else row["dynamics_nll"]
+                bar.set_postfix(r=f"{row['intrinsic_reward']:.2f}", nll=f"{loss:.2f}",
+                                alpha=f"{row['alpha']:.3f}")  # fmt: skip
     except NumericsError as e:
         good = list_checkpoints(run_dir)
         last_good = good[0] if good else "none"
@@ -338,11 +366,12 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
         "episodes": episodes,
         "eval_skills": len(eval_skills),
         "seconds": round(time.time() - start, 1),
-        "final_intrinsic_reward": row.get("intrinsic_reward"),
-        "max_intrinsic_reward": (float(np.log(cfg.skill_dim)) if prior.discrete else
-                                 None if diayn else float(np.log(cfg.num_alt_skills + 1))),
-        **{k: row[k] for k in ("eval_reward", "eval_distinctness", "eval_prediction_error")
-           if k in row},
+        **({"goal": list(parse_goal(cfg.goal)), "skills_run": cfg.skills_run} if meta else {
+            "final_intrinsic_reward": row.get("intrinsic_reward"),
+            "max_intrinsic_reward": (float(np.log(cfg.skill_dim)) if prior.discrete else
+                                     None if diayn else float(np.log(cfg.num_alt_skills + 1)))}),
+        **{k: row[k] for k in ("eval_reward", "eval_distinctness", "eval_prediction_error",
+                               "eval_delta", "eval_success", "eval_final_distance") if k in row},
     }  # fmt: skip
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary

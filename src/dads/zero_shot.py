@@ -71,6 +71,7 @@ def navigate(
     ``random_skills`` replaces the planner by skills drawn from the prior at each decision (the
     baseline that planning must beat)."""
     cfg, spec, prior = run.models.cfg, run.models.spec, run.models.prior
+    run.models.dynamics  # noqa: B018 - a DIAYN or meta-controller run fails here, in one line
     if len(spec.xy_dims) < 2:
         raise ConfigError(f"goal navigation needs x-y coordinates; {spec.name} declares {spec.xy_dims}")
     planner = (planner or planner_defaults(sparse)).validate()

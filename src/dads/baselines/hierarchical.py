@@ -1,0 +1,238 @@
+"""Hierarchical control on frozen skills (paper section 6.3, fig. 8 left): a meta-controller,
+trained with our SAC by the same trainer loop as DADS, chooses which skill the frozen low-level
+policy of a DADS or DIAYN run executes next.
+
+- The meta-environment (``MetaControllerEnv``): its action is a skill z, held for H_Z
+  (``hold_steps``, the paper: 10) environment steps on the frozen policy pi(a | s, z) of the
+  skills run, executed stochastically as zero-shot planning executes it. Continuous skills:
+  z = the meta-action in [-1, 1]^D. Discrete skills: the meta-action is a D-vector in [-1, 1]^D
+  and z the one-hot of its argmax (a continuous relaxation that lets the same SAC drive it; the
+  paper used PPO with a categorical policy here). Observation: the state without its global
+  coordinates, followed by the goal delta g - u. Reward: the task's dense reward summed over the
+  H_Z steps, sum_t -||g - u_t||. A meta-episode is one low-level episode (``episode_length``
+  environment steps, ``episode_length / H_Z`` decisions); it terminates when the low-level
+  environment does.
+- Training (``dads.trainer``, ``--algorithm hierarchical``): a task-reward method, so no skill
+  model is fitted and SAC learns from the stored environment rewards; the run's ``env_steps``
+  count low-level environment steps (H_Z per stored transition). ``hierarchical_config`` holds
+  the paper's settings: hidden (128, 128), learning rates 3e-4.
+- Evaluation (every ``eval_every`` iterations and at the end): ``EVAL_EPISODES`` episodes to the
+  goal with the meta-controller's mean action, Delta / success / final distance as
+  ``dads evaluate`` measures them (``dads.tasks.navigation_metrics`` over the episode's
+  environment steps), logged as ``eval_delta``, ``eval_success``, ``eval_final_distance``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import jax
+import jax.numpy as jnp
+import numpy as np
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+from dads.config import ConfigError, TrainConfig
+from dads.envs import EnvSpec, _factory, to_env_action
+from dads.tasks import REACH_RADIUS, navigation_metrics, parse_goal
+
+EVAL_EPISODES = 3
+"""Evaluation episodes per evaluation (seeds of the low-level policy's sampling and resets)."""
+
+DEFAULTS: dict[str, Any] = dict(
+    hidden=128, actor_lr=3e-4, critic_lr=3e-4, alpha_lr=3e-4, gamma=0.99, tau=0.005,
+    reward_scale=1.0, target_entropy_scale=0.5, num_envs=4, on_policy=False, hold_steps=10,
+    agent_steps=16, batch_size=256, buffer_size=100_000, checkpoint_every=50, eval_every=5,
+)  # fmt: skip
+"""The meta-controller's settings. From the paper's appendix: SAC, hidden (128, 128), learning
+rate 3e-4, H_Z = 10. Ours (the paper gives none): reward scale 1 (the summed task reward as it
+is), 16 SAC updates per iteration, a replay holding the whole run."""
+
+PER_ENV = {
+    # env: (collect_steps, initial_collect_steps, episode_length or None for the skills run's)
+    "point-mass": (200, 1000, 100),  # 100 steps, as the demo plans: goals 6-9 m away at 0.2 m/step
+    "ant": (400, 4000, None),
+}
+
+
+def hierarchical_config(skills_run: str | Path, goal: str, **overrides: Any) -> TrainConfig:
+    """The TrainConfig of a meta-controller on the skills of ``skills_run`` for ``goal`` 'x,y':
+    the environment, its episode length and skill space are the skills run's, the rest
+    ``DEFAULTS`` (then ``overrides``). Raises ConfigError (one line) for an unusable run."""
+    low = _skills_config(str(skills_run))
+    collect, initial, length = PER_ENV.get(low.env, (400, 4000, None))
+    values = {**DEFAULTS, "algorithm": "hierarchical", "skills_run": str(skills_run), "goal": goal,
+              "env": low.env, "episode_length": length or low.episode_length, "global_dims": low.global_dims,
+              "xy_dims": low.xy_dims, "arena_size": low.arena_size, "skill_type": low.skill_type,
+              "skill_dim": low.skill_dim, "collect_steps": collect, "initial_collect_steps": initial,
+              **overrides}  # fmt: skip
+    return TrainConfig.from_dict(values)
+
+
+def _skills_config(skills_run: str) -> TrainConfig:
+    path = Path(skills_run) / "config.json"
+    if not path.is_file():
+        raise ConfigError(f"--skills-run {skills_run}: not a dads run directory (no config.json)")
+    low = TrainConfig.from_dict(json.loads(path.read_text()))
+    if low.algorithm == "hierarchical":
+        raise ConfigError(f"--skills-run {skills_run} is a meta-controller run; give a DADS or DIAYN run")
+    return low
+
+
+@lru_cache(maxsize=8)
+def _frozen_policy(skills_run: str, mtime: float):
+    """(jitted act(obs, z, seed, count) -> action in [-1, 1], the skills run) for one observation;
+    the sampling key is fold_in(PRNGKey(seed), count), so an episode is reproducible."""
+    from dads.runs import load_run
+
+    run = load_run(skills_run)
+    sac, actor = run.models.sac, run.sac_state.actor
+    local = jnp.asarray(run.models.spec.local_dims, int)
+
+    @jax.jit
+    def act(params, obs, z, seed, count):
+        key = jax.random.fold_in(jax.random.PRNGKey(seed), count)
+        a, _ = sac.act(params, obs[None, local], z[None], key)
+        return a[0]
+
+    return (lambda obs, z, seed, count: np.asarray(act(actor, obs, z, seed, count))), run
+
+
+def frozen_policy(skills_run: str | Path):
+    """The skills run's low-level policy (see ``_frozen_policy``), loaded once per process."""
+    path = Path(skills_run)
+    marker = path / "model.npz" if (path / "model.npz").is_file() else path / "checkpoints"
+    return _frozen_policy(str(path), marker.stat().st_mtime if marker.exists() else 0.0)
+
+
+class MetaControllerEnv(gym.Env):
+    """The meta-controller's MDP over a low-level env and a frozen skill policy (module docstring).
+
+    ``act(obs, z, seed, count)`` is the low-level policy's action in [-1, 1] for one
+    observation; ``info['positions']`` of a step holds the (hold, 2) x-y positions after each of
+    its environment steps (the last one repeated if the episode ended inside the hold)."""
+
+    def __init__(self, low_env: gym.Env, act, local_dims, xy_dims, goal, hold: int, skill_dim: int,
+                 discrete: bool):  # fmt: skip
+        self.low, self.act = low_env, act
+        self.local = np.asarray(local_dims, int)
+        self.xy = np.asarray(xy_dims[:2], int)
+        self.goal = np.asarray(goal, np.float32)
+        self.hold, self.skill_dim, self.discrete = int(hold), int(skill_dim), bool(discrete)
+        n_obs = len(self.local) + 2
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n_obs,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (self.skill_dim,), np.float32)
+        self._obs = np.zeros(low_env.observation_space.shape, np.float32)
+        self._seed, self._count = 0, 0
+
+    def skill_of(self, action: np.ndarray) -> np.ndarray:
+        """The skill a meta-action selects (continuous: itself, clipped; discrete: one-hot argmax)."""
+        action = np.asarray(action, np.float32)
+        if self.discrete:
+            return np.eye(self.skill_dim, dtype=np.float32)[int(np.argmax(action))]
+        return np.clip(action, -1.0, 1.0)
+
+    def observe(self, obs: np.ndarray) -> np.ndarray:
+        """The meta-observation: the low-level state without global coordinates, then g - u."""
+        obs = np.asarray(obs, np.float32)
+        return np.concatenate([obs[self.local], self.goal - obs[self.xy]]).astype(np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        obs, _ = self.low.reset(seed=None if seed is None else int(seed))
+        self._obs = np.asarray(obs, np.float32)
+        self._seed, self._count = int(self.np_random.integers(2**31)), 0
+        return self.observe(self._obs), {}
+
+    def step(self, action):
+        z = self.skill_of(action)
+        total, positions = 0.0, []
+        term = trunc = False
+        for _ in range(self.hold):
+            a = self.act(self._obs, z, self._seed, self._count)
+            self._count += 1
+            obs, _, term, trunc, _ = self.low.step(to_env_action(a, self.low.action_space))
+            self._obs = np.asarray(obs, np.float32)
+            u = self._obs[self.xy]
+            total += -float(np.linalg.norm(self.goal - u))
+            positions.append(u)
+            if term or trunc:
+                break
+        positions += [positions[-1]] * (self.hold - len(positions))
+        info = {"positions": np.stack(positions), "skill": z}
+        return self.observe(self._obs), np.float32(total), bool(term), bool(trunc), info
+
+    def close(self):
+        self.low.close()
+
+
+def make_meta_env(cfg: TrainConfig, num_envs: int | None = None,
+                  render_mode: str | None = None) -> tuple[SyncVectorEnv, EnvSpec]:  # fmt: skip
+    """``make_env`` for ``--algorithm hierarchical``: a lockstep vector env of meta-environments
+    on the skills run's frozen policy, and its EnvSpec (no global dims: the meta-observation
+    already holds the goal delta in their place)."""
+    low_cfg = _skills_config(cfg.skills_run)
+    if low_cfg.env != cfg.env:
+        raise ConfigError(f"--env {cfg.env!r} differs from the skills run's {low_cfg.env!r}")
+    if (low_cfg.skill_type, low_cfg.skill_dim) != (cfg.skill_type, cfg.skill_dim):
+        raise ConfigError("--skill-type/--skill-dim must be the skills run's "
+                          f"({low_cfg.skill_type}, {low_cfg.skill_dim})")  # fmt: skip
+    act, run = frozen_policy(cfg.skills_run)
+    spec = run.models.spec
+    if len(spec.xy_dims) < 2:
+        raise ConfigError(f"goal navigation needs x-y coordinates; {spec.name} declares {spec.xy_dims}")
+    factory, _, _ = _factory(replace(low_cfg, episode_length=cfg.episode_length), render_mode)
+    goal = parse_goal(cfg.goal)
+
+    def make():
+        return MetaControllerEnv(factory(), act, spec.local_dims, spec.xy_dims, goal, cfg.hold_steps,
+                                 cfg.skill_dim, low_cfg.skill_type == "discrete")  # fmt: skip
+
+    n = cfg.num_envs if num_envs is None else num_envs
+    venv = SyncVectorEnv([make for _ in range(n)], autoreset_mode=AutoresetMode.SAME_STEP)
+    meta_spec = EnvSpec(f"meta:{spec.name}", len(spec.local_dims) + 2, cfg.skill_dim, (), ())
+    return venv, meta_spec
+
+
+def step_positions(info: dict, done: np.ndarray, hold: int) -> np.ndarray:
+    """The (n, hold, 2) positions of a vector step of meta-environments: an env that finished
+    its episode was reset in the same step, so its positions are in ``final_info``."""
+    pos = np.zeros((len(done), hold, 2), np.float32)
+    if "positions" in info:
+        live = info["_positions"]
+        pos[live] = info["positions"][live]
+    if done.any():
+        final = info["final_info"]
+        pos[done] = final["positions"][done]
+    return pos
+
+
+def evaluate_controller(sac, actor, venv: SyncVectorEnv, cfg: TrainConfig, key: jax.Array,
+                        seed: int = 0) -> tuple[dict[str, float], np.ndarray]:  # fmt: skip
+    """One episode per env of ``venv`` (meta-environments) with the meta-controller's mean
+    action. Returns the mean navigation metrics (``eval_delta``, ``eval_success``,
+    ``eval_final_distance``) and the x-y positions (episode_length + 1, n, 2), u_0 first."""
+    goal = np.asarray(parse_goal(cfg.goal), np.float32)
+    obs, _ = venv.reset(seed=seed)
+    n = venv.num_envs
+    start = np.stack([e._obs[e.xy] for e in venv.envs])
+    positions = [start[None]]
+    live = np.ones(n, bool)
+    decisions = cfg.episode_length // cfg.hold_steps
+    act = jax.jit(sac.act, static_argnames="deterministic")
+    for k in jax.random.split(key, decisions):
+        a, _ = act(actor, jnp.asarray(obs), jnp.zeros((n, 0)), k, deterministic=True)
+        obs, _, term, trunc, info = venv.step(np.asarray(a))
+        pos = step_positions(info, term | trunc, cfg.hold_steps)
+        pos[~live] = positions[-1][-1][~live][:, None]  # ended episodes hold their last position
+        positions.append(pos.transpose(1, 0, 2))
+        live &= ~(term | trunc)
+    traj = np.concatenate(positions)
+    metrics = [navigation_metrics(traj[1:, i], goal, REACH_RADIUS) for i in range(n)]
+    out = {f"eval_{m}": float(np.mean([r[m] for r in metrics]))
+           for m in ("delta", "success", "final_distance")}  # fmt: skip
+    return out, traj

@@ -18,3 +18,13 @@ def one_line_error(r, needle):
     """Exit status 2, exactly one non-empty stderr line containing ``needle``, no traceback."""
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     return r.returncode == 2 and "Traceback" not in r.stderr and len(lines) == 1 and needle in lines[0]
+
+
+def refused(capsys, needle, *argv) -> bool:
+    """``dads.cli.main`` in-process (no JAX start-up per call, for refusals that stop before any
+    work): exit status 2 and exactly one stderr line, containing ``needle``."""
+    from dads.cli import main
+
+    code = main([str(a) for a in argv])
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    return code == 2 and len(err) == 1 and needle in err[0]

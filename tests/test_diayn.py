@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from cli_helpers import TINY, dads, one_line_error
+from cli_helpers import TINY, dads, one_line_error, refused
 from scipy import stats
 
 from dads.baselines.diayn import SkillDiscriminator, squashed_gaussian_log_prob
@@ -129,7 +129,7 @@ def test_diayn_run_through_the_cli(tmp_path):
     assert "coverage_cells" in json.loads(r.stdout)
 
 
-def test_analyze_compare_dads_and_diayn(tmp_path):
+def test_analyze_compare_dads_and_diayn(tmp_path, capsys):
     runs = []
     for preset in ("point-mass", "point-mass-diayn"):
         run = tmp_path / preset
@@ -144,10 +144,10 @@ def test_analyze_compare_dads_and_diayn(tmp_path):
     assert rows[0] == "run,label,t,normalised_std" and len(rows) == 1 + 3 * 11  # 3 runs x 11 steps
     assert (out / "skill_variance.png").stat().st_size > 1000 and (out / "traces.png").stat().st_size > 1000
     # bad uses: one line each
-    assert one_line_error(dads("analyze", "--compare", *runs, "--labels", "a", "--out", out), "--labels")
-    assert one_line_error(dads("analyze", "--compare", *runs), "--out")
-    assert one_line_error(dads("analyze", "--run", runs[0], "--compare", *runs, "--out", out), "either")
+    assert refused(capsys, "--labels", "analyze", "--compare", *runs, "--labels", "a", "--out", out)
+    assert refused(capsys, "--out", "analyze", "--compare", *runs)
+    assert refused(capsys, "either", "analyze", "--run", runs[0], "--compare", *runs, "--out", out)
     disc = tmp_path / "discrete"
     r = dads("train", "--run-dir", disc, "--skill-type", "discrete", "--skill-dim", "3", *TINY)
     assert r.returncode == 0, r.stderr[-2000:]
-    assert one_line_error(dads("analyze", "--compare", runs[0], disc, "--out", out), "same skill prior")
+    assert refused(capsys, "same skill prior", "analyze", "--compare", runs[0], disc, "--out", out)

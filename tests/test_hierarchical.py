@@ -9,11 +9,10 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-from cli_helpers import dads, one_line_error
+from cli_helpers import dads, one_line_error, refused
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from dads.baselines.hierarchical import MetaControllerEnv, hierarchical_config, step_positions
-from dads.cli import main
 from dads.config import ConfigError
 from dads.envs import PointMass
 from dads.runs import load_run
@@ -192,6 +191,4 @@ def test_hierarchical_figure_and_refusals(meta_run, tmp_path):
 ])  # fmt: skip
 def test_meta_controller_refusals_are_one_line(meta_run, tmp_path, capsys, argv, needle):
     _, run_dir = meta_run
-    code = main([a.format(run=run_dir, tmp=tmp_path) for a in argv])
-    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
-    assert code == 2 and len(err) == 1 and needle in err[0], err
+    assert refused(capsys, needle, *[a.format(run=run_dir, tmp=tmp_path) for a in argv])

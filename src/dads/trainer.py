@@ -208,7 +208,7 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
 
     models = Models.build(cfg, spec)
     sac, prior = models.sac, models.prior
-    diayn, meta = cfg.algorithm == "diayn", cfg.algorithm == "hierarchical"
+    diayn, task = cfg.algorithm == "diayn", cfg.algorithm == "hierarchical"  # task: meta-controller
     skill_name = "discriminator" if diayn else "skill-dynamics"
     phases = make_phases(models)
     per_transition = cfg.steps_per_transition  # env steps behind a stored transition
@@ -220,7 +220,7 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
                           resample_prob=cfg.resample_prob,
                           resample_min_steps=cfg.resample_min_steps)  # fmt: skip
     sample_rng = np.random.default_rng(cfg.seed + 1)
-    eval_skills = prior.grid(cfg.eval_skills) if not meta else np.zeros((EVAL_EPISODES, 0), np.float32)
+    eval_skills = prior.grid(cfg.eval_skills) if not task else np.zeros((EVAL_EPISODES, 0), np.float32)
     eval_venv, _ = make_env(cfg, num_envs=len(eval_skills))
     stack.callback(eval_venv.close)
 
@@ -245,7 +245,7 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
 
     def evaluate(iteration: int | str, k: jax.Array) -> dict[str, float]:
         name = f"{iteration:06d}" if isinstance(iteration, int) else iteration
-        if meta:  # the meta-controller's episodes to its goal
+        if task:  # the meta-controller's episodes to its goal
             q, positions = evaluate_controller(sac, sac_state.actor, eval_venv, cfg, k, cfg.seed + 12345)
             plot_navigation(positions, np.repeat([parse_goal(cfg.goal)], len(eval_skills), 0),
                             run_dir / "plots" / f"navigation_{name}.png",
@@ -282,7 +282,7 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
         for old in list_checkpoints(run_dir)[KEEP_CHECKPOINTS:]:
             old.unlink(missing_ok=True)
 
-    columns = DIAYN_COLUMNS if diayn else HIERARCHICAL_COLUMNS if meta else COLUMNS
+    columns = DIAYN_COLUMNS if diayn else HIERARCHICAL_COLUMNS if task else COLUMNS
     logger = MetricsLogger(run_dir, columns=columns)
     stack.callback(logger.close)
     per_iter = -(-cfg.collect_steps // (cfg.num_envs * per_transition))
@@ -346,7 +346,7 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
             if iteration % cfg.checkpoint_every == 0 or last:
                 save_checkpoint(iteration)
             bar.update(len(traj.obs) * per_transition)
-            if meta:
+            if task:
                 bar.set_postfix(r=f"{row['task_reward']:.1f}", alpha=f"{row['alpha']:.3f}")
             else:
                 loss = row["discriminator_loss"] if diayn else row["dynamics_nll"]
@@ -366,7 +366,7 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
         "episodes": episodes,
         "eval_skills": len(eval_skills),
         "seconds": round(time.time() - start, 1),
-        **({"goal": list(parse_goal(cfg.goal)), "skills_run": cfg.skills_run} if meta else {
+        **({"goal": list(parse_goal(cfg.goal)), "skills_run": cfg.skills_run} if task else {
             "final_intrinsic_reward": row.get("intrinsic_reward"),
             "max_intrinsic_reward": (float(np.log(cfg.skill_dim)) if prior.discrete else
                                      None if diayn else float(np.log(cfg.num_alt_skills + 1)))}),

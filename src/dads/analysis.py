@@ -233,12 +233,14 @@ def hierarchical_figure(run_dirs: list[Path], out_dir: Path, labels: list[str] |
                         seeds: tuple[int, ...] = (0, 1, 2)) -> dict:  # fmt: skip
     """Paper fig. 8 (left). ``run_dirs``: meta-controller runs (any goals, seeds and skills runs);
     runs with the same label (default 'hierarchical DADS' / 'hierarchical DIAYN', from the
-    skills run's algorithm) are one curve, the mean and std of eval_delta over them, each run
-    interpolated onto the evaluation steps of the label's first run. References, on the DADS
+    skills run's algorithm) are one curve: each run's eval_delta interpolated onto the evaluation
+    steps of the label's first run, averaged over the goals of each skills run, then the mean and
+    std over the skills runs (seeds of the skills). References, on the DADS
     skills runs among them, each on the goals of the meta-controllers that use it, with the
     meta-controllers' episode length, over ``seeds``: zero-shot MPPI (dense) and random skills.
 
-    Writes ``hierarchical.png``, ``hierarchical.csv`` (label, env_steps, delta mean/std, runs)
+    Writes ``hierarchical.png``, ``hierarchical.csv`` (label, env_steps, delta mean/std over
+    skills runs, the number of skills runs and of meta-controller runs)
     and ``hierarchical.json``; returns the final Delta per label and the references."""
     from dads.runs import load_run
     from dads.tasks import parse_goal
@@ -246,6 +248,7 @@ def hierarchical_figure(run_dirs: list[Path], out_dir: Path, labels: list[str] |
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+
     def config(d) -> TrainConfig:
         return TrainConfig.from_dict(json.loads((Path(d) / "config.json").read_text()))
 
@@ -255,12 +258,16 @@ def hierarchical_figure(run_dirs: list[Path], out_dir: Path, labels: list[str] |
     curves_raw = [_eval_curve(Path(d)) for d in run_dirs]
     curves, table, final = {}, [], {}
     for label in dict.fromkeys(labels):
-        members = [c for c, lab in zip(curves_raw, labels, strict=True) if lab == label]
-        x = members[0][0]
-        ys = np.stack([np.interp(x, cx, cy) for cx, cy in members])
-        n = len(members)
-        curves[f"{label} ({n} run{'s' if n > 1 else ''})"] = (x, ys.mean(0), ys.std(0))
-        table += [[label, int(xi), float(m), float(sd), n]
+        members = [(c, cfg.skills_run) for c, cfg, lab in zip(curves_raw, cfgs, labels, strict=True)
+                   if lab == label]  # fmt: skip
+        x = members[0][0][0]
+        per_skills: dict[str, list] = {}
+        for (cx, cy), skills_run in members:
+            per_skills.setdefault(skills_run, []).append(np.interp(x, cx, cy))
+        ys = np.stack([np.mean(v, 0) for v in per_skills.values()])  # (skills runs, steps)
+        n, g = len(ys), len(members)
+        curves[f"{label} ({n} skills run{'s' if n > 1 else ''}, {g} runs)"] = (x, ys.mean(0), ys.std(0))
+        table += [[label, int(xi), float(m), float(sd), n, g]
                   for xi, m, sd in zip(x, ys.mean(0), ys.std(0), strict=True)]  # fmt: skip
         final[label] = float(ys.mean(0)[-1])
     goals_of: dict[str, list] = {}
@@ -282,7 +289,8 @@ def hierarchical_figure(run_dirs: list[Path], out_dir: Path, labels: list[str] |
                       "random DADS skills": float(np.mean(rnd))}  # fmt: skip
     plot_learning_curves(curves, references, out / "hierarchical.png", "meta-training environment steps",
                          "Delta (lower is better)", "hierarchical control on frozen skills")  # fmt: skip
-    _write_csv(out / "hierarchical.csv", ["label", "env_steps", "delta_mean", "delta_std", "runs"], table)
+    _write_csv(out / "hierarchical.csv",
+               ["label", "env_steps", "delta_mean", "delta_std", "skills_runs", "runs"], table)  # fmt: skip
     summary = {"final_delta": final, "references": references, "runs": [str(d) for d in run_dirs],
                "labels": labels, "seeds": list(seeds)}  # fmt: skip
     (out / "hierarchical.json").write_text(json.dumps(summary, indent=2))

@@ -114,7 +114,8 @@ class TrainConfig:
     tau: float = 0.005
     """Polyak coefficient of the target critics."""
     reward_scale: float = 10.0
-    """Intrinsic reward multiplier (the paper's entropy coefficient 0.1 as 1/0.1)."""
+    """SAC's reward multiplier: of the intrinsic reward, the paper's entropy coefficient 0.1 as
+    1/0.1; a meta-controller's task reward is taken as it is (1)."""
     target_entropy_scale: float = 0.5
     """Target entropy = -target_entropy_scale * dim(A) (the released code: 1/2)."""
     agent_steps: int = 64

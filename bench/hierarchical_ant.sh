@@ -4,12 +4,13 @@
 # (with zero-shot MPPI on the DADS runs for reference).
 # Usage: bash bench/hierarchical_ant.sh OUT STEPS NAME=SKILLS_RUN [NAME=SKILLS_RUN ...]
 #   e.g. bash bench/hierarchical_ant.sh runs/hier-ant 200000 dads=pretrained/ant-xy diayn=runs/ant-diayn
-# Finished runs under OUT/meta are reused, interrupted ones resumed.
+# Finished runs under OUT/meta are reused, interrupted ones resumed. GOALS="10,10 5,10" runs a
+# subset (e.g. two processes on two cores); NO_FIGURE=1 skips the figure.
 set -euo pipefail
 OUT=${1:?usage: hierarchical_ant.sh OUT STEPS NAME=SKILLS_RUN ...}
 STEPS=${2:?steps per goal}
 shift 2
-GOALS=("10,10" "-10,10" "-10,-10" "10,-10" "0,-10" "5,10")
+read -r -a GOALS <<< "${GOALS:-10,10 -10,10 -10,-10 10,-10 0,-10 5,10}"
 mkdir -p "$OUT/meta"
 for pair in "$@"; do
   name=${pair%%=*}; skills=${pair#*=}
@@ -24,4 +25,4 @@ for pair in "$@"; do
     fi
   done
 done
-dads analyze --figure hierarchical --compare "$OUT"/meta/* --out "$OUT/figure"
+[ -n "${NO_FIGURE:-}" ] || dads analyze --figure hierarchical --compare "$OUT"/meta/* --out "$OUT/figure"

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from cli_helpers import dads
 
+from dads.config import ConfigError
 from dads.runs import load_run
 from dads.zero_shot import navigate
 
@@ -45,3 +46,13 @@ def test_pretrained_ant_cli(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     report = json.loads(r.stdout)
     assert report["final_distance"] < np.hypot(10, 10)  # it went towards the goal
+
+
+def test_pretrained_diayn_ant_is_the_same_budget_and_refuses_planning(ant):
+    diayn = load_run(ANT.parent / "ant-xy-diayn")  # the fig. 6 / fig. 8 baseline
+    assert diayn.models.cfg.algorithm == "diayn" and diayn.models.skill_key == "discriminator"
+    assert diayn.meta["env_steps"] == ant.meta["env_steps"]  # trained for the same env steps
+    for field in ("env", "episode_length", "hidden", "collect_steps", "agent_steps", "skill_dim"):
+        assert getattr(diayn.models.cfg, field) == getattr(ant.models.cfg, field), field
+    with pytest.raises(ConfigError, match="DIAYN"):
+        navigate(diayn, GOALS, steps=10)

@@ -192,3 +192,23 @@ def test_hierarchical_figure_and_refusals(meta_run, tmp_path):
 def test_meta_controller_refusals_are_one_line(meta_run, tmp_path, capsys, argv, needle):
     _, run_dir = meta_run
     assert refused(capsys, needle, *[a.format(run=run_dir, tmp=tmp_path) for a in argv])
+
+
+def test_meta_controller_on_discrete_skills_trains_and_picks_one_hots(tmp_path):
+    from dads.config import preset_config
+
+    skills = preset_config("point-mass", skill_type="discrete", skill_dim=4, total_env_steps=300,
+                           collect_steps=100, initial_collect_steps=100, agent_steps=2,
+                           dynamics_steps=2, batch_size=32, eval_skills=4, progress=False,
+                           run_dir=str(tmp_path / "skills"))  # fmt: skip
+    train(skills)
+    cfg = hierarchical_config(tmp_path / "skills", "2,2", run_dir=str(tmp_path / "meta"),
+                              total_env_steps=1200, initial_collect_steps=400, progress=False)  # fmt: skip
+    summary = train(cfg)
+    assert summary["env_steps"] == 1200 and np.isfinite(summary["eval_delta"])
+    assert cfg.skill_type == "discrete" and cfg.skill_dim == 4
+    from dads.envs import make_env
+
+    venv, spec = make_env(cfg, num_envs=1)
+    assert spec.act_dim == 4 and venv.envs[0].discrete  # a 4-vector meta-action, argmax skill
+    venv.close()

@@ -1,0 +1,87 @@
+"""The PETS-style probabilistic ensemble of the model-based baselines (issue 11, part 1): its NLL
+against a hand computation, and on a toy linear system with known noise it learns the mean and
+the noise level; trajectory sampling draws from the member each particle names."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from dads.baselines.ensemble import BOUND_PENALTY, Ensemble
+
+SIGMA = 0.05
+A = np.array([[0.0, 0.3, -0.2], [0.0, -0.1, 0.2], [0.0, 0.2, 0.1]])  # column 0 (global) unused
+B = np.array([[0.5, 0.0], [0.0, 0.4], [0.2, -0.3]])
+
+
+def _data(n, seed=0):
+    rng = np.random.default_rng(seed)
+    obs = rng.uniform(-1, 1, (n, 3)).astype(np.float32)
+    act = rng.uniform(-1, 1, (n, 2)).astype(np.float32)
+    mean = obs + obs @ A.T + act @ B.T
+    return obs, act, (mean + SIGMA * rng.standard_normal((n, 3))).astype(np.float32), mean
+
+
+def test_paper_configuration():
+    ens = Ensemble(obs_dim=29, act_dim=8, input_dims=tuple(range(2, 29)))
+    assert (ens.members, ens.hidden) == (3, 400)  # paper appendix: ensemble of 3, 2 x 400
+    state = ens.init(jax.random.PRNGKey(0))
+    leaves = jax.tree_util.tree_leaves(state.params)
+    assert all(leaf.shape[0] == 3 for leaf in leaves)  # one set of weights per member
+    assert any(leaf.shape == (3, 27 + 8, 400) for leaf in leaves)  # local state + action in
+
+
+def test_nll_matches_a_hand_computation():
+    ens = Ensemble(obs_dim=3, act_dim=2, input_dims=(1, 2), members=2, hidden=8)
+    state = ens.init(jax.random.PRNGKey(1))
+    obs, act, nxt, _ = _data(16)
+    b = lambda x: jnp.broadcast_to(x, (2, *x.shape))  # noqa: E731
+    got = ens.nll(state.params, state.log_std_min, state.log_std_max, state.norm, b(obs), b(act), b(nxt))
+    mean, std = ens.distribution(state, obs, act)  # identity normaliser: delta units
+    y = nxt - obs
+    want = np.mean(0.5 * ((y - (np.asarray(mean) - obs)) / np.asarray(std)) ** 2 + np.log(std)
+                   + 0.5 * np.log(2 * np.pi)) + BOUND_PENALTY * 3 * (0.5 - (-10.0))  # fmt: skip
+    assert float(got) == pytest.approx(want, rel=1e-4)
+
+
+def test_learns_a_linear_system_and_its_noise():
+    ens = Ensemble(obs_dim=3, act_dim=2, input_dims=(1, 2), members=3, hidden=64, lr=3e-3)
+    state = ens.init(jax.random.PRNGKey(0))
+    obs, act, nxt, _ = _data(4000)
+    state = ens.fit_normaliser(state, jnp.asarray(obs), jnp.asarray(act), jnp.asarray(nxt))
+    rng = np.random.default_rng(0)
+    idx = rng.integers(0, len(obs), (1500, 3, 256))  # a bootstrap batch per member per step
+    update = jax.jit(ens.update)
+    first = None
+    for i in idx:
+        state, info = update(state, obs[i], act[i], nxt[i])
+        first = first if first is not None else float(info["model_nll"])
+    assert float(info["model_nll"]) < first - 1.0
+    t_obs, t_act, _, t_mean = _data(500, seed=1)
+    mean, std = ens.distribution(state, jnp.asarray(t_obs), jnp.asarray(t_act))
+    err = np.abs(np.asarray(mean) - t_mean[None])
+    # every member has the mean, well inside the noise (ignoring the action would be off by ~0.25)
+    assert err.mean() < 0.3 * SIGMA, err.mean()
+    assert 0.7 * SIGMA < float(np.median(std)) < 1.3 * SIGMA, np.median(std)  # and the noise level
+    # the global dim is not an input: moving it moves the prediction by exactly as much
+    shifted = t_obs.copy()
+    shifted[:, 0] += 5.0
+    m2, _ = ens.distribution(state, jnp.asarray(shifted), jnp.asarray(t_act))
+    np.testing.assert_allclose(np.asarray(m2)[..., 0] - np.asarray(mean)[..., 0], 5.0, atol=1e-4)
+    np.testing.assert_allclose(np.asarray(m2)[..., 1:], np.asarray(mean)[..., 1:], atol=1e-5)
+
+
+def test_trajectory_sampling_draws_from_each_rows_member():
+    ens = Ensemble(obs_dim=3, act_dim=2, input_dims=(1, 2), members=3, hidden=16)
+    state = ens.init(jax.random.PRNGKey(2))
+    obs = jnp.zeros((3000, 3)) + 0.3
+    act = jnp.zeros((3000, 2)) - 0.2
+    member = jnp.arange(3000) % 3
+    means, stds = ens.distribution(state, obs[:1], act[:1])  # (members, 1, 3)
+    np.testing.assert_allclose(ens.mean_next(state, obs, act, member)[:3], means[:, 0], rtol=1e-6)
+    draws = np.asarray(ens.sample_next(state, obs, act, member, jax.random.PRNGKey(3)))
+    for k in range(3):
+        d = draws[k::3]
+        np.testing.assert_allclose(d.mean(0), means[k, 0], atol=4 * float(stds[k].max()) / np.sqrt(1000))
+        np.testing.assert_allclose(d.std(0), stds[k, 0], rtol=0.1)
+    assert np.abs(np.asarray(means[0] - means[1])).max() > 1e-3  # members differ (own initialisation)

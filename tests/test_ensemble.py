@@ -85,3 +85,33 @@ def test_trajectory_sampling_draws_from_each_rows_member():
         np.testing.assert_allclose(d.mean(0), means[k, 0], atol=4 * float(stds[k].max()) / np.sqrt(1000))
         np.testing.assert_allclose(d.std(0), stds[k, 0], rtol=0.1)
     assert np.abs(np.asarray(means[0] - means[1])).max() > 1e-3  # members differ (own initialisation)
+
+
+def test_action_mppi_on_the_ensemble_improves_on_its_initial_sample():
+    from dads.baselines.ensemble import action_returns
+    from dads.planning import MPPIConfig, mppi_refine
+
+    # a member that moves x-y by 0.2 a per step, nearly noiseless: hand-set parameters are not
+    # needed, a fit on 2,000 transitions of s' = s + 0.2 a is enough
+    ens = Ensemble(obs_dim=2, act_dim=2, input_dims=(), members=3, hidden=32, lr=3e-3)
+    state = ens.init(jax.random.PRNGKey(0))
+    rng = np.random.default_rng(0)
+    obs = rng.uniform(-3, 3, (2000, 2)).astype(np.float32)
+    act = rng.uniform(-1, 1, (2000, 2)).astype(np.float32)
+    nxt = obs + 0.2 * act + 0.01 * rng.standard_normal((2000, 2)).astype(np.float32)
+    state = ens.fit_normaliser(state, obs, act, nxt)
+    update = jax.jit(ens.update)
+    for i in rng.integers(0, 2000, (600, 3, 128)):
+        state, _ = update(state, obs[i], act[i], nxt[i])
+    goal = jnp.array([2.0, -1.0])
+    reward = lambda s: -jnp.linalg.norm(s - goal, axis=-1)  # noqa: E731
+    cfg = MPPIConfig(candidates=64, refinements=8, sigma=0.5)
+    obs0 = jnp.zeros(2)
+    score = lambda plans, k: action_returns(ens, state, plans, obs0, reward, k)  # noqa: E731
+    mean0 = jnp.zeros((10, 2))  # H = 10 actions
+    mean, info = jax.jit(lambda k: mppi_refine(k, mean0, score, cfg))(jax.random.PRNGKey(1))
+    before = float(score(mean0[None], jax.random.PRNGKey(2))[0])
+    after = float(score(mean[None], jax.random.PRNGKey(2))[0])
+    assert after > before + 3.0, (before, after)  # standing still: -22.4; heading to the goal: ~-13
+    direction = np.asarray(mean[:3].mean(0))
+    assert direction @ np.array([2.0, -1.0]) / np.linalg.norm(direction) / np.sqrt(5) > 0.9  # towards g

@@ -101,20 +101,36 @@ def plan_returns(plans: jax.Array, obs0: jax.Array, predict: PredictFn, reward: 
     return jnp.sum(rewards, 0)
 
 
-def mppi(key: jax.Array, mean: jax.Array, obs0: jax.Array, predict: PredictFn, reward: RewardFn,
-         cfg: MPPIConfig, state_free: bool = False) -> tuple[jax.Array, dict[str, jax.Array]]:  # fmt: skip
-    """R refinements of the plan mean (H_P, D) from state obs0; returns (mean, info).
-    ``state_free`` as in ``plan_returns``."""
+ScoreFn = Callable[[jax.Array, jax.Array], jax.Array]
+"""score(plans (K, H, D), key) -> (K,) returns: how a planner rolls its candidates out."""
+
+
+def mppi_refine(key: jax.Array, mean: jax.Array, score: ScoreFn,
+                cfg: MPPIConfig) -> tuple[jax.Array, dict[str, jax.Array]]:  # fmt: skip
+    """The MPPI refinement shared by the skill planner (``mppi``) and action planners: R times,
+    K candidates around ``mean`` (H, D) with the fixed covariance, clipped to [-1, 1], smoothed,
+    scored, and the mean set to their softmax(temperature * return)-weighted average."""
 
     def refine(mu, k):
         noise = jax.random.normal(k, (cfg.candidates,) + mu.shape)
         plans = smooth(jnp.clip(mu + jnp.sqrt(cfg.sigma) * noise, -1.0, 1.0), cfg.smoothing)
-        r = plan_returns(plans, obs0, predict, reward, cfg.skill_steps, state_free)
+        r = score(plans, jax.random.fold_in(k, 1))
         w = jax.nn.softmax(cfg.temperature * r)
         return jnp.einsum("k,khd->hd", w, plans), jnp.max(r)
 
     mean, best = jax.lax.scan(refine, mean, jax.random.split(key, cfg.refinements))
     return mean, {"best_return": best[-1]}
+
+
+def mppi(key: jax.Array, mean: jax.Array, obs0: jax.Array, predict: PredictFn, reward: RewardFn,
+         cfg: MPPIConfig, state_free: bool = False) -> tuple[jax.Array, dict[str, jax.Array]]:  # fmt: skip
+    """R refinements of the plan mean (H_P, D) from state obs0; returns (mean, info).
+    ``state_free`` as in ``plan_returns``."""
+
+    def score(plans, _):
+        return plan_returns(plans, obs0, predict, reward, cfg.skill_steps, state_free)
+
+    return mppi_refine(key, mean, score, cfg)
 
 
 def enumerate_plan(skills: jax.Array, obs0: jax.Array, predict: PredictFn, reward: RewardFn,

@@ -159,3 +159,22 @@ class Ensemble:
         mean, std = self.distribution(state, obs, action)
         pick = lambda a: jnp.take_along_axis(a, member[None, :, None], 0)[0]  # noqa: E731
         return pick(mean) + pick(std) * jax.random.normal(key, obs.shape)
+
+
+def action_returns(ens: Ensemble, state: EnsembleState, plans: jax.Array, obs0: jax.Array, reward,
+                   key: jax.Array) -> jax.Array:  # fmt: skip
+    """Return of each action sequence (K, H, A) from obs0 under trajectory sampling (TS-infinity:
+    candidate k keeps member k mod members and samples s' from it at every step); ``reward`` maps
+    states (..., obs_dim) to (...). Scores candidates for ``planning.mppi_refine``."""
+    k = plans.shape[0]
+    member = jnp.arange(k) % ens.members
+    start = jnp.broadcast_to(obs0, (k,) + obs0.shape)
+
+    def step(obs, xs):
+        a, kk = xs
+        nxt = ens.sample_next(state, obs, a, member, kk)
+        return nxt, reward(nxt)
+
+    keys = jax.random.split(key, plans.shape[1])
+    _, rewards = jax.lax.scan(step, start, (jnp.moveaxis(plans, 1, 0), keys))
+    return jnp.sum(rewards, 0)

@@ -250,9 +250,15 @@ def hierarchical_figure(run_dirs: list[Path], out_dir: Path, labels: list[str] |
     out.mkdir(parents=True, exist_ok=True)
 
     def config(d) -> TrainConfig:
-        return TrainConfig.from_dict(json.loads((Path(d) / "config.json").read_text()))
+        path = Path(d) / "config.json"
+        if not path.is_file():
+            raise ConfigError(f"{d} is not a dads run directory (no config.json)")
+        return TrainConfig.from_dict(json.loads(path.read_text()))
 
     cfgs = [config(d) for d in run_dirs]
+    bad = [d for d, c in zip(run_dirs, cfgs, strict=True) if c.algorithm != "hierarchical"]
+    if bad:
+        raise ConfigError(f"--figure hierarchical compares meta-controller runs; {bad[0]} is not one")
     skills = [config(c.skills_run) for c in cfgs]
     labels = labels or [f"hierarchical {s.algorithm.upper()}" for s in skills]
     curves_raw = [_eval_curve(Path(d)) for d in run_dirs]

@@ -309,13 +309,13 @@ def _compare(ns: argparse.Namespace) -> int:
 
 def _hierarchical_figure(ns: argparse.Namespace) -> int:
     _positive("seeds", ns.seeds)
-    runs = [_load(r) for r in ns.compare]
-    bad = [r for r, run in zip(ns.compare, runs, strict=True) if run.models.cfg.algorithm != "hierarchical"]
-    if bad:
-        raise ConfigError(f"--figure hierarchical compares meta-controller runs; {bad[0]} is not one")
+    for r in ns.compare:  # their configs and metrics are all the figure reads (no checkpoints)
+        if not Path(r).is_dir():
+            raise ConfigError(f"--run {r}: no such run directory")
     labels = ns.labels.split(",") if ns.labels else None
-    if labels is not None and (len(labels) != len(runs) or not all(labels)):
-        raise ConfigError(f"--labels must give one non-empty label per run ({len(runs)}), got {ns.labels!r}")
+    if labels is not None and (len(labels) != len(ns.compare) or not all(labels)):
+        raise ConfigError(f"--labels must give one non-empty label per run ({len(ns.compare)}), "
+                          f"got {ns.labels!r}")  # fmt: skip
     if ns.out is None:
         raise ConfigError("--compare needs --out DIR")
     out = Path(ns.out)

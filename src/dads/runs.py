@@ -189,4 +189,4 @@ def load_run(run_dir: str | Path) -> LoadedRun:
         skill_state = full[key].replace(**tree[key]) if key else None
         return LoadedRun(models, sac_state, skill_state, meta)
     tree, meta, _ = load_latest(models, run_dir)
-    return LoadedRun(models, tree["sac"], tree.get(models.skill_key) if models.skill_key else None, meta)
+    return LoadedRun(models, tree["sac"], tree.get(models.skill_key), meta)

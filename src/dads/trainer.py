@@ -62,8 +62,8 @@ class Phases(NamedTuple):
     """The jitted update phases of an iteration (pure functions of states, data and keys).
 
     - ``dynamics(dyn_state, actor, batches) -> (dyn_state, info)``: ``dynamics_steps`` updates of
-      the skill model (skill dynamics; the discriminator for ``--algorithm diayn``; a no-op for a
-      task-reward method);
+      the skill model (skill dynamics; the discriminator for ``--algorithm diayn``; None for a
+      task-reward method, which fits none);
     - ``agent(sac_state, dyn_state, batches, key) -> (sac_state, info)``: off-policy, SAC updates
       on stacked batches, each with its rewards recomputed (fresh alternatives per batch);
     - ``rewards(dyn_state, data, key) -> (reward, info)``: on-policy, the rewards of all the
@@ -72,7 +72,7 @@ class Phases(NamedTuple):
       updates on minibatches ``data[idx[t]]`` with those fixed rewards.
     """
 
-    dynamics: Callable
+    dynamics: Callable | None
     agent: Callable
     rewards: Callable
     agent_fixed: Callable
@@ -140,7 +140,7 @@ def make_phases(models: Models, reward_block_rows: int | None = None) -> Phases:
         state, infos = jax.lax.scan(step, sac_state, (idx, jax.random.split(key, idx.shape[0])))
         return state, jax.tree_util.tree_map(jnp.mean, infos)
 
-    dynamics = jax.jit(dynamics_phase) if not task_reward else (lambda state, actor, batches: (state, {}))
+    dynamics = None if task_reward else jax.jit(dynamics_phase)
     return Phases(dynamics, jax.jit(agent_phase), jax.jit(rewards), jax.jit(agent_fixed_phase))
 
 
@@ -312,10 +312,13 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
             env_steps += len(traj.obs) * per_transition
             episodes += traj.episodes
 
-            batches = buffer.sample(sample_rng, cfg.dynamics_steps, cfg.batch_size)
-            if iteration == fault_at:
-                batches["next_obs"][:] = np.nan
-            new_dyn, dinfo = phases.dynamics(dyn_state, sac_state.actor, batches)
+            if phases.dynamics is not None:  # a task-reward method fits no skill model
+                batches = buffer.sample(sample_rng, cfg.dynamics_steps, cfg.batch_size)
+                if iteration == fault_at:
+                    batches["next_obs"][:] = np.nan
+                new_dyn, dinfo = phases.dynamics(dyn_state, sac_state.actor, batches)
+            else:
+                new_dyn, dinfo = dyn_state, {}
             if cfg.on_policy:  # rewards once over the iteration's transitions (spec section 4)
                 data = buffer.contents()
                 k_rew, k_upd = jax.random.split(k_agent)

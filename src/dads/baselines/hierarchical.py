@@ -219,8 +219,7 @@ def evaluate_controller(sac, actor, venv: SyncVectorEnv, cfg: TrainConfig, key: 
     goal = np.asarray(parse_goal(cfg.goal), np.float32)
     obs, _ = venv.reset(seed=seed)
     n = venv.num_envs
-    start = np.stack([e._obs[e.xy] for e in venv.envs])
-    positions = [start[None]]
+    positions = [(goal - obs[:, -2:])[None]]  # u_0, from the observed goal delta g - u
     live = np.ones(n, bool)
     decisions = cfg.episode_length // cfg.hold_steps
     act = jax.jit(sac.act, static_argnames="deterministic")

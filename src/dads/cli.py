@@ -1,5 +1,5 @@
 """Command line: ``dads train``, ``dads plan``, ``dads evaluate``, ``dads analyze``, ``dads export``,
-``dads hierarchical``, ``dads demo``.
+``dads hierarchical``, ``dads gcrl``, ``dads mbrl``, ``dads reproduce``, ``dads demo``.
 
 Every TrainConfig field is a flag (``--total-env-steps 200000``); booleans take
 ``--flag``/``--no-flag``. Bad input gives one line on stderr and exit status 2.
@@ -37,6 +37,16 @@ HIERARCHICAL_FLAGS = ("total_env_steps", "run_dir", "seed", "hold_steps", "episo
                       "progress")  # fmt: skip
 """The TrainConfig fields ``dads hierarchical`` takes as flags (the rest are the skills run's or
 ``dads.baselines.hierarchical.DEFAULTS``)."""
+
+
+_COMMON_FLAGS = ("total_env_steps", "run_dir", "seed", "episode_length", "num_envs", "hidden",
+                 "batch_size", "collect_steps", "initial_collect_steps", "buffer_size", "eval_every",
+                 "checkpoint_every", "arena_size", "progress")  # fmt: skip
+GCRL_FLAGS = _COMMON_FLAGS + ("goal_range", "agent_steps", "reward_scale", "gamma", "actor_lr", "critic_lr")
+"""The TrainConfig fields ``dads gcrl`` takes as flags (the rest: ``dads.baselines.gcrl``)."""
+MBRL_FLAGS = _COMMON_FLAGS + ("goal_range", "ensemble_size", "dynamics_lr", "dynamics_steps", "plan_horizon",
+                              "plan_candidates", "plan_refinements")  # fmt: skip
+"""The TrainConfig fields ``dads mbrl`` takes as flags (the rest: ``dads.baselines.mbrl``)."""
 
 
 def _add_config_flags(p: argparse.ArgumentParser, only: tuple[str, ...] | None = None) -> None:
@@ -110,6 +120,24 @@ def build_parser() -> argparse.ArgumentParser:
                    help="continue the meta-controller run in RUN from its newest good checkpoint")
     h.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
     _add_config_flags(h, HIERARCHICAL_FLAGS)
+    g = sub.add_parser("gcrl", help="train goal-conditioned SAC on goals in [-10, 10]^2 (paper fig. 8 right)")
+    g.add_argument("--env", default=None, help="point-mass or ant (default ant)")
+    g.add_argument("--reward", default=None, choices=["dense", "sparse"],
+                   help="dense -||g - u|| (default) or sparse 1[||u - g|| <= 1.5]")
+    g.add_argument("--resume", metavar="RUN", default=None,
+                   help="continue the GCRL run in RUN from its newest good checkpoint")
+    g.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
+    _add_config_flags(g, GCRL_FLAGS)
+    m = sub.add_parser("mbrl", help="train a PETS-style model-based RL baseline (paper fig. 7)")
+    m.add_argument("--variant", default=None, choices=["random", "weak-oracle", "strong-oracle"],
+                   help="random (rMBRL, random-action data; default), weak-oracle (WO-MBRL, planner "
+                        "data for a goal per episode) or strong-oracle (SO-MBRL, planner data for --goal)")
+    m.add_argument("--env", default=None, help="point-mass or ant (default ant)")
+    m.add_argument("--goal", default=None, help="strong-oracle: its goal x,y (write --goal=-5,3 for a minus)")
+    m.add_argument("--resume", metavar="RUN", default=None,
+                   help="continue the MBRL run in RUN from its newest good checkpoint")
+    m.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
+    _add_config_flags(m, MBRL_FLAGS)
     an.add_argument("--figure", default=None, choices=["hierarchical"],
                     help="with --compare: 'hierarchical' plots Delta against meta-training env "
                          "steps of meta-controller runs, grouped by label (default: the skills "
@@ -130,7 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _overrides(ns: argparse.Namespace) -> dict:
     names = {f.name for f in dataclasses.fields(TrainConfig)}
-    return {k: v for k, v in vars(ns).items() if k in names}
+    return {k: v for k, v in vars(ns).items() if k in names and v is not None}
 
 
 def _resume_config(resume: str, overrides: dict) -> TrainConfig:
@@ -163,9 +191,12 @@ def cmd_train(ns: argparse.Namespace) -> int:
         cfg = _resume_config(ns.resume, overrides)
     else:
         cfg = preset_config(ns.preset, **overrides)
-        if cfg.algorithm == "hierarchical":
-            raise ConfigError("a meta-controller is trained with `dads hierarchical --run SKILLS_RUN "
-                              "--goal X,Y`")  # fmt: skip
+        other = {"hierarchical": "a meta-controller is trained with `dads hierarchical --run SKILLS_RUN "
+                                 "--goal X,Y`",
+                 "gcrl": "goal-conditioned RL is trained with `dads gcrl --reward dense|sparse`",
+                 "mbrl": "model-based RL is trained with `dads mbrl --variant VARIANT`"}  # fmt: skip
+        if cfg.algorithm in other:
+            raise ConfigError(other[cfg.algorithm])
         cfg.validate()
     return _run_training(cfg, ns)
 
@@ -188,6 +219,41 @@ def cmd_hierarchical(ns: argparse.Namespace) -> int:
 
     overrides.setdefault("run_dir", "runs/hierarchical")
     cfg = hierarchical_config(ns.run, ns.goal, **overrides).validate()
+    return _run_training(cfg, ns)
+
+
+def _resume_baseline(ns: argparse.Namespace, algorithm: str, given: dict) -> TrainConfig:
+    """The config of ``dads gcrl|mbrl --resume RUN``; its method flags come from config.json."""
+    dropped = [f"--{k}" for k, v in given.items() if v is not None]
+    if dropped:
+        raise ConfigError(f"--resume takes {', '.join(dropped)} from the run's config.json; drop them")
+    cfg = _resume_config(ns.resume, _overrides(ns))
+    if cfg.algorithm != algorithm:
+        raise ConfigError(f"--resume {ns.resume}: not a {algorithm.upper()} run (it is {cfg.algorithm!r})")
+    return cfg
+
+
+def cmd_gcrl(ns: argparse.Namespace) -> int:
+    if ns.resume is not None:
+        return _run_training(_resume_baseline(ns, "gcrl", {"reward": ns.reward, "env": ns.env}), ns)
+    from dads.baselines.gcrl import gcrl_config
+
+    overrides = _overrides(ns)
+    overrides.setdefault("run_dir", "runs/gcrl")
+    overrides.pop("env", None)
+    cfg = gcrl_config(ns.env or "ant", ns.reward or "dense", **overrides).validate()
+    return _run_training(cfg, ns)
+
+
+def cmd_mbrl(ns: argparse.Namespace) -> int:
+    if ns.resume is not None:
+        given = {"variant": ns.variant, "goal": ns.goal, "env": ns.env}
+        return _run_training(_resume_baseline(ns, "mbrl", given), ns)
+    from dads.baselines.mbrl import mbrl_config
+
+    overrides = {k: v for k, v in _overrides(ns).items() if k not in ("goal", "env")}
+    overrides.setdefault("run_dir", "runs/mbrl")
+    cfg = mbrl_config(ns.env or "ant", ns.variant or "random", ns.goal or "", **overrides).validate()
     return _run_training(cfg, ns)
 
 
@@ -223,6 +289,8 @@ def cmd_plan(ns: argparse.Namespace) -> int:
                    deterministic=ns.deterministic, render=ns.video,
                    sparse_reward=ns.sparse_reward)  # fmt: skip
     reward = ("sparse" if ns.sparse_reward == "released" else "sparse-unit") if ns.sparse else "dense"
+    if run.models.cfg.algorithm == "gcrl":  # its policy was trained for one reward
+        reward = run.models.cfg.goal_reward
     stem = f"plan_{goal[0]:g}_{goal[1]:g}_{reward}"
     plot_navigation(res.positions, res.goals, out / f"{stem}.png",
                     f"goal {goal}, {reward} reward, Delta={res.metrics[0]['delta']:.3f}",
@@ -264,9 +332,7 @@ def cmd_analyze(ns: argparse.Namespace) -> int:
     if ns.compare is not None:
         return _compare(ns)
     run = _load(ns.run)
-    if run.models.skill_model is None:
-        raise ConfigError(f"{ns.run} is a meta-controller run; analyze it with --figure hierarchical "
-                          "--compare RUN ...")  # fmt: skip
+    _skills_run_only(ns.run, run.models.cfg.algorithm)
     out = Path(ns.out or Path(ns.run) / "analysis")
     _writable(out)
     from dads.analysis import analyze
@@ -275,8 +341,21 @@ def cmd_analyze(ns: argparse.Namespace) -> int:
     return 0
 
 
+def _skills_run_only(path: str, algorithm: str) -> None:
+    """analyze and --compare read skills; the other methods' runs are refused in one line."""
+    if algorithm == "hierarchical":
+        raise ConfigError(f"{path} is a meta-controller run; analyze it with --figure hierarchical "
+                          "--compare RUN ...")  # fmt: skip
+    if algorithm in ("gcrl", "mbrl"):
+        raise ConfigError(f"{path} is a {algorithm.upper()} run, with no skills to analyze; measure it "
+                          "with dads evaluate")  # fmt: skip
+
+
 def cmd_export(ns: argparse.Namespace) -> int:
-    _load(ns.run)  # the same checks and errors as plan/evaluate
+    run = _load(ns.run)  # the same checks and errors as plan/evaluate
+    if run.models.cfg.algorithm == "mbrl":
+        raise ConfigError("dads export writes a policy and its skill model; an MBRL run has no policy "
+                          "(its checkpoint holds the model: plan or evaluate the run directory)")  # fmt: skip
     out = Path(ns.out)
     if out.resolve() == Path(ns.run).resolve():
         raise ConfigError("--out must differ from --run")
@@ -292,8 +371,8 @@ def _compare(ns: argparse.Namespace) -> int:
     if ns.figure == "hierarchical":
         return _hierarchical_figure(ns)
     runs = [_load(r) for r in ns.compare]
-    if any(r.models.skill_model is None for r in runs):
-        raise ConfigError("meta-controller runs are compared with --figure hierarchical")
+    for path, r in zip(ns.compare, runs, strict=True):
+        _skills_run_only(path, r.models.cfg.algorithm)
     labels = ns.labels.split(",") if ns.labels else [r.models.cfg.algorithm for r in runs]
     if len(labels) != len(runs) or not all(labels):
         raise ConfigError(f"--labels must give one non-empty label per run ({len(runs)}), got {ns.labels!r}")
@@ -347,7 +426,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         commands = {"train": cmd_train, "plan": cmd_plan, "evaluate": cmd_evaluate,
                     "analyze": cmd_analyze, "export": cmd_export, "demo": cmd_demo,
-                    "hierarchical": cmd_hierarchical}  # fmt: skip
+                    "hierarchical": cmd_hierarchical, "gcrl": cmd_gcrl, "mbrl": cmd_mbrl}  # fmt: skip
         return commands[ns.command](ns)
     except (ConfigError, CheckpointError) as e:
         print(f"dads: error: {_one_line(e)}", file=sys.stderr)

@@ -37,7 +37,11 @@ class Trajectories:
 @dataclass
 class Collector:
     """Steps a vector env with the current actor. ``act(params, local_obs, skill, key)`` must
-    return (action in [-1, 1], log-prob); it is jitted once."""
+    return (action in [-1, 1], log-prob); it is jitted once. ``policy``, when set, replaces it:
+    a host-side ``policy(params, full_obs, skill, key) -> (action, logp)`` (the MBRL planner,
+    which sees the x-y position and keeps a plan per env: its ``episodes_done(mask)``, if any, is
+    called when episodes end). The skill field may carry any per-episode conditioning drawn by
+    ``prior.sample_np`` (the MBRL goals)."""
 
     venv: object
     spec: EnvSpec
@@ -47,6 +51,7 @@ class Collector:
     resample_prob: float = 0.0
     resample_min_steps: int = 0
     fixed_skills: np.ndarray | None = None
+    policy: Callable | None = None
     rng: np.random.Generator = field(init=False)
 
     def __post_init__(self):
@@ -60,6 +65,12 @@ class Collector:
         self.obs, _ = self.venv.reset(seed=int(self.rng.integers(2**31)))
         self.skill = self._new_skills(self.n)
         self.skill_steps = np.zeros(self.n, int)
+        self._episodes_done(np.ones(self.n, bool))
+
+    def _episodes_done(self, done: np.ndarray) -> None:
+        hook = getattr(self.policy, "episodes_done", None)
+        if hook is not None:
+            hook(done)
 
     def _new_skills(self, n: int) -> np.ndarray:
         if self.fixed_skills is not None:
@@ -72,7 +83,10 @@ class Collector:
         episodes = nonfinite = 0
         keys = jax.random.split(key, steps)
         for t in range(steps):
-            a, logp = self._policy(params, self.obs, self.skill, keys[t])
+            if self.policy is not None:
+                a, logp = self.policy(params, self.obs, self.skill, keys[t])
+            else:
+                a, logp = self._policy(params, self.obs, self.skill, keys[t])
             a, logp = np.asarray(a), np.asarray(logp)
             env_action = to_env_action(a, self.venv.single_action_space)
             next_obs, reward, term, trunc, info = self.venv.step(env_action)
@@ -89,6 +103,8 @@ class Collector:
                     next_obs[i], _ = self.venv.envs[i].reset()
                 done = done | ~ok
             episodes += int(done.sum())
+            if done.any():
+                self._episodes_done(done)
             self.obs = next_obs
             self.skill_steps += 1
             change = done.copy()

@@ -18,7 +18,11 @@ from typing import Any
 
 from dads.errors import ConfigError
 
-__all__ = ["PRESETS", "ConfigError", "TrainConfig", "parse_dims", "preset_config"]
+ALGORITHMS = ("dads", "diayn", "hierarchical", "gcrl", "mbrl")
+MBRL_VARIANTS = ("random", "weak-oracle", "strong-oracle")
+
+__all__ = ["ALGORITHMS", "MBRL_VARIANTS", "PRESETS", "ConfigError", "TrainConfig", "parse_dims",
+           "preset_config"]
 
 
 @dataclass
@@ -26,16 +30,35 @@ class TrainConfig:
     # ---- method ------------------------------------------------------------------------------
     algorithm: str = "dads"
     """'dads' (skill dynamics, the DADS reward), 'diayn' (the DIAYN baseline: a skill
-    discriminator q(z | s') in the skill dynamics' place, reward log q(z | s') - log p(z)) or
+    discriminator q(z | s') in the skill dynamics' place, reward log q(z | s') - log p(z)),
     'hierarchical' (a meta-controller choosing the skills of the frozen policy of --skills-run
-    to reach --goal; see ``dads hierarchical``)."""
+    to reach --goal; see ``dads hierarchical``), 'gcrl' (goal-conditioned SAC; ``dads gcrl``) or
+    'mbrl' (a PETS-style model p(s' | s, a) planned with MPPI over actions; ``dads mbrl``)."""
     skills_run: str = ""
     """Hierarchical only: the run directory (DADS or DIAYN) whose frozen skill policy the
     meta-controller commands."""
     goal: str = ""
-    """Hierarchical only: the goal 'x,y' the meta-controller is trained to reach."""
+    """Hierarchical: the goal 'x,y' the meta-controller is trained to reach; MBRL strong-oracle:
+    the one goal its planner collects data for (and is tested on)."""
     hold_steps: int = 10
     """Hierarchical only: H_Z, environment steps each chosen skill is held (the paper: 10)."""
+    goal_reward: str = "dense"
+    """GCRL only: 'dense' -||g - u|| or 'sparse' 1[||u - g|| <= 1.5]."""
+    goal_range: float = 10.0
+    """GCRL and MBRL weak-oracle: training goals are drawn from Uniform[-goal_range, goal_range]^2
+    at the start of every episode (the paper: 10 for GCRL, the test set's 15 for WO-MBRL)."""
+    mbrl_variant: str = "random"
+    """MBRL only: 'random' (rMBRL, data from uniformly random actions), 'weak-oracle' (WO-MBRL,
+    the planner's data for a goal drawn every episode) or 'strong-oracle' (SO-MBRL, the planner's
+    data for the one --goal)."""
+    ensemble_size: int = 3
+    """MBRL only: members of the probabilistic ensemble (the paper: 3)."""
+    plan_horizon: int = 20
+    """MBRL only: MPPI planning horizon in actions (the paper: 20)."""
+    plan_candidates: int = 64
+    """MBRL only: action sequences sampled per MPPI refinement."""
+    plan_refinements: int = 2
+    """MBRL only: MPPI refinements per decision (one decision per environment step)."""
 
     # ---- environment -------------------------------------------------------------------------
     env: str = "point-mass"
@@ -75,9 +98,9 @@ class TrainConfig:
     learn_variance: bool = False
     """Learn the experts' std (clipped to [0.3, 10]) instead of the fixed identity covariance."""
     dynamics_lr: float = 3e-4
-    """Adam learning rate of the skill dynamics."""
+    """Adam learning rate of the skill dynamics (MBRL: of the ensemble)."""
     dynamics_steps: int = 32
-    """Skill-dynamics gradient steps per iteration."""
+    """Skill-dynamics gradient steps per iteration (MBRL: the ensemble's)."""
     importance_sampling: bool = False
     """Weight the dynamics loss by clipped pi_now/pi_old ratios (off-DADS)."""
     is_clip: float = 10.0
@@ -99,7 +122,8 @@ class TrainConfig:
 
     # ---- SAC ---------------------------------------------------------------------------------
     hidden: int = 256
-    """Width of the two hidden ReLU layers of policy, critics and skill dynamics."""
+    """Width of the two hidden ReLU layers of policy, critics and skill dynamics (MBRL: of each
+    ensemble member)."""
     sac_dtype: str = "float32"
     """Matmul dtype of the policy's and critics' hidden layers (acting and updates): 'float32'
     (exact) or 'bfloat16' (opt-in approximation, float32 accumulation; see docs/benchmarks.md)."""
@@ -190,14 +214,18 @@ class TrainConfig:
             if getattr(self, name) not in ("float32", "bfloat16"):
                 flag = "--" + name.replace("_", "-")
                 raise ConfigError(f"{flag} must be 'float32' or 'bfloat16', got {getattr(self, name)!r}")
-        if self.algorithm not in ("dads", "diayn", "hierarchical"):
-            raise ConfigError(
-                f"--algorithm must be 'dads', 'diayn' or 'hierarchical', got {self.algorithm!r}"
-            )
+        if self.algorithm not in ALGORITHMS:
+            raise ConfigError(f"--algorithm must be one of {', '.join(ALGORITHMS)}, got {self.algorithm!r}")
         if self.algorithm == "hierarchical":
             self._validate_hierarchical()
+        elif self.algorithm == "mbrl":
+            self._validate_mbrl()
         elif self.skills_run or self.goal:
             raise ConfigError("--skills-run and --goal are for meta-controller runs (dads hierarchical)")
+        if self.goal_reward not in ("dense", "sparse"):
+            raise ConfigError(f"--goal-reward must be 'dense' or 'sparse', got {self.goal_reward!r}")
+        if not self.goal_range > 0:
+            raise ConfigError(f"--goal-range must be > 0, got {self.goal_range}")
         if self.algorithm == "diayn" and self.alt_sharing != "per-transition":
             raise ConfigError("--alt-sharing applies to the DADS reward only (DIAYN's reward has no "
                               "alternative skills)")  # fmt: skip
@@ -232,6 +260,26 @@ class TrainConfig:
             parse_goal(self.goal)
         except ValueError as e:
             raise ConfigError(str(e)) from None
+
+    def _validate_mbrl(self) -> None:
+        if self.mbrl_variant not in MBRL_VARIANTS:
+            raise ConfigError(f"--variant must be one of {', '.join(MBRL_VARIANTS)}, "
+                              f"got {self.mbrl_variant!r}")  # fmt: skip
+        if self.skills_run:
+            raise ConfigError("--skills-run is for meta-controller runs (dads hierarchical)")
+        if (self.mbrl_variant == "strong-oracle") != bool(self.goal):
+            raise ConfigError("--goal X,Y is required by --variant strong-oracle and only by it "
+                              "(the others train without a fixed goal)")  # fmt: skip
+        if self.goal:
+            from dads.tasks import parse_goal
+
+            try:
+                parse_goal(self.goal)
+            except ValueError as e:
+                raise ConfigError(str(e)) from None
+        for name in ("ensemble_size", "plan_horizon", "plan_candidates", "plan_refinements"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"--{_flag(name)} must be >= 1, got {getattr(self, name)}")
 
     @property
     def steps_per_transition(self) -> int:
@@ -326,6 +374,10 @@ PRESETS: dict[str, dict[str, Any]] = {
         checkpoint_every=20, eval_every=20,
     ),
 }  # fmt: skip
+
+# DADS with D = 20 discrete skills on Ant (paper fig. 7 left, "DADS-d"), the off-policy schedule.
+PRESETS["ant-xy-discrete-offpolicy"] = dict(PRESETS["ant-xy-offpolicy"], skill_type="discrete", skill_dim=20)
+PRESETS["point-mass-discrete"] = dict(PRESETS["point-mass"], skill_type="discrete", skill_dim=8)
 
 # DIAYN baselines (paper section 6): the DADS presets' schedules, networks and SAC,
 # with the skill discriminator in the skill dynamics' place.

@@ -165,11 +165,16 @@ def make_env(
     cfg: TrainConfig, num_envs: int | None = None, render_mode: str | None = None
 ) -> tuple[SyncVectorEnv, EnvSpec]:
     """A lockstep vector env with same-step autoreset, and its EnvSpec (for ``--algorithm
-    hierarchical``: of meta-environments, see ``dads.baselines.hierarchical``)."""
+    hierarchical``: of meta-environments, see ``dads.baselines.hierarchical``; for ``gcrl``: of
+    goal-conditioned envs, see ``dads.baselines.gcrl``)."""
     if cfg.algorithm == "hierarchical":
         from dads.baselines.hierarchical import make_meta_env
 
         return make_meta_env(cfg, num_envs, render_mode)
+    if cfg.algorithm == "gcrl":
+        from dads.baselines.gcrl import make_gcrl_env
+
+        return make_gcrl_env(cfg, num_envs, render_mode)
     factory, gdims, xdims = _factory(cfg, render_mode)
     n = cfg.num_envs if num_envs is None else num_envs
     venv = SyncVectorEnv([factory for _ in range(n)], autoreset_mode=AutoresetMode.SAME_STEP)

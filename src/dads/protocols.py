@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dads.errors import ConfigError
 from dads.plots import plot_curves, plot_navigation
 from dads.runs import LoadedRun
 from dads.tasks import REACH_RADIUS
@@ -62,7 +63,14 @@ def evaluate_protocol(run: LoadedRun, protocol: str, out_dir: Path,
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     goals = goal_set(protocol, num_random=num_random) * scale
-    modes = ["planner"] + (["random-skills"] if random_baseline else [])
+    cfg = run.models.cfg
+    if cfg.algorithm == "gcrl":  # a policy trained for one reward: evaluated with it
+        rewards = (cfg.goal_reward,)
+    if random_baseline and cfg.algorithm in ("mbrl", "gcrl"):
+        raise ConfigError(f"--random-baseline (random skills) needs a skills run; this is a "
+                          f"{cfg.algorithm} run")  # fmt: skip
+    modes = ["policy" if cfg.algorithm == "gcrl" else "planner"]
+    modes += ["random-skills"] if random_baseline else []
     rows: list[dict] = []
     for reward in rewards:
         for mode in modes:

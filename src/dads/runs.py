@@ -26,6 +26,7 @@ import jax
 
 from dads import checkpoint
 from dads.baselines.diayn import DiscriminatorState, SkillDiscriminator, discriminator_for
+from dads.baselines.ensemble import Ensemble, EnsembleState, ensemble_for
 from dads.config import ConfigError, TrainConfig
 from dads.envs import EnvSpec
 from dads.sac import SAC, SACState, sac_for
@@ -61,13 +62,16 @@ class Models:
     cfg: TrainConfig
     spec: EnvSpec
     prior: SkillPrior
-    sac: SAC
-    skill_model: SkillDynamics | SkillDiscriminator | None
+    sac: SAC | None
+    """None for MBRL (no policy: its planner acts on the model)."""
+    skill_model: SkillDynamics | SkillDiscriminator | Ensemble | None
 
     @classmethod
     def build(cls, cfg: TrainConfig, spec: EnvSpec) -> Models:
         prior = SkillPrior(cfg.skill_type, cfg.skill_dim)
-        if cfg.algorithm == "hierarchical":  # the policy's input: the meta-observation only
+        if cfg.algorithm == "mbrl":  # the ensemble p(s' | s, a) in the skill model's place, no SAC
+            return cls(cfg, spec, SkillPrior("continuous", 0), None, ensemble_for(cfg, spec))
+        if cfg.algorithm in ("hierarchical", "gcrl"):  # the policy's input: the observation only
             return cls(cfg, spec, SkillPrior("continuous", 0), replace(sac_for(cfg, spec), skill_dim=0), None)
         if cfg.algorithm == "diayn":
             return cls(cfg, spec, prior, sac_for(cfg, spec), discriminator_for(cfg, spec))
@@ -81,22 +85,29 @@ class Models:
     def skill_key(self) -> str | None:
         """The skill model's name in checkpoints: 'dynamics' (DADS), 'discriminator' (DIAYN),
         None (hierarchical: no skill model)."""
-        return {"diayn": "discriminator", "hierarchical": None}.get(self.cfg.algorithm, "dynamics")
+        return {"diayn": "discriminator", "hierarchical": None, "gcrl": None,
+                "mbrl": "model"}.get(self.cfg.algorithm, "dynamics")  # fmt: skip
 
     @property
     def dynamics(self) -> SkillDynamics:
-        """The skill dynamics; a DIAYN run has none (ConfigError, one line)."""
-        if self.skill_model is None:
-            raise ConfigError("this is a hierarchical run: a meta-controller for one goal, with no "
-                              "skill dynamics to plan with (see its metrics.csv eval_delta, or "
-                              "dads analyze --figure hierarchical)")  # fmt: skip
-        if not isinstance(self.skill_model, SkillDynamics):
-            raise ConfigError("this is a DIAYN run: it learns a skill discriminator, not skill dynamics, "
-                              "so it cannot plan zero-shot (plan with a DADS run)")  # fmt: skip
+        """The skill dynamics; other methods have none (ConfigError, one line)."""
+        why = {
+            "hierarchical": "a hierarchical run: a meta-controller for one goal, with no skill dynamics "
+                            "to plan with (see its metrics.csv eval_delta, or dads analyze --figure "
+                            "hierarchical)",
+            "diayn": "a DIAYN run: it learns a skill discriminator, not skill dynamics, so it cannot "
+                     "plan zero-shot (plan with a DADS run)",
+            "gcrl": "a goal-conditioned RL run: a policy told the goal, with no skill dynamics",
+            "mbrl": "a model-based RL run: an action model p(s' | s, a), with no skills",
+        }.get(self.cfg.algorithm)  # fmt: skip
+        if why is not None or not isinstance(self.skill_model, SkillDynamics):
+            raise ConfigError(f"this is {why}")
         return self.skill_model
 
     def init(self, key: jax.Array) -> dict[str, Any]:
         k1, k2, k3 = jax.random.split(key, 3)
+        if self.sac is None:
+            return {self.skill_key: self.skill_model.init(k2), "key": k3}
         if self.skill_model is None:
             return {"sac": self.sac.init(k1), "key": k3}
         return {"sac": self.sac.init(k1), self.skill_key: self.skill_model.init(k2), "key": k3}
@@ -131,9 +142,11 @@ class LoadedRun:
     """A trained run ready for planning or analysis."""
 
     models: Models
-    sac_state: SACState
-    dynamics_state: DynamicsState | DiscriminatorState | None
-    """The skill model's state: skill dynamics (DADS), discriminator (DIAYN), None (hierarchical)."""
+    sac_state: SACState | None
+    """None for MBRL (no policy)."""
+    dynamics_state: DynamicsState | DiscriminatorState | EnsembleState | None
+    """The skill model's state: skill dynamics (DADS), discriminator (DIAYN), the ensemble (MBRL),
+    None (hierarchical, GCRL)."""
     meta: dict[str, Any]
 
 
@@ -189,4 +202,4 @@ def load_run(run_dir: str | Path) -> LoadedRun:
         skill_state = full[key].replace(**tree[key]) if key else None
         return LoadedRun(models, sac_state, skill_state, meta)
     tree, meta, _ = load_latest(models, run_dir)
-    return LoadedRun(models, tree["sac"], tree.get(models.skill_key), meta)
+    return LoadedRun(models, tree.get("sac"), tree.get(models.skill_key), meta)

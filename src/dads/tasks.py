@@ -75,6 +75,13 @@ def parse_goal(text: str) -> tuple[float, float]:
     return values  # type: ignore[return-value]
 
 
+def eval_navigation(metrics: list[dict[str, float]]) -> dict[str, float]:
+    """The training-time columns ``eval_delta``, ``eval_success``, ``eval_final_distance``: the
+    mean over episodes of ``navigation_metrics``."""
+    names = ("delta", "success", "final_distance")
+    return {f"eval_{m}": float(np.mean([r[m] for r in metrics])) for m in names}
+
+
 def navigation_metrics(positions: np.ndarray, goal: np.ndarray,
                        radius: float = REACH_RADIUS) -> dict[str, float]:  # fmt: skip
     """Metrics of one fixed-horizon episode. ``positions`` (H, 2) are u_1..u_H (after each step).

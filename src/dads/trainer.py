@@ -39,6 +39,7 @@ import numpy as np
 from tqdm import tqdm
 
 from dads import checkpoint
+from dads.baselines.gcrl import evaluate_policy
 from dads.baselines.hierarchical import EVAL_EPISODES, evaluate_controller
 from dads.collect import Collector
 from dads.config import ConfigError, TrainConfig
@@ -194,7 +195,13 @@ def _check_finite(iteration: int, infos: dict, states: dict) -> None:
 def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
     """Train DADS skills as ``cfg`` says; returns the summary also written to summary.json.
 
-    ``resume=True`` continues the run in ``cfg.run_dir`` from its newest good checkpoint."""
+    ``resume=True`` continues the run in ``cfg.run_dir`` from its newest good checkpoint. An MBRL
+    config (``--algorithm mbrl``: no SAC) is trained by ``dads.baselines.mbrl.train_mbrl``, which
+    shares the run directory, checkpoints, replay and metrics."""
+    if cfg.algorithm == "mbrl":
+        from dads.baselines.mbrl import train_mbrl
+
+        return train_mbrl(cfg, resume)
     cfg.validate()
     with contextlib.ExitStack() as stack:
         return _train(cfg, resume, stack)
@@ -208,7 +215,8 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
 
     models = Models.build(cfg, spec)
     sac, prior = models.sac, models.prior
-    diayn, task = cfg.algorithm == "diayn", cfg.algorithm == "hierarchical"  # task: meta-controller
+    diayn = cfg.algorithm == "diayn"
+    task = cfg.algorithm in ("hierarchical", "gcrl")  # a task-reward method: meta-controller, GCRL
     skill_name = "discriminator" if diayn else "skill-dynamics"
     phases = make_phases(models)
     per_transition = cfg.steps_per_transition  # env steps behind a stored transition
@@ -221,8 +229,9 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
                           resample_min_steps=cfg.resample_min_steps)  # fmt: skip
     sample_rng = np.random.default_rng(cfg.seed + 1)
     eval_skills = prior.grid(cfg.eval_skills) if not task else np.zeros((EVAL_EPISODES, 0), np.float32)
-    eval_venv, _ = make_env(cfg, num_envs=len(eval_skills))
-    stack.callback(eval_venv.close)
+    if cfg.algorithm != "gcrl":  # GCRL evaluates on envs with fixed goals, made per evaluation
+        eval_venv, _ = make_env(cfg, num_envs=len(eval_skills))
+        stack.callback(eval_venv.close)
 
     if resume:
         tree, meta, extra = load_latest(models, run_dir)  # nothing is written before this fits
@@ -245,12 +254,15 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
 
     def evaluate(iteration: int | str, k: jax.Array) -> dict[str, float]:
         name = f"{iteration:06d}" if isinstance(iteration, int) else iteration
-        if task:  # the meta-controller's episodes to its goal
-            q, positions = evaluate_controller(sac, sac_state.actor, eval_venv, cfg, k, cfg.seed + 12345)
-            plot_navigation(positions, np.repeat([parse_goal(cfg.goal)], len(eval_skills), 0),
-                            run_dir / "plots" / f"navigation_{name}.png",
-                            f"meta-controller, {env_steps} steps, Delta={q['eval_delta']:.2f}",
-                            REACH_RADIUS)  # fmt: skip
+        if task:  # the policy's episodes to goals: the meta-controller's one, GCRL's eval goals
+            if cfg.algorithm == "gcrl":
+                q, positions, goals = evaluate_policy(sac, sac_state.actor, cfg, cfg.seed + 12345)
+            else:
+                q, positions = evaluate_controller(sac, sac_state.actor, eval_venv, cfg, k, cfg.seed + 12345)
+                goals = np.repeat([parse_goal(cfg.goal)], len(eval_skills), 0)
+            who = "GCRL " + cfg.goal_reward if cfg.algorithm == "gcrl" else "meta-controller"
+            plot_navigation(positions, goals, run_dir / "plots" / f"navigation_{name}.png",
+                            f"{who}, {env_steps} steps, Delta={q['eval_delta']:.2f}", REACH_RADIUS)
             return q
         k_roll, k_q = jax.random.split(k)
         policy = env_policy(sac, sac_state.actor, spec, eval_venv.single_action_space,
@@ -367,9 +379,10 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
         "env_steps": env_steps,
         "iterations": iteration,
         "episodes": episodes,
-        "eval_skills": len(eval_skills),
+        **({} if task else {"eval_skills": len(eval_skills)}),
         "seconds": round(time.time() - start, 1),
-        **({"goal": list(parse_goal(cfg.goal)), "skills_run": cfg.skills_run} if task else {
+        **({"goal": list(parse_goal(cfg.goal)), "skills_run": cfg.skills_run} if cfg.goal
+           else {"goal_reward": cfg.goal_reward, "goal_range": cfg.goal_range} if task else {
             "final_intrinsic_reward": row.get("intrinsic_reward"),
             "max_intrinsic_reward": (float(np.log(cfg.skill_dim)) if prior.discrete else
                                      None if diayn else float(np.log(cfg.num_alt_skills + 1)))}),

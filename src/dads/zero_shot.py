@@ -69,8 +69,24 @@ def navigate(
     sparse; ``sparse_reward`` names the sparse planning reward: 'released' 5 * 1[d < 2] or
     'unit' 1[d <= 1.5]). ``render`` records RGB frames of the first goal's episode.
     ``random_skills`` replaces the planner by skills drawn from the prior at each decision (the
-    baseline that planning must beat)."""
+    baseline that planning must beat).
+
+    The baselines told the task navigate here too, so every method is measured by the same
+    protocols: an MBRL run plans with its action planner (``dads.baselines.mbrl.navigate``, dense
+    or sparse), a GCRL run acts with its goal-conditioned policy (``dads.baselines.gcrl.navigate``;
+    ``sparse`` is then moot: the policy was trained for its own reward)."""
     cfg, spec, prior = run.models.cfg, run.models.spec, run.models.prior
+    if cfg.algorithm in ("mbrl", "gcrl"):
+        if random_skills:
+            raise ConfigError(f"random skills are the baseline of a skills run; this is a "
+                              f"{cfg.algorithm} run")  # fmt: skip
+        if cfg.algorithm == "mbrl":
+            from dads.baselines import mbrl
+
+            return mbrl.navigate(run, goals, sparse, steps, seed, sparse_reward, render)
+        from dads.baselines import gcrl
+
+        return gcrl.navigate(run, goals, steps, seed, render)
     run.models.dynamics  # noqa: B018 - a DIAYN or meta-controller run fails here, in one line
     if len(spec.xy_dims) < 2:
         raise ConfigError(f"goal navigation needs x-y coordinates; {spec.name} declares {spec.xy_dims}")

@@ -161,6 +161,13 @@ class Ensemble:
         return pick(mean) + pick(std) * jax.random.normal(key, obs.shape)
 
 
+def ensemble_for(cfg, spec) -> Ensemble:
+    """The ensemble a config asks for (MBRL: ``ensemble_size`` members of ``hidden`` x 2, Adam at
+    ``dynamics_lr``), on the state without its global coordinates plus the action."""
+    return Ensemble(spec.obs_dim, spec.act_dim, tuple(spec.local_dims), cfg.ensemble_size, cfg.hidden,
+                    cfg.dynamics_lr)  # fmt: skip
+
+
 def action_returns(ens: Ensemble, state: EnsembleState, plans: jax.Array, obs0: jax.Array, reward,
                    key: jax.Array) -> jax.Array:  # fmt: skip
     """Return of each action sequence (K, H, A) from obs0 under trajectory sampling (TS-infinity:

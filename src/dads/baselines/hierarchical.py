@@ -38,7 +38,7 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from dads.config import ConfigError, TrainConfig
 from dads.envs import EnvSpec, _factory, to_env_action
-from dads.tasks import REACH_RADIUS, navigation_metrics, parse_goal
+from dads.tasks import REACH_RADIUS, eval_navigation, navigation_metrics, parse_goal
 
 EVAL_EPISODES = 3
 """Evaluation episodes per evaluation (seeds of the low-level policy's sampling and resets)."""
@@ -232,6 +232,4 @@ def evaluate_controller(sac, actor, venv: SyncVectorEnv, cfg: TrainConfig, key: 
         live &= ~(term | trunc)
     traj = np.concatenate(positions)
     metrics = [navigation_metrics(traj[1:, i], goal, REACH_RADIUS) for i in range(n)]
-    out = {f"eval_{m}": float(np.mean([r[m] for r in metrics]))
-           for m in ("delta", "success", "final_distance")}  # fmt: skip
-    return out, traj
+    return eval_navigation(metrics), traj

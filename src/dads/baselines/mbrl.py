@@ -1,0 +1,355 @@
+"""Model-based RL baselines (paper section 6.2, fig. 7): a PETS-style ensemble p(s' | s, a)
+(``dads.baselines.ensemble``) planned with MPPI over action sequences.
+
+- The planner (``ActionPlanner``): one decision per environment step; MPPI (``planning.
+  mppi_refine``, the refinement the skill planner uses) over action sequences of
+  ``plan_horizon`` (the paper: 20) actions in [-1, 1]^A, ``plan_candidates`` samples and
+  ``plan_refinements`` refinements per decision, fixed sampling variance ``ACTION_SIGMA`` (PETS's
+  initial CEM variance for a [-1, 1] box, ((1 - -1) / 4)^2), softmax temperature 10 as the skill
+  planner's; candidates are rolled out by trajectory sampling (TS-infinity: candidate k keeps
+  member k mod 3) and scored by the task reward summed over the predicted x-y (dense
+  -||g - u||; sparse as the skill planner's). Receding horizon: the first action is executed and
+  the plan shifted, a zero action appended; a new episode starts from zeros.
+- The variants (``--mbrl-variant``), as the paper defines them: ``random`` (rMBRL: data from
+  uniformly random actions), ``weak-oracle`` (WO-MBRL: data from the planner navigating to a goal
+  drawn every episode from the test distribution, Uniform[-goal_range, goal_range]^2, the paper's
+  [-15, 15]^2), ``strong-oracle`` (SO-MBRL: data from the planner navigating to the one ``--goal``,
+  tested on it). Every variant starts with ``initial_collect_steps`` random-action steps (an
+  untrained model plans nothing useful). The replay's ``skill`` field holds the goal each
+  transition was collected for (NaN for random actions).
+- Training (``train_mbrl``, the trainer's run directory, checkpoints, replay and resume): each
+  iteration collects ``collect_steps`` transitions, refits the normaliser on all the data, then
+  ``dynamics_steps`` Adam steps, each member on its own bootstrap batch of ``batch_size``.
+- Metrics (``MBRL_COLUMNS``): ``model_nll`` (mean training NLL per normalised delta dimension,
+  bound penalty included), ``model_error`` (one-step x-y error of the ensemble mean on the
+  iteration's new transitions, measured before it trains on them: a held-out error),
+  ``plan_ms`` (wall-clock ms of one planner call during collection, all envs at once; 0 for
+  random actions), and every ``eval_every`` iterations ``eval_delta``/``eval_success``/
+  ``eval_final_distance`` on ``eval_goals`` (strong-oracle: its goal).
+- ``navigate`` runs the planner on any goals for ``dads evaluate`` / ``dads plan``, the same
+  protocols and metrics as zero-shot planning on skills.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import time
+from dataclasses import asdict, dataclass, replace
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dads import checkpoint
+from dads.baselines.ensemble import Ensemble, EnsembleState, action_returns
+from dads.collect import Collector
+from dads.config import ConfigError, TrainConfig
+from dads.envs import make_env, to_env_action, true_next_obs
+from dads.metrics import MetricsLogger, truncate_metrics
+from dads.planning import MPPIConfig, mppi_refine
+from dads.replay import ReplayBuffer
+from dads.runs import CKPT_RE, LoadedRun, Models, checkpoint_path, list_checkpoints, load_latest, spec_to_json
+from dads.tasks import REACH_RADIUS, eval_navigation, goal_task, navigation_metrics, parse_goal
+
+ACTION_SIGMA = 0.25
+"""Fixed MPPI sampling variance of the actions (std 0.5): PETS's initial CEM variance for [-1, 1]."""
+TEMPERATURE = 10.0
+"""MPPI softmax temperature on the candidates' returns (the skill planner's gamma)."""
+EVAL_GOALS = 4
+"""Training-time evaluation goals of the random and weak-oracle variants (seeded test-set draws)."""
+
+DEFAULTS: dict[str, Any] = dict(
+    algorithm="mbrl", hidden=400, ensemble_size=3, dynamics_lr=1e-3, batch_size=256, on_policy=False,
+    plan_horizon=20, plan_candidates=64, plan_refinements=2, checkpoint_every=10,
+)  # fmt: skip
+"""From the paper's appendix: an ensemble of 3, two hidden layers of 400, planning horizon 20,
+MPPI. Ours: Adam 1e-3 (PETS's), 64 candidates and 2 refinements per decision (a decision under
+~100 ms on 2 cores, docs/benchmarks.md), bootstrap batches of 256."""
+
+PER_ENV = {
+    "point-mass": dict(episode_length=100, num_envs=4, collect_steps=400, initial_collect_steps=1000,
+                       dynamics_steps=100, buffer_size=200_000, goal_range=6.0, eval_every=5),
+    "ant": dict(episode_length=200, num_envs=5, collect_steps=1000, initial_collect_steps=5000,
+                dynamics_steps=200, buffer_size=1_000_000, goal_range=15.0, eval_every=10),
+}  # fmt: skip
+"""Point-mass goals are 0.4 x the Ant ones (its random-goals test set at ``--scale 0.4``)."""
+
+MBRL_COLUMNS = [
+    "iteration", "env_steps", "episodes", "model_nll", "model_error", "plan_ms", "env_steps_per_s",
+    "nonfinite_resets", "eval_delta", "eval_success", "eval_final_distance",
+]  # fmt: skip
+
+
+def mbrl_config(env: str, variant: str, goal: str = "", **overrides: Any) -> TrainConfig:
+    """The TrainConfig of an MBRL run of ``variant`` on ``env`` (``goal``: strong-oracle's)."""
+    if env not in PER_ENV:
+        raise ConfigError(f"dads mbrl supports --env {' or '.join(PER_ENV)}, got {env!r}")
+    values = {**DEFAULTS, **PER_ENV[env], "env": env, "mbrl_variant": variant, "goal": goal, **overrides}
+    return TrainConfig.from_dict(values)
+
+
+@dataclass(frozen=True)
+class GoalPrior:
+    """Goals per episode for the collector (in the skill's place): Uniform[-r, r]^2."""
+
+    goal_range: float
+    dim: int = 2
+
+    def sample_np(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        return rng.uniform(-self.goal_range, self.goal_range, (n, 2)).astype(np.float32)
+
+
+def planner_config(cfg: TrainConfig) -> MPPIConfig:
+    """The MPPI settings of the action planner (horizon slots = actions, each held one step)."""
+    return MPPIConfig(horizon_slots=cfg.plan_horizon, skill_steps=1, candidates=cfg.plan_candidates,
+                      refinements=cfg.plan_refinements, temperature=TEMPERATURE,
+                      sigma=ACTION_SIGMA).validate()  # fmt: skip
+
+
+def make_decide(ens: Ensemble, cfg: TrainConfig, xy_dims, sparse: bool = False,
+                sparse_reward: str = "released"):  # fmt: skip
+    """Jitted ``decide(state, keys (n,), means (n, H, A), obs (n, D), goals (n, 2)) -> plans``:
+    MPPI for every env at once (vmapped)."""
+    mcfg = planner_config(cfg)
+
+    def one(state, key, mean, obs, goal):
+        reward = goal_task(goal, tuple(xy_dims), sparse, sparse_reward)
+
+        def score(plans, k):
+            return action_returns(ens, state, plans, obs, reward, k)
+
+        return mppi_refine(key, mean, score, mcfg)[0]
+
+    return jax.jit(jax.vmap(one, in_axes=(None, 0, 0, 0, 0)))
+
+
+class ActionPlanner:
+    """The receding-horizon MPPI policy over ``n`` envs (module docstring). ``__call__(state, obs,
+    goals, key) -> (actions in [-1, 1], zeros)`` plans with ensemble ``state``; the collector
+    calls ``episodes_done(mask)`` so a new episode starts from a zero plan."""
+
+    def __init__(self, ens: Ensemble, cfg: TrainConfig, xy_dims, n: int, sparse: bool = False,
+                 sparse_reward: str = "released"):  # fmt: skip
+        self.decide = make_decide(ens, cfg, xy_dims, sparse, sparse_reward)
+        self.means = np.zeros((n, cfg.plan_horizon, ens.act_dim), np.float32)
+        self.calls, self.seconds = 0, 0.0
+
+    def __call__(self, state: EnsembleState, obs: np.ndarray, goals: np.ndarray, key: jax.Array):
+        t0 = time.perf_counter()
+        keys = jax.random.split(key, len(obs))
+        plans = np.asarray(self.decide(state, keys, jnp.asarray(self.means), jnp.asarray(obs),
+                                       jnp.asarray(goals)))  # fmt: skip
+        self.means = np.concatenate([plans[:, 1:], np.zeros_like(plans[:, :1])], 1)
+        self.calls, self.seconds = self.calls + 1, self.seconds + time.perf_counter() - t0
+        return plans[:, 0], np.zeros(len(obs), np.float32)
+
+    def episodes_done(self, done: np.ndarray) -> None:
+        self.means[done] = 0.0
+
+    def take_ms(self) -> float:
+        """Mean wall-clock ms per call since the last take (0 if none)."""
+        ms = 1000.0 * self.seconds / self.calls if self.calls else 0.0
+        self.calls, self.seconds = 0, 0.0
+        return ms
+
+
+def random_actions(act_dim: int):
+    """The rMBRL behaviour policy: actions uniform in [-1, 1]^A, from the collection key."""
+
+    def policy(state, obs, goals, key):
+        return np.asarray(jax.random.uniform(key, (len(obs), act_dim), minval=-1.0, maxval=1.0)), \
+            np.zeros(len(obs), np.float32)
+
+    return policy
+
+
+def eval_goals(cfg: TrainConfig) -> np.ndarray:
+    """Training-time evaluation goals: strong-oracle's goal; else ``EVAL_GOALS`` seeded draws from
+    Uniform[-goal_range, goal_range]^2 (the test distribution)."""
+    if cfg.mbrl_variant == "strong-oracle":
+        return np.asarray([parse_goal(cfg.goal)], np.float32)
+    r = cfg.goal_range
+    return np.random.default_rng(2020).uniform(-r, r, (EVAL_GOALS, 2)).astype(np.float32)
+
+
+def _fit_phase(ens: Ensemble):
+    def fit(state, obs, action, next_obs):
+        def step(s, xs):
+            return ens.update(s, *xs)
+
+        state, infos = jax.lax.scan(step, state, (obs, action, next_obs))
+        return state, jax.tree_util.tree_map(jnp.mean, infos)
+
+    return jax.jit(fit)
+
+
+def _model_error(ens: Ensemble, state: EnsembleState, obs, action, next_obs, xy) -> float:
+    mean, _ = ens.distribution(state, jnp.asarray(obs), jnp.asarray(action))
+    pred = jnp.mean(mean, 0)[:, xy]
+    return float(jnp.mean(jnp.linalg.norm(pred - jnp.asarray(next_obs)[:, xy], axis=-1)))
+
+
+def run_episodes(ens: Ensemble, state: EnsembleState, cfg: TrainConfig, xy_dims, goals: np.ndarray,
+                 steps: int, seed: int = 0, sparse: bool = False, sparse_reward: str = "released",
+                 render: bool = False):  # fmt: skip
+    """One planner episode of ``steps`` steps to each goal (n, 2), all in lockstep. Returns
+    (positions (steps+1, n, 2) u_0 first, actions (steps, n, A), metrics per goal, frames)."""
+    goals = np.asarray(goals, np.float32).reshape(-1, 2)
+    n, xy = len(goals), list(xy_dims[:2])
+    venv, _ = make_env(replace(cfg, episode_length=steps), num_envs=n,
+                       render_mode="rgb_array" if render else None)  # fmt: skip
+    planner = ActionPlanner(ens, cfg, xy_dims, n, sparse, sparse_reward)
+    key = jax.random.PRNGKey(seed)
+    frames: list[np.ndarray] = []
+    try:
+        obs, _ = venv.reset(seed=seed)
+        positions, actions, live = [obs[:, xy].copy()], [], np.ones(n, bool)
+        for k in jax.random.split(key, steps):
+            a, _ = planner(state, obs, goals, k)
+            actions.append(a)
+            nxt, _, term, trunc, info = venv.step(to_env_action(a, venv.single_action_space))
+            pos = true_next_obs(nxt, term | trunc, info)[:, xy]
+            pos[~live] = positions[-1][~live]
+            positions.append(pos)
+            live &= ~term
+            obs = nxt
+            if render:
+                frames.append(venv.envs[0].render())
+    finally:
+        venv.close()
+    traj = np.stack(positions)
+    metrics = [navigation_metrics(traj[1:, i], goals[i], REACH_RADIUS) for i in range(n)]
+    return traj, np.stack(actions), metrics, frames
+
+
+def navigate(run: LoadedRun, goals: np.ndarray, sparse: bool = False, steps: int = 200, seed: int = 0,
+             sparse_reward: str = "released", render: bool = False):  # fmt: skip
+    """``zero_shot.navigate`` for an MBRL run: the action planner on its model."""
+    from dads.zero_shot import NavigationResult
+
+    spec = run.models.spec
+    traj, actions, metrics, frames = run_episodes(run.models.skill_model, run.dynamics_state, run.models.cfg,
+                                                  spec.xy_dims, goals, steps, seed, sparse, sparse_reward,
+                                                  render)  # fmt: skip
+    goals = np.asarray(goals, np.float32).reshape(-1, 2)
+    return NavigationResult(goals, traj, actions, metrics, frames or None)
+
+
+def train_mbrl(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
+    """Train an MBRL baseline as ``cfg`` says (module docstring); returns the summary also written
+    to summary.json. ``resume=True`` continues the run in ``cfg.run_dir``."""
+    from dads.trainer import KEEP_CHECKPOINTS, _check_finite, _prepare_run_dir
+
+    cfg.validate()
+    with contextlib.ExitStack() as stack:
+        venv, spec = make_env(cfg)
+        stack.callback(venv.close)
+        if len(spec.xy_dims) < 2:
+            raise ConfigError(f"goal navigation needs x-y coordinates; {cfg.env} declares {spec.xy_dims}")
+        run_dir, lock = _prepare_run_dir(cfg, resume)
+        stack.callback(lock.close)
+        models = Models.build(cfg, spec)
+        ens: Ensemble = models.skill_model
+        xy = list(spec.xy_dims[:2])
+        n = cfg.num_envs
+        fixed = {"random": np.full((n, 2), np.nan, np.float32),  # no goal behind random actions
+                 "strong-oracle": np.repeat([parse_goal(cfg.goal or "0,0")], n, 0).astype(np.float32)}
+        planner = ActionPlanner(ens, cfg, spec.xy_dims, n)
+        behaviour = random_actions(spec.act_dim) if cfg.mbrl_variant == "random" else planner
+        collector = Collector(venv, spec, GoalPrior(cfg.goal_range), None, seed=cfg.seed,
+                              fixed_skills=fixed.get(cfg.mbrl_variant), policy=random_actions(spec.act_dim))
+        buffer = ReplayBuffer(cfg.buffer_size, spec.obs_dim, 2, spec.act_dim)
+        sample_rng = np.random.default_rng(cfg.seed + 1)
+        fit = _fit_phase(ens)
+
+        if resume:
+            tree, meta, extra = load_latest(models, run_dir)
+            state, key = tree["model"], tree["key"]
+            iteration, env_steps, episodes = meta["iteration"], meta["env_steps"], meta["episodes"]
+            collector.rng.bit_generator.state = meta["rng"]["collector"]
+            sample_rng.bit_generator.state = meta["rng"]["sample"]
+            buffer.load_state_dict({k[len("replay/"):]: v for k, v in extra.items()})
+            truncate_metrics(run_dir, iteration)
+            for newer in list_checkpoints(run_dir):
+                if int(CKPT_RE.search(newer.name).group(1)) > iteration:
+                    newer.rename(newer.with_name(newer.name + ".corrupt"))
+        else:
+            init = models.init(jax.random.PRNGKey(cfg.seed))
+            state, key = init["model"], init["key"]
+            iteration = env_steps = episodes = 0
+        checkpoint.atomic_write_bytes(run_dir / "config.json", lambda f: f.write(cfg.to_json().encode()))
+        (run_dir / "env_spec.json").write_text(json.dumps(spec_to_json(spec), indent=2))
+
+        def save_checkpoint(it: int) -> None:
+            rng = {"collector": collector.rng.bit_generator.state, "sample": sample_rng.bit_generator.state}
+            meta = {"config": asdict(cfg), "iteration": it, "env_steps": env_steps, "episodes": episodes,
+                    "env_spec": spec_to_json(spec), "rng": rng}
+            extra = {f"replay/{k}": v for k, v in buffer.state_dict().items()}
+            checkpoint.save(checkpoint_path(run_dir, it), {"model": state, "key": key}, meta, extra)
+            for old in list_checkpoints(run_dir)[KEEP_CHECKPOINTS:]:
+                old.unlink(missing_ok=True)
+
+        logger = MetricsLogger(run_dir, columns=MBRL_COLUMNS)
+        stack.callback(logger.close)
+        per_iter = -(-cfg.collect_steps // n)
+        start, row = time.time(), {}
+        if not resume:
+            if cfg.initial_collect_steps > 0:
+                key, k = jax.random.split(key)
+                traj = collector.collect(state, -(-cfg.initial_collect_steps // n), k)
+                buffer.add(**traj.as_dict())
+                env_steps, episodes = env_steps + len(traj.obs), episodes + traj.episodes
+            save_checkpoint(0)
+        collector.policy = behaviour
+        collector.reset()
+        goals_eval = eval_goals(cfg)
+        while iteration == 0 or env_steps < cfg.total_env_steps:
+            t0 = time.time()
+            iteration += 1
+            key, k_col, k_eval = jax.random.split(key, 3)
+            traj = collector.collect(state, per_iter, k_col)
+            error = (_model_error(ens, state, traj.obs, traj.action, traj.next_obs, xy) if iteration > 1
+                     else float("nan"))  # the model has not been fitted before the first iteration
+            buffer.add(**traj.as_dict())
+            env_steps, episodes = env_steps + len(traj.obs), episodes + traj.episodes
+            data = buffer.contents()
+            state = ens.fit_normaliser(state, data["obs"], data["action"], data["next_obs"])
+            idx = sample_rng.integers(0, len(buffer), (cfg.dynamics_steps, ens.members, cfg.batch_size))
+            new_state, info = fit(state, data["obs"][idx], data["action"][idx], data["next_obs"][idx])
+            infos = {k: float(v) for k, v in info.items()}
+            _check_finite(iteration, {}, {"model parameters": new_state.params})
+            state = new_state
+            train_s = time.time() - t0
+            row = {"iteration": iteration, "env_steps": env_steps, "episodes": episodes, **infos,
+                   "model_error": error, "plan_ms": planner.take_ms(),
+                   "nonfinite_resets": traj.nonfinite_resets,
+                   "env_steps_per_s": len(traj.obs) / max(train_s, 1e-9)}  # fmt: skip
+            last = env_steps >= cfg.total_env_steps
+            if (cfg.eval_every and iteration % cfg.eval_every == 0) or last:
+                name = "final" if last else f"{iteration:06d}"
+                row.update(_evaluate(ens, state, cfg, spec, goals_eval, run_dir, name, env_steps))
+            logger.log(row)
+            if iteration % cfg.checkpoint_every == 0 or last:
+                save_checkpoint(iteration)
+
+        if not row:
+            return json.loads((run_dir / "summary.json").read_text())
+        summary = {"env": cfg.env, "algorithm": "mbrl", "variant": cfg.mbrl_variant, "env_steps": env_steps,
+                   "iterations": iteration, "episodes": episodes, "seconds": round(time.time() - start, 1),
+                   **{k: row[k] for k in ("model_nll", "model_error", "eval_delta", "eval_success",
+                                          "eval_final_distance") if k in row}}  # fmt: skip
+        (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+        return summary
+
+
+def _evaluate(ens, state, cfg, spec, goals, run_dir, name, env_steps) -> dict[str, float]:
+    from dads.plots import plot_navigation
+
+    traj, _, metrics, _ = run_episodes(ens, state, cfg, spec.xy_dims, goals, cfg.episode_length,
+                                       cfg.seed + 12345)  # fmt: skip
+    out = eval_navigation(metrics)
+    title = f"MBRL {cfg.mbrl_variant}, {env_steps} steps, Delta={out['eval_delta']:.2f}"
+    plot_navigation(traj, goals, run_dir / "plots" / f"navigation_{name}.png", title, REACH_RADIUS)
+    return out

@@ -259,7 +259,7 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
         planner = ActionPlanner(ens, cfg, spec.xy_dims, n)
         behaviour = random_actions(spec.act_dim) if cfg.mbrl_variant == "random" else planner
         collector = Collector(venv, spec, GoalPrior(cfg.goal_range), None, seed=cfg.seed,
-                              fixed_skills=fixed.get(cfg.mbrl_variant), policy=random_actions(spec.act_dim))
+                              fixed_skills=fixed["random"], policy=random_actions(spec.act_dim))
         buffer = ReplayBuffer(cfg.buffer_size, spec.obs_dim, 2, spec.act_dim)
         sample_rng = np.random.default_rng(cfg.seed + 1)
         fit = _fit_phase(ens)
@@ -302,8 +302,8 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
                 buffer.add(**traj.as_dict())
                 env_steps, episodes = env_steps + len(traj.obs), episodes + traj.episodes
             save_checkpoint(0)
-        collector.policy = behaviour
-        collector.reset()
+        collector.policy, collector.fixed_skills = behaviour, fixed.get(cfg.mbrl_variant)
+        collector.reset()  # the variant's goals and behaviour from here on
         goals_eval = eval_goals(cfg)
         while iteration == 0 or env_steps < cfg.total_env_steps:
             t0 = time.time()

@@ -138,6 +138,23 @@ def build_parser() -> argparse.ArgumentParser:
                    help="continue the MBRL run in RUN from its newest good checkpoint")
     m.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
     _add_config_flags(m, MBRL_FLAGS)
+    from dads.reproduce import FIGURES, HOURS
+
+    hours = ", ".join(f"{f} ~{h} h" for f, h in HOURS.items())
+    rp = sub.add_parser("reproduce", help="one paper figure: train what is missing, evaluate every method "
+                        "the same way, write PNG + CSV + summary.md")  # fmt: skip
+    rp.add_argument("figure", choices=list(FIGURES))
+    rp.add_argument("--scale", default="quick", choices=["quick", "paper"],
+                    help="quick: the point-mass, minutes on 2 cores; paper: Ant at the budgets of "
+                         f"dads.reproduce.SCALES, per seed on 2 CPU cores: {hours}")  # fmt: skip
+    rp.add_argument("--seeds", type=int, default=1, help="training seeds per method (default 1)")
+    rp.add_argument("--out", default=None, help="output directory (default results/FIGURE); runs "
+                    "already under OUT/runs are reused, interrupted ones resumed")  # fmt: skip
+    rp.add_argument("--budget-factor", type=float, default=1.0,
+                    help="multiply every training budget (e.g. 0.1 for a smoke test)")
+    rp.add_argument("--goals", type=int, default=None,
+                    help="test goals of fig7-mbrl (one SO-MBRL run each) and fig8-hierarchical "
+                         "(default: quick 3, paper 6)")  # fmt: skip
     an.add_argument("--figure", default=None, choices=["hierarchical"],
                     help="with --compare: 'hierarchical' plots Delta against meta-training env "
                          "steps of meta-controller runs, grouped by label (default: the skills "
@@ -413,6 +430,19 @@ def _writable(path: Path) -> None:
         raise ConfigError(f"cannot write output directory {path}: {e.strerror}") from None
 
 
+def cmd_reproduce(ns: argparse.Namespace) -> int:
+    from dads.reproduce import Reproduction, reproduce
+
+    out = Path(ns.out or Path("results") / ns.figure)
+    Reproduction(ns.figure, ns.scale, ns.seeds, out, ns.budget_factor, goals=ns.goals)  # validates
+    _writable(out)
+    result = reproduce(ns.figure, ns.scale, ns.seeds, out, ns.budget_factor,
+                       log=lambda m: print(m, file=sys.stderr), goals=ns.goals)  # fmt: skip
+    print(json.dumps({"out": str(out), **{k: v for k, v in result.items() if k != "runs"}}, indent=2,
+                     default=float))  # fmt: skip
+    return 0
+
+
 def cmd_demo(ns: argparse.Namespace) -> int:
     from dads.demo import run_demo
 
@@ -426,7 +456,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         commands = {"train": cmd_train, "plan": cmd_plan, "evaluate": cmd_evaluate,
                     "analyze": cmd_analyze, "export": cmd_export, "demo": cmd_demo,
-                    "hierarchical": cmd_hierarchical, "gcrl": cmd_gcrl, "mbrl": cmd_mbrl}  # fmt: skip
+                    "hierarchical": cmd_hierarchical, "gcrl": cmd_gcrl, "mbrl": cmd_mbrl,
+                    "reproduce": cmd_reproduce}  # fmt: skip
         return commands[ns.command](ns)
     except (ConfigError, CheckpointError) as e:
         print(f"dads: error: {_one_line(e)}", file=sys.stderr)

@@ -51,12 +51,13 @@ def plot_traces(traj: np.ndarray, alive: np.ndarray, xy_dims, skills: np.ndarray
     _save(fig, path)
 
 
-def plot_traces_side_by_side(panels: list[tuple[np.ndarray, np.ndarray, str]], xy_dims,
-                             skills: np.ndarray, path: Path) -> None:  # fmt: skip
-    """One x-y trace panel per (traj, alive, title), the same skills in each, side by side."""
+def plot_traces_side_by_side(panels: list[tuple], xy_dims, skills: np.ndarray | None, path: Path) -> None:
+    """One x-y trace panel per (traj, alive, title), the same ``skills`` in each, side by side;
+    a panel (traj, alive, title, skills) brings its own skills."""
     fig, axes = plt.subplots(1, len(panels), figsize=(4.5 * len(panels), 4.8), squeeze=False)
-    for ax, (traj, alive, title) in zip(axes[0], panels, strict=True):
-        _draw_traces(ax, traj, alive, xy_dims, skills, title)
+    for ax, panel in zip(axes[0], panels, strict=True):
+        traj, alive, title = panel[:3]
+        _draw_traces(ax, traj, alive, xy_dims, panel[3] if len(panel) > 3 else skills, title)
     _save(fig, path)
 
 
@@ -110,6 +111,48 @@ def plot_learning_curves(curves: dict[str, tuple[np.ndarray, np.ndarray, np.ndar
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
+    _save(fig, path)
+
+
+def plot_bands(x: np.ndarray, curves: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]], path: Path,
+               xlabel: str, ylabel: str, title: str = "", hlines: dict[str, float] | None = None) -> None:
+    """Lines with a shaded confidence band: curves = {label: (mean, lo, hi)} over x; dashed
+    horizontal reference lines {label: y}."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for label, (mean, lo, hi) in curves.items():
+        ax.plot(x, mean, "o-", label=label, ms=3)
+        ax.fill_between(x, lo, hi, alpha=0.2)
+    for i, (label, y) in enumerate((hlines or {}).items()):
+        ax.axhline(y, ls="--", color=plt.cm.Dark2(i), label=f"{label} ({y:.2f})")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    _save(fig, path)
+
+
+def plot_bars_and_curve(bars: dict[str, tuple[float, float, float]],
+                        curve: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], line: float, path: Path,
+                        title: str, curve_xlabel: str) -> None:  # fmt: skip
+    """Paper fig. 7: left, bars {label: (mean, lo, hi)} with CI whiskers; right, a curve
+    (x, mean, lo, hi) with its band and a dashed reference ``line`` (DADS-c)."""
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
+    labels = list(bars)
+    mean = np.array([bars[k][0] for k in labels], float)
+    err = np.abs(np.array([[bars[k][1] for k in labels], [bars[k][2] for k in labels]], float) - mean)
+    a.bar(labels, mean, yerr=err, capsize=4, color=[plt.cm.tab10(i) for i in range(len(labels))])
+    a.set_ylabel("Delta (lower is better)")
+    a.set_title(title, fontsize=9)
+    a.grid(alpha=0.3, axis="y")
+    x, m, lo, hi = curve
+    b.plot(x, m, "o-", ms=3, label="SO-MBRL")
+    b.fill_between(x, lo, hi, alpha=0.2)
+    b.axhline(line, ls="--", color=plt.cm.tab10(0), label=f"DADS-c zero-shot ({line:.2f})")
+    b.set_xlabel(curve_xlabel)
+    b.set_ylabel("Delta on its goal")
+    b.grid(alpha=0.3)
+    b.legend(fontsize=8)
     _save(fig, path)
 
 

@@ -36,6 +36,7 @@ import contextlib
 import json
 import time
 from dataclasses import asdict, dataclass, replace
+from functools import lru_cache
 from typing import Any
 
 import jax
@@ -111,11 +112,14 @@ def planner_config(cfg: TrainConfig) -> MPPIConfig:
 def make_decide(ens: Ensemble, cfg: TrainConfig, xy_dims, sparse: bool = False,
                 sparse_reward: str = "released"):  # fmt: skip
     """Jitted ``decide(state, keys (n,), means (n, H, A), obs (n, D), goals (n, 2)) -> plans``:
-    MPPI for every env at once (vmapped)."""
-    mcfg = planner_config(cfg)
+    MPPI for every env at once (vmapped); one compiled function per planner setting and process."""
+    return _decide(ens, planner_config(cfg), tuple(xy_dims), sparse, sparse_reward)
 
+
+@lru_cache(maxsize=16)
+def _decide(ens: Ensemble, mcfg: MPPIConfig, xy_dims: tuple[int, ...], sparse: bool, sparse_reward: str):
     def one(state, key, mean, obs, goal):
-        reward = goal_task(goal, tuple(xy_dims), sparse, sparse_reward)
+        reward = goal_task(goal, xy_dims, sparse, sparse_reward)
 
         def score(plans, k):
             return action_returns(ens, state, plans, obs, reward, k)

@@ -1,0 +1,462 @@
+"""``dads reproduce FIGURE``: one command per figure of the paper's experiments.
+
+Each figure trains what is missing under ``OUT/runs/`` (a finished run is reused, an interrupted
+one resumed from its checkpoint), evaluates every method with the same protocol, goals, episode
+length and seeds, and writes ``OUT/FIGURE.png``, the CSV behind it, ``OUT/FIGURE.json`` and a
+short ``OUT/summary.md``. Statistics over training seeds: the mean and a 95% bootstrap confidence
+interval (``scipy.stats.bootstrap``, percentile method, 2,000 resamples; with one seed the
+interval is the point itself), drawn as bands or error bars.
+
+Figures (the paper's numbering):
+
+- ``fig5-skill-space``: x-y traces of DADS skills, discrete (D skills) and continuous (2-D), and
+  the orientation heatmap of the continuous skills; coverage per seed.
+- ``fig6-variance``: skill variance (normalised std of x-y over repeated rollouts of a skill)
+  against time for DADS and DIAYN, with and without the x-y prior.
+- ``fig7-mbrl``: Delta on the random-goals test set (dense reward) for MPPI on DADS skills
+  (continuous DADS-c, discrete DADS-d) and the MBRL variants rMBRL, WO-MBRL and SO-MBRL (one
+  SO-MBRL run per test goal, tested on it); right panel: SO-MBRL's Delta against its training
+  steps, with DADS-c's zero-shot Delta.
+- ``fig8-hierarchical``: Delta against meta-training steps of meta-controllers on frozen DADS and
+  DIAYN skills (one per goal), with zero-shot MPPI on the DADS skills.
+- ``fig8-gcrl``: Delta against the goal distance (the distance-sweep protocol) for GCRL dense and
+  sparse and MPPI on DADS skills with dense and sparse rewards.
+
+Scales: ``quick`` is the point-mass (goals scaled into its arena; minutes on 2 cores), ``paper``
+is Ant with the budgets in ``SCALES`` (hours to days on a CPU; ``HOURS`` gives our estimates from
+measured throughputs). ``budget_factor`` multiplies every training budget (smoke tests).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dads.config import ConfigError, TrainConfig, preset_config
+from dads.runs import list_checkpoints
+
+FIGURES = ("fig5-skill-space", "fig6-variance", "fig7-mbrl", "fig8-hierarchical", "fig8-gcrl")
+
+
+@dataclass(frozen=True)
+class Scale:
+    """Budgets and evaluation settings of a reproduction scale."""
+
+    env: str
+    presets: dict[str, str]
+    """Skills runs: method -> preset (dads, dads-d, diayn)."""
+    skills_steps: int
+    mbrl_steps: int
+    gcrl_steps: int
+    meta_steps: int
+    goals: int
+    """Test goals of fig. 7 (random-goals draws) and of fig. 8 left (the paper's, first ``goals``)."""
+    goal_scale: float
+    """Multiplies the random-goals and paper-goals test sets (1 on Ant)."""
+    meta_goal_scale: float
+    """Multiplies the paper's goals for the meta-controllers of fig. 8 left."""
+    sweep_scale: float
+    """Multiplies the distance sweep's 5..30 m (and GCRL's [-10, 10]^2 training box)."""
+    eval_steps: int
+    """Episode length of every evaluation (the paper: 200)."""
+    overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """Per method config overrides (the point-mass planners are made cheaper)."""
+
+
+SCALES = {
+    "quick": Scale(
+        env="point-mass", presets={"dads": "point-mass", "dads-d": "point-mass-discrete",
+                                   "diayn": "point-mass-diayn"},
+        skills_steps=40_000, mbrl_steps=3_000, gcrl_steps=30_000, meta_steps=10_000, goals=3,
+        goal_scale=0.4, meta_goal_scale=0.6, sweep_scale=0.3, eval_steps=100,
+        overrides={"mbrl": dict(plan_candidates=32, goal_range=6.0), "gcrl": dict(goal_range=3.0)},
+    ),
+    "paper": Scale(
+        env="ant", presets={"dads": "ant-xy-offpolicy", "dads-d": "ant-xy-discrete-offpolicy",
+                            "diayn": "ant-xy-diayn-offpolicy"},
+        skills_steps=1_500_000, mbrl_steps=300_000, gcrl_steps=2_000_000, meta_steps=200_000, goals=6,
+        goal_scale=1.0, meta_goal_scale=1.0, sweep_scale=1.0, eval_steps=200,
+    ),
+}  # fmt: skip
+"""``paper``: the skills budget of pretrained/ant-xy (1.5M steps; the paper trained longer), the
+paper's 200k meta-controller steps per goal; MBRL and GCRL budgets are ours (the paper gives
+none)."""
+
+HOURS = {
+    "fig5-skill-space": 14, "fig6-variance": 28, "fig7-mbrl": 60, "fig8-hierarchical": 20, "fig8-gcrl": 16,
+}  # fmt: skip
+"""Estimated hours per seed at ``--scale paper`` on 2 CPU cores, from measured throughputs
+(DADS/DIAYN Ant ~230 env steps/s, meta-controller ~600, GCRL ~300, MBRL planner variants ~30 with
+K = 64, R = 2; docs/reproduction.md)."""
+
+
+def mean_ci(values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean over axis 0 (seeds) and its 95% bootstrap confidence interval (percentile, 2,000
+    resamples, seeded). One seed: the interval is the mean itself."""
+    from scipy.stats import bootstrap
+
+    v = np.asarray(values, float)
+    mean = v.mean(0)
+    if len(v) < 2:
+        return mean, mean.copy(), mean.copy()
+    res = bootstrap((v,), np.mean, axis=0, confidence_level=0.95, n_resamples=2000, method="percentile",
+                    random_state=np.random.default_rng(0), vectorized=True)  # fmt: skip
+    lo, hi = res.confidence_interval
+    same = np.all(v == v[:1], axis=0)  # every seed equal: a degenerate, zero-width interval
+    return mean, np.where(same, mean, lo), np.where(same, mean, hi)
+
+
+class Reproduction:
+    """One figure's runs, evaluations and outputs under ``out``."""
+
+    def __init__(self, figure: str, scale: str, seeds: int, out: Path, budget_factor: float = 1.0,
+                 log: Callable[[str], None] = print, goals: int | None = None):  # fmt: skip
+        if figure not in FIGURES:
+            raise ConfigError(f"unknown figure {figure!r}; choose one of {', '.join(FIGURES)}")
+        if scale not in SCALES:
+            raise ConfigError(f"--scale must be 'quick' or 'paper', got {scale!r}")
+        if seeds < 1:
+            raise ConfigError(f"--seeds must be >= 1, got {seeds}")
+        if not budget_factor > 0:
+            raise ConfigError(f"--budget-factor must be > 0, got {budget_factor}")
+        if goals is not None and not 1 <= goals <= 6:
+            raise ConfigError(f"--goals must be in 1..6, got {goals}")
+        self.figure, self.scale_name, self.scale = figure, scale, SCALES[scale]
+        if goals is not None:
+            self.scale = replace(self.scale, goals=goals)
+        self.seeds, self.out, self.factor, self.log = tuple(range(seeds)), Path(out), budget_factor, log
+        self.trained: dict[str, dict] = {}
+
+    # ---- runs ---------------------------------------------------------------------------------
+    def _budget(self, steps: int) -> int:
+        return max(int(steps * self.factor), 1)
+
+    def _finish(self, cfg: TrainConfig) -> Path:
+        """Train ``cfg`` unless its run is finished; resume it when it has a checkpoint."""
+        from dads.trainer import train
+
+        run_dir = Path(cfg.run_dir)
+        summary_path = run_dir / "summary.json"
+        done = summary_path.is_file() and json.loads(summary_path.read_text()).get("env_steps", 0)
+        if done and done >= cfg.total_env_steps:
+            self.log(f"reuse  {run_dir}")
+        elif list_checkpoints(run_dir):
+            self.log(f"resume {run_dir}")
+            saved = json.loads((run_dir / "config.json").read_text())
+            train(TrainConfig.from_dict({**saved, "total_env_steps": cfg.total_env_steps}), resume=True)
+        else:
+            if run_dir.exists():  # killed before its first checkpoint: nothing to resume
+                shutil.rmtree(run_dir)
+            self.log(f"train  {run_dir} ({cfg.algorithm}, {cfg.total_env_steps} env steps)")
+            train(cfg.validate())
+        self.trained[str(run_dir)] = json.loads(summary_path.read_text())
+        return run_dir
+
+    def _cap(self, values: dict) -> dict:
+        """A cut budget (``budget_factor`` < 1) also cuts the initial random phase (to half the
+        budget) and the steps per iteration (to the rest), so that it stays a budget."""
+        total = values["total_env_steps"]
+        values["initial_collect_steps"] = min(values["initial_collect_steps"], total // 2)
+        rest = total - values["initial_collect_steps"]
+        values["collect_steps"] = max(min(values["collect_steps"], rest), values["num_envs"])
+        return values
+
+    def skills(self, method: str, seed: int, **overrides) -> Path:
+        """A skills run (dads, dads-d, diayn; ``overrides`` e.g. xy_prior=False)."""
+        s = self.scale
+        name = method + ("-noxy" if overrides.get("xy_prior") is False else "")
+        values = self._cap({**preset_config(s.presets[method]).__dict__, "seed": seed, "progress": False,
+                            "total_env_steps": self._budget(s.skills_steps),
+                            "run_dir": str(self.out / "runs" / f"{name}-s{seed}"), **overrides})  # fmt: skip
+        return self._finish(TrainConfig.from_dict(values))
+
+    def mbrl(self, variant: str, seed: int, goal: str = "") -> Path:
+        from dads.baselines.mbrl import mbrl_config
+
+        s = self.scale
+        tag = f"-g{goal.replace(',', '_')}" if goal else ""
+        run_dir = self.out / "runs" / f"mbrl-{variant}{tag}-s{seed}"
+        values = {**mbrl_config(s.env, variant, goal).__dict__, **s.overrides.get("mbrl", {}), "seed": seed,
+                  "total_env_steps": self._budget(s.mbrl_steps), "run_dir": str(run_dir),
+                  "progress": False}  # fmt: skip
+        return self._finish(TrainConfig.from_dict(self._cap(values)))
+
+    def gcrl(self, reward: str, seed: int) -> Path:
+        from dads.baselines.gcrl import gcrl_config
+
+        s = self.scale
+        values = {**gcrl_config(s.env, reward).__dict__, **s.overrides.get("gcrl", {}), "seed": seed,
+                  "total_env_steps": self._budget(s.gcrl_steps), "progress": False,
+                  "run_dir": str(self.out / "runs" / f"gcrl-{reward}-s{seed}")}  # fmt: skip
+        return self._finish(TrainConfig.from_dict(self._cap(values)))
+
+    def meta(self, skills_run: Path, goal: np.ndarray, name: str) -> Path:
+        from dads.baselines.hierarchical import hierarchical_config
+
+        g = f"{goal[0]:g},{goal[1]:g}"
+        cfg = hierarchical_config(skills_run, g, total_env_steps=self._budget(self.scale.meta_steps),
+                                  run_dir=str(self.out / "runs" / name), progress=False)  # fmt: skip
+        return self._finish(TrainConfig.from_dict(self._cap(cfg.__dict__.copy())))
+
+    # ---- evaluation ---------------------------------------------------------------------------
+    def evaluate(self, run_dir: Path, protocol: str, rewards: tuple[str, ...], goals_scale: float,
+                 num_random: int = 20) -> list[dict]:  # fmt: skip
+        """The protocol's episode rows (one evaluation seed per run: the seeds are the runs'),
+        cached in RUN/eval/reproduce-<protocol>/."""
+        from dads.protocols import evaluate_protocol
+        from dads.runs import load_run
+
+        out = Path(run_dir) / "eval" / f"reproduce-{protocol}"
+        key = {"rewards": list(rewards), "scale": goals_scale, "steps": self.scale.eval_steps,
+               "num_random": num_random}  # fmt: skip
+        cache = out / "request.json"
+        fresh = cache.is_file() and json.loads(cache.read_text()) == key and (out / "episodes.csv").is_file()
+        if not fresh:
+            evaluate_protocol(load_run(run_dir), protocol, out, rewards, (0,), self.scale.eval_steps,
+                              goals_scale, num_random=num_random)  # fmt: skip
+            cache.write_text(json.dumps(key))
+        with open(out / "episodes.csv", newline="") as f:
+            return [{k: _num(v) for k, v in r.items()} for r in csv.DictReader(f)]
+
+    # ---- outputs ------------------------------------------------------------------------------
+    def write(self, result: dict, table: list[dict], markdown_rows: list[str]) -> dict:
+        self.out.mkdir(parents=True, exist_ok=True)
+        with open(self.out / f"{self.figure}.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(table[0]))
+            w.writeheader()
+            w.writerows(table)
+        steps = {k: v.get("env_steps") for k, v in self.trained.items()}
+        seconds = sum(v.get("seconds", 0.0) for v in self.trained.values())
+        full = {"figure": self.figure, "scale": self.scale_name, "env": self.scale.env,
+                "seeds": list(self.seeds), "budget_factor": self.factor, "runs": steps,
+                "training_seconds_this_call": seconds, **result}  # fmt: skip
+        (self.out / f"{self.figure}.json").write_text(json.dumps(full, indent=2, default=float))
+        title = f"# {self.figure} ({self.scale_name} scale, {self.scale.env}, {len(self.seeds)} seed(s))"
+        runs = ", ".join(f"{Path(k).name} {v}" for k, v in steps.items())
+        lines = [title, "",
+                 f"Command: `dads reproduce {self.figure} --scale {self.scale_name} --seeds {len(self.seeds)}"
+                 + (f" --budget-factor {self.factor:g}" if self.factor != 1 else "")
+                 + (f" --goals {self.scale.goals}" if self.scale != SCALES[self.scale_name] else "")
+                 + "`", "",
+                 f"Figure: `{self.figure}.png`; data: `{self.figure}.csv`, `{self.figure}.json`. "
+                 "Mean over training seeds [95% bootstrap CI].", "", *markdown_rows, "",
+                 f"Runs ({len(steps)}), env steps each: {runs}", ""]  # fmt: skip
+        (self.out / "summary.md").write_text("\n".join(lines))
+        return full
+
+
+def _num(v: str):
+    try:
+        return float(v)
+    except ValueError:
+        return v
+
+
+def _fmt(m, lo, hi) -> str:
+    return f"{float(m):.3f} [{float(lo):.3f}, {float(hi):.3f}]"
+
+
+def _seed_means(rows: list[dict], **match) -> float:
+    sel = [r["delta"] for r in rows if all(r[k] == v for k, v in match.items())]
+    return float(np.mean(sel))
+
+
+# ---- the figures ---------------------------------------------------------------------------------
+def fig5(r: Reproduction) -> dict:
+    from dads.analysis import analyze, rollout_skills
+    from dads.plots import plot_traces_side_by_side
+    from dads.runs import load_run
+
+    table, cells = [], {"dads": [], "dads-d": []}
+    for seed in r.seeds:
+        for method in ("dads", "dads-d"):
+            run_dir = r.skills(method, seed)
+            res = analyze(load_run(run_dir), run_dir / "analysis", r.scale.eval_steps, seed=0)
+            cells[method].append(res["coverage_cells"])
+            table.append({"method": method, "seed": seed, "coverage_cells": res["coverage_cells"],
+                          "final_normalised_std": res["final_normalised_std"]})  # fmt: skip
+    panels = []
+    for method, title in (("dads-d", "discrete skills"), ("dads", "continuous skills")):
+        run = load_run(r.out / "runs" / f"{method}-s0")
+        z = run.models.prior.grid(25)
+        tr, al = rollout_skills(run, z, r.scale.eval_steps, 0)
+        panels.append((tr, al, title, z))
+    plot_traces_side_by_side(panels, list(run.models.spec.xy_dims), None, r.out / f"{r.figure}.png")
+    shutil.copyfile(r.out / "runs" / "dads-s0" / "analysis" / "orientation.png", r.out / "orientation.png")
+    result = {k: dict(zip(("mean", "lo", "hi"), map(float, mean_ci(np.array(v))), strict=True))
+              for k, v in cells.items()}  # fmt: skip
+    rows = ["| skills | coverage (1x1 cells, 48 skills) |", "|---|---|"]
+    rows += [f"| {k} | {_fmt(*mean_ci(np.array(v)))} |" for k, v in cells.items()]
+    return r.write({"coverage_cells": result}, table, rows + ["", "Orientation heatmap: `orientation.png`."])
+
+
+def fig6(r: Reproduction) -> dict:
+    from dads.analysis import skill_variance
+    from dads.plots import plot_bands
+    from dads.runs import load_run
+
+    methods = {"DADS (x-y prior)": ("dads", {}), "DIAYN (x-y prior)": ("diayn", {}),
+               "DADS (no prior)": ("dads", {"xy_prior": False}),
+               "DIAYN (no prior)": ("diayn", {"xy_prior": False})}  # fmt: skip
+    steps = r.scale.eval_steps
+    base = np.random.default_rng(0).uniform(-1, 1, (20, 2)).astype(np.float32)
+    curves, table, result, rows = {}, [], {}, ["| method | normalised std at t = T |", "|---|---|"]
+    for label, (method, over) in methods.items():
+        per_seed = np.stack([skill_variance(load_run(r.skills(method, seed, **over)), base, 10, steps, 1)
+                             for seed in r.seeds])  # fmt: skip
+        mean, lo, hi = mean_ci(per_seed[:, 1:])
+        curves[label] = (mean, lo, hi)
+        table += [{"method": label, "seed": s, "t": t + 1, "normalised_std": float(per_seed[i, t + 1])}
+                  for i, s in enumerate(r.seeds) for t in range(steps)]  # fmt: skip
+        result[label] = {"mean": float(mean[-1]), "lo": float(lo[-1]), "hi": float(hi[-1])}
+        rows.append(f"| {label} | {_fmt(mean[-1], lo[-1], hi[-1])} |")
+    plot_bands(np.arange(1, steps + 1), curves, r.out / f"{r.figure}.png", "time step",
+               "std of x-y / ||mean x-y||", "skill variance (20 skills x 10 rollouts)")  # fmt: skip
+    return r.write({"final_normalised_std": result}, table, rows)
+
+
+def fig7(r: Reproduction) -> dict:
+    from dads.metrics import read_metrics
+    from dads.plots import plot_bars_and_curve
+    from dads.protocols import goal_set
+
+    s = r.scale
+    goals = goal_set("random-goals", num_random=s.goals) * s.goal_scale
+    per_method: dict[str, list[float]] = {}
+    table = []
+    so_curves = []
+    for seed in r.seeds:
+        runs = {"DADS-c": r.skills("dads", seed), "DADS-d": r.skills("dads-d", seed),
+                "rMBRL": r.mbrl("random", seed), "WO-MBRL": r.mbrl("weak-oracle", seed)}  # fmt: skip
+        for label, run_dir in runs.items():
+            rows = r.evaluate(run_dir, "random-goals", ("dense",), s.goal_scale, s.goals)
+            per_method.setdefault(label, []).append(_seed_means(rows))
+        so, curve = [], []
+        for g in goals:  # SO-MBRL: one run per test goal, tested on it
+            run_dir = r.mbrl("strong-oracle", seed, f"{g[0]:.3f},{g[1]:.3f}")
+            so.append(read_metrics(run_dir)[-1]["eval_delta"])
+            curve.append([(m["env_steps"], m["eval_delta"]) for m in read_metrics(run_dir)
+                          if np.isfinite(m["eval_delta"])])  # fmt: skip
+        per_method.setdefault("SO-MBRL", []).append(float(np.mean(so)))
+        x = np.array([p[0] for p in curve[0]])
+        so_curves.append(np.mean([np.interp(x, [p[0] for p in c], [p[1] for p in c]) for c in curve], 0))
+        for label in per_method:
+            table.append({"method": label, "seed": seed, "delta": per_method[label][-1]})
+    stats = {k: mean_ci(np.array(v)) for k, v in per_method.items()}
+    curve = mean_ci(np.stack(so_curves))
+    plot_bars_and_curve(stats, (x, *curve), float(stats["DADS-c"][0]), r.out / f"{r.figure}.png",
+                        f"{s.env}: Delta on {s.goals} random goals (dense)",
+                        "SO-MBRL training env steps")  # fmt: skip
+    rows = ["| method | Delta (lower is better) |", "|---|---|"]
+    rows += [f"| {k} | {_fmt(*v)} |" for k, v in stats.items()]
+    result = {k: {"mean": float(m), "lo": float(lo), "hi": float(hi)} for k, (m, lo, hi) in stats.items()}
+    with open(r.out / f"{r.figure}-so-curve.csv", "w", newline="") as f:
+        csv.writer(f).writerows([["env_steps", "delta_mean", "lo", "hi"], *zip(x, *curve, strict=True)])
+    return r.write({"delta": result, "goals": goals.tolist()}, table, rows)
+
+
+def fig8_hierarchical(r: Reproduction) -> dict:
+    from dads.analysis import _eval_curve
+    from dads.plots import plot_bands
+    from dads.protocols import PAPER_GOALS
+    from dads.runs import load_run
+    from dads.zero_shot import navigate
+
+    s = r.scale
+    goals = PAPER_GOALS[: s.goals] * s.meta_goal_scale
+    curves, table, result, mppi = {}, [], {}, []
+    x = None
+    for method, label in (("dads", "hierarchical DADS"), ("diayn", "hierarchical DIAYN")):
+        per_seed = []
+        for seed in r.seeds:
+            skills_run = r.skills(method, seed)
+            ys = []
+            for g in goals:
+                cx, cy = _eval_curve(r.meta(skills_run, g, f"meta-{method}-s{seed}-g{g[0]:g}_{g[1]:g}"))
+                x = cx if x is None else x
+                ys.append(np.interp(x, cx, cy))
+            per_seed.append(np.mean(ys, 0))
+            if method == "dads":
+                steps = json.loads((r.out / "runs" / f"meta-dads-s{seed}-g{goals[0][0]:g}_{goals[0][1]:g}" /
+                                    "config.json").read_text())["episode_length"]  # fmt: skip
+                res = navigate(load_run(skills_run), goals, steps=steps)
+                mppi.append(np.mean([m["delta"] for m in res.metrics]))
+            table += [{"method": label, "seed": seed, "env_steps": int(xi), "delta": float(v)}
+                      for xi, v in zip(x, per_seed[-1], strict=True)]  # fmt: skip
+        mean, lo, hi = mean_ci(np.stack(per_seed))
+        curves[label] = (mean, lo, hi)
+        result[label] = {"mean": float(mean[-1]), "lo": float(lo[-1]), "hi": float(hi[-1])}
+    ref = mean_ci(np.array(mppi))
+    name = "zero-shot MPPI on DADS skills"
+    result[name] = {"mean": float(ref[0]), "lo": float(ref[1]), "hi": float(ref[2])}
+    plot_bands(x, curves, r.out / f"{r.figure}.png", "meta-training environment steps",
+               "Delta (lower is better)", f"{s.env}: hierarchical control on frozen skills",
+               {name: float(ref[0])})  # fmt: skip
+    rows = ["| method | final Delta |", "|---|---|"] + [f"| {k} | {_fmt(v['mean'], v['lo'], v['hi'])} |"
+                                                        for k, v in result.items()]  # fmt: skip
+    return r.write({"final_delta": result, "goals": goals.tolist()}, table, rows)
+
+
+def fig8_gcrl(r: Reproduction) -> dict:
+    from dads.plots import plot_bands
+
+    s = r.scale
+    per: dict[str, list[np.ndarray]] = {}
+    dist = np.array([])
+    for seed in r.seeds:
+        sweep = lambda run_dir, rewards: r.evaluate(run_dir, "distance-sweep", rewards, s.sweep_scale)  # noqa: E731
+        dads_rows = sweep(r.skills("dads", seed), ("dense", "sparse"))
+        sources = {  # label: (episode rows, reward); a GCRL policy is evaluated with its own reward
+            "GCRL-dense": (sweep(r.gcrl("dense", seed), ("dense",)), "dense"),
+            "GCRL-sparse": (sweep(r.gcrl("sparse", seed), ("sparse",)), "sparse"),
+            "DADS-dense": (dads_rows, "dense"), "DADS-sparse": (dads_rows, "sparse"),
+        }  # fmt: skip
+        for label, (rows, reward) in sources.items():
+            rows = [x for x in rows if x["reward"] == reward]
+            d = np.array([round(x["goal_distance"], 2) for x in rows])
+            dist = np.unique(d)
+            delta = np.array([x["delta"] for x in rows])
+            per.setdefault(label, []).append(np.array([delta[d == u].mean() for u in dist]))
+    curves = {k: mean_ci(np.stack(v)) for k, v in per.items()}
+    box = 10 * s.sweep_scale
+    plot_bands(dist, curves, r.out / f"{r.figure}.png", "initial distance to goal",
+               "Delta (lower is better)",
+               f"{s.env}: GCRL (goals in [-{box:g}, {box:g}]^2) vs MPPI on DADS skills")  # fmt: skip
+    table = [{"method": k, "seed": seed, "goal_distance": float(u), "delta": float(v[i][j])}
+             for k, v in per.items() for i, seed in enumerate(r.seeds)
+             for j, u in enumerate(dist)]  # fmt: skip
+    head = "| method | " + " | ".join(f"{u:g}" for u in dist) + " |"
+    rows = [head, "|---" * (len(dist) + 1) + "|"]
+    for k, (mean, lo, hi) in curves.items():
+        cells = [f"{a:.2f} [{b:.2f}, {c:.2f}]" for a, b, c in zip(mean, lo, hi, strict=True)]
+        rows.append(f"| {k} | " + " | ".join(cells) + " |")
+    result = {k: {"distance": dist.tolist(), "mean": m.tolist(), "lo": lo.tolist(), "hi": hi.tolist()}
+              for k, (m, lo, hi) in curves.items()}  # fmt: skip
+    return r.write({"delta_vs_distance": result}, table, rows)
+
+
+RUNNERS = {"fig5-skill-space": fig5, "fig6-variance": fig6, "fig7-mbrl": fig7,
+           "fig8-hierarchical": fig8_hierarchical, "fig8-gcrl": fig8_gcrl}  # fmt: skip
+
+
+def reproduce(figure: str, scale: str = "quick", seeds: int = 1, out: Path | str | None = None,
+              budget_factor: float = 1.0, log: Callable[[str], None] = print,
+              goals: int | None = None) -> dict:  # fmt: skip
+    """Reproduce ``figure`` (module docstring); returns what ``OUT/FIGURE.json`` holds. ``goals``
+    overrides the scale's number of test goals of fig. 7 and fig. 8 left."""
+    r = Reproduction(figure, scale, seeds, Path(out or Path("results") / figure), budget_factor, log, goals)
+    t0 = time.time()
+    result = RUNNERS[figure](r)
+    log(f"{figure}: done in {time.time() - t0:.0f} s -> {r.out}")
+    return result
+
+
+__all__ = ["FIGURES", "HOURS", "SCALES", "mean_ci", "reproduce"]

@@ -1,0 +1,59 @@
+"""``dads reproduce``: the bootstrap statistics, fig. 7 end to end in a subprocess (every method
+in its PNG and CSV; a rerun reuses every run), and refusals. The budgets are cut with
+--budget-factor: this checks the pipeline; docs/reproduction.md has the results (every figure at
+--scale quick, run by hand: the other figures' pipelines take minutes each)."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+from cli_helpers import dads, refused
+
+from dads.reproduce import SCALES, mean_ci, reproduce
+
+
+def test_mean_ci_one_seed_is_the_point_and_equal_seeds_have_zero_width():
+    m, lo, hi = mean_ci(np.array([[0.3, 0.5]]))
+    np.testing.assert_allclose([m, lo, hi], [[0.3, 0.5]] * 3)
+    m, lo, hi = mean_ci(np.array([0.7, 0.7, 0.7]))
+    assert m == lo == hi == pytest.approx(0.7)
+
+
+def test_mean_ci_matches_the_normal_interval_on_many_seeds():
+    v = np.random.default_rng(0).normal(2.0, 1.0, 400)
+    m, lo, hi = mean_ci(v)
+    half = 1.96 * v.std() / np.sqrt(len(v))  # the normal approximation, ~0.098
+    assert m == pytest.approx(v.mean())
+    assert lo < m < hi and (hi - lo) / 2 == pytest.approx(half, rel=0.15)
+
+
+def test_fig7_end_to_end_in_a_subprocess(tmp_path):
+    out = tmp_path / "fig7"
+    r = dads("reproduce", "fig7-mbrl", "--scale", "quick", "--seeds", "1", "--budget-factor", "0.01",
+             "--goals", "1", "--out", out, timeout=900)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert (out / "fig7-mbrl.png").stat().st_size > 10_000 and (out / "summary.md").is_file()
+    with open(out / "fig7-mbrl.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["method"] for r in rows] == ["DADS-c", "DADS-d", "rMBRL", "WO-MBRL", "SO-MBRL"]
+    assert all(0 < float(r["delta"]) < 5 for r in rows)
+    result = json.loads((out / "fig7-mbrl.json").read_text())
+    assert len(result["goals"]) == 1 and sum("strong-oracle" in k for k in result["runs"]) == 1
+    assert len(result["runs"]) == 5 and SCALES["quick"].goals == 3  # one SO-MBRL run per test goal
+    md = (out / "summary.md").read_text()
+    assert "| SO-MBRL |" in md and "--budget-factor 0.01 --goals 1" in md
+    logs: list[str] = []  # the same command again: every run reused, the cached evaluations
+    again = reproduce("fig7-mbrl", "quick", 1, out, budget_factor=0.01, log=logs.append, goals=1)
+    assert sum(m.startswith("reuse ") for m in logs) == 5 and not any(m.startswith("train ") for m in logs)
+    assert again["delta"] == result["delta"]
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["reproduce", "fig7-mbrl", "--seeds", "0"], "--seeds must be >= 1"),
+    (["reproduce", "fig7-mbrl", "--budget-factor", "-1"], "--budget-factor"),
+    (["reproduce", "fig7-mbrl", "--out", "/proc/x"], "cannot write"),
+    (["reproduce", "fig7-mbrl", "--goals", "7"], "--goals must be in 1..6"),
+])  # fmt: skip
+def test_reproduce_refusals(argv, needle, capsys):
+    assert refused(capsys, needle, *argv)

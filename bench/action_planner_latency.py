@@ -32,5 +32,6 @@ if __name__ == "__main__":
     rows = []
     for k, r in ((64, 2), (32, 2), (128, 3)):
         for envs in (1, 5):
-            rows.append({"K": k, "R": r, "H": 20, "envs": envs, "ms_per_call": round(1e3 * latency(k, r, envs), 1)})
+            ms = round(1e3 * latency(k, r, envs), 1)
+            rows.append({"K": k, "R": r, "H": 20, "envs": envs, "ms_per_call": ms})
     save("action_planner_latency", {"rows": rows})

@@ -152,6 +152,10 @@ def build_parser() -> argparse.ArgumentParser:
                     "already under OUT/runs are reused, interrupted ones resumed")  # fmt: skip
     rp.add_argument("--budget-factor", type=float, default=1.0,
                     help="multiply every training budget (e.g. 0.1 for a smoke test)")
+    rp.add_argument("--use", action="append", default=[], metavar="METHOD=RUN",
+                    help="an existing skills run standing for METHOD's seed 0 instead of training it, "
+                         "METHOD in dads, dads-d, diayn, dads-noxy, diayn-noxy (e.g. "
+                         "--use dads=pretrained/ant-xy); repeatable")  # fmt: skip
     rp.add_argument("--goals", type=int, default=None,
                     help="test goals of fig7-mbrl (one SO-MBRL run each) and fig8-hierarchical "
                          "(default: quick 3, paper 6)")  # fmt: skip
@@ -434,10 +438,16 @@ def cmd_reproduce(ns: argparse.Namespace) -> int:
     from dads.reproduce import Reproduction, reproduce
 
     out = Path(ns.out or Path("results") / ns.figure)
-    Reproduction(ns.figure, ns.scale, ns.seeds, out, ns.budget_factor, goals=ns.goals)  # validates
+    use = {}
+    for item in ns.use:
+        method, sep, run = item.partition("=")
+        if not sep or not run:
+            raise ConfigError(f"--use takes METHOD=RUN, got {item!r}")
+        use[method] = run
+    Reproduction(ns.figure, ns.scale, ns.seeds, out, ns.budget_factor, goals=ns.goals, use=use)  # validates
     _writable(out)
     result = reproduce(ns.figure, ns.scale, ns.seeds, out, ns.budget_factor,
-                       log=lambda m: print(m, file=sys.stderr), goals=ns.goals)  # fmt: skip
+                       log=lambda m: print(m, file=sys.stderr), goals=ns.goals, use=use)  # fmt: skip
     print(json.dumps({"out": str(out), **{k: v for k, v in result.items() if k != "runs"}}, indent=2,
                      default=float))  # fmt: skip
     return 0

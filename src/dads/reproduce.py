@@ -44,6 +44,8 @@ from dads.config import ConfigError, TrainConfig, preset_config
 from dads.runs import list_checkpoints
 
 FIGURES = ("fig5-skill-space", "fig6-variance", "fig7-mbrl", "fig8-hierarchical", "fig8-gcrl")
+USABLE = ("dads", "dads-d", "diayn", "dads-noxy", "diayn-noxy")
+"""Skills runs ``--use METHOD=RUN`` can supply for seed 0 instead of training them."""
 
 
 @dataclass(frozen=True)
@@ -118,7 +120,8 @@ class Reproduction:
     """One figure's runs, evaluations and outputs under ``out``."""
 
     def __init__(self, figure: str, scale: str, seeds: int, out: Path, budget_factor: float = 1.0,
-                 log: Callable[[str], None] = print, goals: int | None = None):  # fmt: skip
+                 log: Callable[[str], None] = print, goals: int | None = None,
+                 use: dict[str, str] | None = None):  # fmt: skip
         if figure not in FIGURES:
             raise ConfigError(f"unknown figure {figure!r}; choose one of {', '.join(FIGURES)}")
         if scale not in SCALES:
@@ -134,6 +137,13 @@ class Reproduction:
             self.scale = replace(self.scale, goals=goals)
         self.seeds, self.out, self.factor, self.log = tuple(range(seeds)), Path(out), budget_factor, log
         self.trained: dict[str, dict] = {}
+        self.use = {k: Path(v) for k, v in (use or {}).items()}
+        bad = sorted(set(self.use) - set(USABLE))
+        if bad:
+            raise ConfigError(f"--use takes METHOD=RUN with METHOD in {', '.join(USABLE)}, got {bad[0]!r}")
+        for method, path in self.use.items():
+            if not (path / "config.json").is_file():
+                raise ConfigError(f"--use {method}={path}: not a dads run directory (no config.json)")
 
     # ---- runs ---------------------------------------------------------------------------------
     def _budget(self, steps: int) -> int:
@@ -173,6 +183,13 @@ class Reproduction:
         """A skills run (dads, dads-d, diayn; ``overrides`` e.g. xy_prior=False)."""
         s = self.scale
         name = method + ("-noxy" if overrides.get("xy_prior") is False else "")
+        if seed == 0 and name in self.use:  # a given run (e.g. pretrained/ant-xy) instead of training
+            path = self.use[name]
+            from dads.metrics import read_metrics
+
+            self.log(f"use    {path} as {name}, seed 0")
+            self.trained[str(path)] = {"env_steps": int(read_metrics(path)[-1]["env_steps"]), "given": True}
+            return path
         values = self._cap({**preset_config(s.presets[method]).__dict__, "seed": seed, "progress": False,
                             "total_env_steps": self._budget(s.skills_steps),
                             "run_dir": str(self.out / "runs" / f"{name}-s{seed}"), **overrides})  # fmt: skip
@@ -234,6 +251,7 @@ class Reproduction:
             w.writeheader()
             w.writerows(table)
         steps = {k: v.get("env_steps") for k, v in self.trained.items()}
+        given = [k for k, v in self.trained.items() if v.get("given")]
         seconds = sum(v.get("seconds", 0.0) for v in self.trained.values())
         full = {"figure": self.figure, "scale": self.scale_name, "env": self.scale.env,
                 "seeds": list(self.seeds), "budget_factor": self.factor, "runs": steps,
@@ -245,10 +263,12 @@ class Reproduction:
                  f"Command: `dads reproduce {self.figure} --scale {self.scale_name} --seeds {len(self.seeds)}"
                  + (f" --budget-factor {self.factor:g}" if self.factor != 1 else "")
                  + (f" --goals {self.scale.goals}" if self.scale != SCALES[self.scale_name] else "")
-                 + "`", "",
+                 + "".join(f" --use {k}={v}" for k, v in self.use.items()) + "`", "",
                  f"Figure: `{self.figure}.png`; data: `{self.figure}.csv`, `{self.figure}.json`. "
                  "Mean over training seeds [95% bootstrap CI].", "", *markdown_rows, "",
                  f"Runs ({len(steps)}), env steps each: {runs}", ""]  # fmt: skip
+        if given:
+            lines += [f"Given with --use (not trained here): {', '.join(given)}", ""]
         (self.out / "summary.md").write_text("\n".join(lines))
         return full
 
@@ -449,10 +469,13 @@ RUNNERS = {"fig5-skill-space": fig5, "fig6-variance": fig6, "fig7-mbrl": fig7,
 
 def reproduce(figure: str, scale: str = "quick", seeds: int = 1, out: Path | str | None = None,
               budget_factor: float = 1.0, log: Callable[[str], None] = print,
-              goals: int | None = None) -> dict:  # fmt: skip
+              goals: int | None = None, use: dict[str, str] | None = None) -> dict:  # fmt: skip
     """Reproduce ``figure`` (module docstring); returns what ``OUT/FIGURE.json`` holds. ``goals``
-    overrides the scale's number of test goals of fig. 7 and fig. 8 left."""
-    r = Reproduction(figure, scale, seeds, Path(out or Path("results") / figure), budget_factor, log, goals)
+    overrides the scale's number of test goals of fig. 7 and fig. 8 left; ``use`` maps skills
+    methods (``USABLE``) to existing runs that stand for their seed 0 (e.g. ``{"dads":
+    "pretrained/ant-xy"}``)."""
+    r = Reproduction(figure, scale, seeds, Path(out or Path("results") / figure), budget_factor, log, goals,
+                     use)  # fmt: skip
     t0 = time.time()
     result = RUNNERS[figure](r)
     log(f"{figure}: done in {time.time() - t0:.0f} s -> {r.out}")

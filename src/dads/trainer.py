@@ -372,7 +372,7 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
         last_good = good[0] if good else "none"
         raise NumericsError(f"{e}; run stopped, last good checkpoint: {last_good}") from None
 
-    if not row:  # resumed a run that had already finished
+    if not row and (run_dir / "summary.json").is_file():  # resumed a run that had already finished
         return json.loads((run_dir / "summary.json").read_text())
     summary = {
         "env": cfg.env,

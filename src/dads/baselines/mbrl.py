@@ -338,7 +338,7 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
             if iteration % cfg.checkpoint_every == 0 or last:
                 save_checkpoint(iteration)
 
-        if not row:
+        if not row and (run_dir / "summary.json").is_file():  # resumed a finished run
             return json.loads((run_dir / "summary.json").read_text())
         summary = {"env": cfg.env, "algorithm": "mbrl", "variant": cfg.mbrl_variant, "env_steps": env_steps,
                    "iterations": iteration, "episodes": episodes, "seconds": round(time.time() - start, 1),

@@ -28,6 +28,18 @@ def test_mean_ci_matches_the_normal_interval_on_many_seeds():
     assert lo < m < hi and (hi - lo) / 2 == pytest.approx(half, rel=0.15)
 
 
+def test_random_goals_min_distance_filters_the_same_seeded_draws():
+    from dads.protocols import goal_set
+
+    plain = goal_set("random-goals")
+    np.testing.assert_allclose(plain, np.random.default_rng(2020).uniform(-15, 15, (20, 2)))
+    far = goal_set("random-goals", num_random=6, min_distance=5.0)
+    assert len(far) == 6 and np.linalg.norm(far, axis=-1).min() >= 5.0
+    kept = plain[np.linalg.norm(plain, axis=-1) >= 5.0]
+    np.testing.assert_allclose(far, kept[:6])  # the draws in their order, near ones skipped
+    assert np.linalg.norm(plain[0]) < 5.0  # the first plain draw is the ill-posed one
+
+
 def test_fig7_end_to_end_in_a_subprocess(tmp_path):
     out = tmp_path / "fig7"
     r = dads("reproduce", "fig7-mbrl", "--scale", "quick", "--seeds", "1", "--budget-factor", "0.01",
@@ -54,6 +66,22 @@ def test_fig7_end_to_end_in_a_subprocess(tmp_path):
     (["reproduce", "fig7-mbrl", "--budget-factor", "-1"], "--budget-factor"),
     (["reproduce", "fig7-mbrl", "--out", "/proc/x"], "cannot write"),
     (["reproduce", "fig7-mbrl", "--goals", "7"], "--goals must be in 1..6"),
+    (["reproduce", "fig7-mbrl", "--use", "mbrl=pretrained/ant-xy"], "METHOD in dads"),
+    (["reproduce", "fig7-mbrl", "--use", "dads"], "METHOD=RUN"),
+    (["reproduce", "fig7-mbrl", "--use", "dads=/nonexistent"], "not a dads run directory"),
 ])  # fmt: skip
 def test_reproduce_refusals(argv, needle, capsys):
     assert refused(capsys, needle, *argv)
+
+
+def test_use_stands_a_given_run_in_for_seed_0(tmp_path):
+    from pathlib import Path
+
+    from dads.reproduce import Reproduction
+
+    given = Path(__file__).parents[1] / "pretrained" / "point-mass-dads"
+    logs: list[str] = []
+    r = Reproduction("fig5-skill-space", "quick", 2, tmp_path, log=logs.append, use={"dads": str(given)})
+    assert r.skills("dads", 0) == given and logs[0].startswith("use ")
+    assert r.trained[str(given)] == {"env_steps": 40_200, "given": True}  # its model's
+    assert not (tmp_path / "runs").exists()  # nothing trained

@@ -31,12 +31,16 @@ METRICS = ("delta", "steps_to_goal", "final_distance", "success")
 
 
 def goal_set(protocol: str, num_random: int = 20, directions: int = 8,
-             distances: tuple[float, ...] = (5, 10, 15, 20, 25, 30)) -> np.ndarray:  # fmt: skip
-    """The (n, 2) goals of a protocol (before any scaling)."""
+             distances: tuple[float, ...] = (5, 10, 15, 20, 25, 30),
+             min_distance: float = 0.0) -> np.ndarray:  # fmt: skip
+    """The (n, 2) goals of a protocol (before any scaling). ``min_distance``: random-goals keeps
+    the first ``num_random`` draws at least that far from the origin (Delta divides by ||g||, so a
+    goal next to the start is ill-posed; 0 keeps the plain seeded draws)."""
     if protocol == "paper-goals":
         return PAPER_GOALS.copy()
     if protocol == "random-goals":
-        return np.random.default_rng(2020).uniform(-15, 15, (num_random, 2))
+        draws = np.random.default_rng(2020).uniform(-15, 15, (num_random + 1000, 2))
+        return draws[np.linalg.norm(draws, axis=-1) >= min_distance][:num_random]
     if protocol == "distance-sweep":
         angles = 2 * np.pi * np.arange(directions) / directions
         unit = np.stack([np.cos(angles), np.sin(angles)], -1)
@@ -58,11 +62,11 @@ def aggregate(rows: list[dict]) -> dict[str, dict[str, float]]:
 def evaluate_protocol(run: LoadedRun, protocol: str, out_dir: Path,
                       rewards: tuple[str, ...] = ("dense", "sparse"), seeds: tuple[int, ...] = (0, 1, 2),
                       steps: int = 200, scale: float = 1.0, random_baseline: bool = False,
-                      num_random: int = 20) -> dict:  # fmt: skip
+                      num_random: int = 20, min_distance: float = 0.0) -> dict:  # fmt: skip
     """Run a protocol; writes the outputs listed in the module docstring and returns the summary."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    goals = goal_set(protocol, num_random=num_random) * scale
+    goals = goal_set(protocol, num_random=num_random, min_distance=min_distance) * scale
     cfg = run.models.cfg
     if cfg.algorithm == "gcrl":  # a policy trained for one reward: evaluated with it
         rewards = (cfg.goal_reward,)

@@ -44,6 +44,10 @@ from dads.config import ConfigError, TrainConfig, preset_config
 from dads.runs import list_checkpoints
 
 FIGURES = ("fig5-skill-space", "fig6-variance", "fig7-mbrl", "fig8-hierarchical", "fig8-gcrl")
+FIG7_MIN_DISTANCE = 5.0
+"""fig. 7's test goals: the seeded random-goals draws at least 5 m (before scaling) from the start,
+the near end of the paper's distance sweep (the first plain draw is 1 m away: its Delta, divided by
+||g||, would dominate a mean over a few goals)."""
 USABLE = ("dads", "dads-d", "diayn", "dads-noxy", "diayn-noxy")
 """Skills runs ``--use METHOD=RUN`` can supply for seed 0 instead of training them."""
 
@@ -184,11 +188,12 @@ class Reproduction:
         s = self.scale
         name = method + ("-noxy" if overrides.get("xy_prior") is False else "")
         if seed == 0 and name in self.use:  # a given run (e.g. pretrained/ant-xy) instead of training
-            path = self.use[name]
-            from dads.metrics import read_metrics
+            from dads.runs import load_run
 
+            path = self.use[name]
             self.log(f"use    {path} as {name}, seed 0")
-            self.trained[str(path)] = {"env_steps": int(read_metrics(path)[-1]["env_steps"]), "given": True}
+            steps = int(load_run(path).meta["env_steps"])  # of the checkpoint that will be planned with
+            self.trained[str(path)] = {"env_steps": steps, "given": True}
             return path
         values = self._cap({**preset_config(s.presets[method]).__dict__, "seed": seed, "progress": False,
                             "total_env_steps": self._budget(s.skills_steps),
@@ -225,7 +230,7 @@ class Reproduction:
 
     # ---- evaluation ---------------------------------------------------------------------------
     def evaluate(self, run_dir: Path, protocol: str, rewards: tuple[str, ...], goals_scale: float,
-                 num_random: int = 20) -> list[dict]:  # fmt: skip
+                 num_random: int = 20, min_distance: float = 0.0) -> list[dict]:  # fmt: skip
         """The protocol's episode rows (one evaluation seed per run: the seeds are the runs'),
         cached in RUN/eval/reproduce-<protocol>/."""
         from dads.protocols import evaluate_protocol
@@ -233,12 +238,12 @@ class Reproduction:
 
         out = Path(run_dir) / "eval" / f"reproduce-{protocol}"
         key = {"rewards": list(rewards), "scale": goals_scale, "steps": self.scale.eval_steps,
-               "num_random": num_random}  # fmt: skip
+               "num_random": num_random, "min_distance": min_distance}  # fmt: skip
         cache = out / "request.json"
         fresh = cache.is_file() and json.loads(cache.read_text()) == key and (out / "episodes.csv").is_file()
         if not fresh:
             evaluate_protocol(load_run(run_dir), protocol, out, rewards, (0,), self.scale.eval_steps,
-                              goals_scale, num_random=num_random)  # fmt: skip
+                              goals_scale, num_random=num_random, min_distance=min_distance)  # fmt: skip
             cache.write_text(json.dumps(key))
         with open(out / "episodes.csv", newline="") as f:
             return [{k: _num(v) for k, v in r.items()} for r in csv.DictReader(f)]
@@ -349,7 +354,7 @@ def fig7(r: Reproduction) -> dict:
     from dads.protocols import goal_set
 
     s = r.scale
-    goals = goal_set("random-goals", num_random=s.goals) * s.goal_scale
+    goals = goal_set("random-goals", num_random=s.goals, min_distance=FIG7_MIN_DISTANCE) * s.goal_scale
     per_method: dict[str, list[float]] = {}
     table = []
     so_curves = []
@@ -357,7 +362,7 @@ def fig7(r: Reproduction) -> dict:
         runs = {"DADS-c": r.skills("dads", seed), "DADS-d": r.skills("dads-d", seed),
                 "rMBRL": r.mbrl("random", seed), "WO-MBRL": r.mbrl("weak-oracle", seed)}  # fmt: skip
         for label, run_dir in runs.items():
-            rows = r.evaluate(run_dir, "random-goals", ("dense",), s.goal_scale, s.goals)
+            rows = r.evaluate(run_dir, "random-goals", ("dense",), s.goal_scale, s.goals, FIG7_MIN_DISTANCE)
             per_method.setdefault(label, []).append(_seed_means(rows))
         so, curve = [], []
         for g in goals:  # SO-MBRL: one run per test goal, tested on it

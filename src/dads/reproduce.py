@@ -232,11 +232,11 @@ class Reproduction:
     def evaluate(self, run_dir: Path, protocol: str, rewards: tuple[str, ...], goals_scale: float,
                  num_random: int = 20, min_distance: float = 0.0) -> list[dict]:  # fmt: skip
         """The protocol's episode rows (one evaluation seed per run: the seeds are the runs'),
-        cached in RUN/eval/reproduce-<protocol>/."""
+        cached in OUT/eval/<run name>/<protocol>/ (never inside a given run, e.g. pretrained/)."""
         from dads.protocols import evaluate_protocol
         from dads.runs import load_run
 
-        out = Path(run_dir) / "eval" / f"reproduce-{protocol}"
+        out = self.out / "eval" / Path(run_dir).name / protocol
         key = {"rewards": list(rewards), "scale": goals_scale, "steps": self.scale.eval_steps,
                "num_random": num_random, "min_distance": min_distance}  # fmt: skip
         cache = out / "request.json"

@@ -14,12 +14,13 @@ from dads.protocols import PROTOCOLS
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    root = tmp_path_factory.mktemp("runs")
+    from dads.cli import main
+
+    root = tmp_path_factory.mktemp("runs")  # trained in-process (the tests below run the CLI in subprocesses)
     for preset in ("point-mass", "ant-xy-offpolicy"):
-        r = dads("train", "--preset", preset, "--run-dir", root / preset, *TINY)
-        assert r.returncode == 0, r.stderr[-2000:]
-    r = dads("train", "--run-dir", root / "discrete", "--skill-type", "discrete", "--skill-dim", "5", *TINY)
-    assert r.returncode == 0, r.stderr[-2000:]
+        assert main(["train", "--preset", preset, "--run-dir", str(root / preset), *TINY]) == 0
+    assert main(["train", "--run-dir", str(root / "discrete"), "--skill-type", "discrete", "--skill-dim", "5",
+                 *TINY]) == 0  # fmt: skip
     return root
 
 

@@ -2,12 +2,13 @@
 same trainer, run directory and CLI as DADS."""
 
 import json
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from cli_helpers import TINY, dads, one_line_error, refused
+from cli_helpers import TINY, dads, refused
 from scipy import stats
 
 from dads.baselines.diayn import SkillDiscriminator, squashed_gaussian_log_prob
@@ -109,7 +110,7 @@ def test_point_mass_diayn_learns_distinct_skills(tmp_path, skill_type):
         assert summary["max_intrinsic_reward"] == pytest.approx(np.log(6))
 
 
-def test_diayn_run_through_the_cli(tmp_path):
+def test_diayn_run_through_the_cli(tmp_path, capsys):
     run = tmp_path / "diayn"
     r = dads("train", "--preset", "point-mass-diayn", "--run-dir", run, *TINY)
     assert r.returncode == 0, r.stderr[-2000:]
@@ -120,8 +121,8 @@ def test_diayn_run_through_the_cli(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     assert [int(x["iteration"]) for x in read_metrics(run)] == [1, 2, 3, 4]
     # no zero-shot planning: one clear line; analyze still draws traces and the variance
-    assert one_line_error(dads("plan", "--run", run, "--goal", "1,1"), "DIAYN")
-    assert one_line_error(dads("evaluate", "--run", run, "--protocol", "paper-goals"), "DIAYN")
+    assert refused(capsys, "DIAYN", "plan", "--run", run, "--goal", "1,1")
+    assert refused(capsys, "DIAYN", "evaluate", "--run", run, "--protocol", "paper-goals")
     r = dads("analyze", "--run", run, "--steps", "12", "--out", tmp_path / "a")
     assert r.returncode == 0, r.stderr[-2000:]
     assert (tmp_path / "a" / "traces.png").is_file() and (tmp_path / "a" / "skill_variance.png").is_file()
@@ -130,12 +131,11 @@ def test_diayn_run_through_the_cli(tmp_path):
 
 
 def test_analyze_compare_dads_and_diayn(tmp_path, capsys):
-    runs = []
-    for preset in ("point-mass", "point-mass-diayn"):
-        run = tmp_path / preset
-        r = dads("train", "--preset", preset, "--run-dir", run, *TINY)
-        assert r.returncode == 0, r.stderr[-2000:]
-        runs.append(run)
+    from dads.cli import main
+
+    runs = [Path(__file__).parents[1] / "pretrained" / "point-mass-dads", tmp_path / "diayn"]
+    assert main(["train", "--preset", "point-mass-diayn", "--run-dir", str(runs[1]), *TINY]) == 0
+    capsys.readouterr()
     out = tmp_path / "cmp"
     r = dads("analyze", "--compare", *runs, runs[0], "--steps", "10", "--out", out)
     assert r.returncode == 0, r.stderr[-2000:]
@@ -148,6 +148,6 @@ def test_analyze_compare_dads_and_diayn(tmp_path, capsys):
     assert refused(capsys, "--out", "analyze", "--compare", *runs)
     assert refused(capsys, "either", "analyze", "--run", runs[0], "--compare", *runs, "--out", out)
     disc = tmp_path / "discrete"
-    r = dads("train", "--run-dir", disc, "--skill-type", "discrete", "--skill-dim", "3", *TINY)
-    assert r.returncode == 0, r.stderr[-2000:]
+    assert main(["train", "--run-dir", str(disc), "--skill-type", "discrete", "--skill-dim", "3", *TINY]) == 0
+    capsys.readouterr()
     assert refused(capsys, "same skill prior", "analyze", "--compare", runs[0], disc, "--out", out)

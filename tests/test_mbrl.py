@@ -114,13 +114,15 @@ def test_resume_continues_the_iterations_and_the_replay(runs, tmp_path):
 
 
 def test_cli_trains_plans_and_refuses_what_it_cannot(tmp_path, capsys):
+    from dads.cli import main
+
     run = tmp_path / "so"
-    r = dads("mbrl", "--env", "point-mass", "--variant", "strong-oracle", "--goal=2,1", "--total-env-steps",
-             "400", "--initial-collect-steps", "200", "--collect-steps", "200", "--hidden", "32",
-             "--plan-candidates", "8", "--plan-refinements", "1", "--plan-horizon", "5", "--dynamics-steps",
-             "5", "--run-dir", run, "--no-progress")  # fmt: skip
-    assert r.returncode == 0, r.stderr
-    assert json.loads(r.stdout)["variant"] == "strong-oracle"
+    assert main(["mbrl", "--env", "point-mass", "--variant", "strong-oracle", "--goal=2,1",
+                 "--total-env-steps", "400", "--initial-collect-steps", "200", "--collect-steps", "200",
+                 "--hidden", "32", "--plan-candidates", "8", "--plan-refinements", "1", "--plan-horizon", "5",
+                 "--dynamics-steps", "5", "--episode-length", "20", "--run-dir", str(run),
+                 "--no-progress"]) == 0  # fmt: skip
+    assert json.loads(capsys.readouterr().out)["variant"] == "strong-oracle"
     r = dads("plan", "--run", run, "--goal", "2,1", "--steps", "10")
     assert r.returncode == 0, r.stderr
     assert "delta" in json.loads(r.stdout)

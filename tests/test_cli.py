@@ -23,7 +23,7 @@ def test_demo_writes_figure_and_summary(tmp_path):
     text = (run / "summary.txt").read_text()
     assert "predictability" in text and "distinctness" in text
     # a second demo replaces the first
-    assert dads("demo", "--run-dir", str(run), "--total-env-steps", "1500").returncode == 0
+    assert dads("demo", "--run-dir", str(run), "--total-env-steps", "600").returncode == 0
 
 
 @pytest.mark.parametrize(

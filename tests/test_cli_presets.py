@@ -7,8 +7,12 @@ from cli_helpers import TINY, dads
 
 from dads.config import PRESETS
 
+SKILL_PRIOR_VARIANTS = ("ant-xy-discrete-offpolicy", "point-mass-discrete")
+"""Presets that only swap the skill prior of a preset trained here (discrete skills are trained
+on the point-mass in test_cli_planning); their configs are validated in test_config."""
 
-@pytest.mark.parametrize("preset", list(PRESETS))
+
+@pytest.mark.parametrize("preset", [p for p in PRESETS if p not in SKILL_PRIOR_VARIANTS])
 def test_every_preset_trains_a_few_hundred_steps(preset, tmp_path):
     run = tmp_path / "run"
     r = dads("train", "--preset", preset, "--run-dir", str(run), *TINY)

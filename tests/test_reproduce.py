@@ -5,6 +5,7 @@ in its PNG and CSV; a rerun reuses every run), and refusals. The budgets are cut
 
 import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -42,8 +43,9 @@ def test_random_goals_min_distance_filters_the_same_seeded_draws():
 
 def test_fig7_end_to_end_in_a_subprocess(tmp_path):
     out = tmp_path / "fig7"
+    disc = Path(__file__).parents[1] / "pretrained" / "point-mass-discrete"  # DADS-d given: 20 s less
     r = dads("reproduce", "fig7-mbrl", "--scale", "quick", "--seeds", "1", "--budget-factor", "0.01",
-             "--goals", "1", "--out", out, timeout=900)  # fmt: skip
+             "--goals", "1", "--use", f"dads-d={disc}", "--out", out, timeout=900)  # fmt: skip
     assert r.returncode == 0, r.stderr[-2000:]
     assert (out / "fig7-mbrl.png").stat().st_size > 10_000 and (out / "summary.md").is_file()
     with open(out / "fig7-mbrl.csv", newline="") as f:
@@ -53,11 +55,13 @@ def test_fig7_end_to_end_in_a_subprocess(tmp_path):
     result = json.loads((out / "fig7-mbrl.json").read_text())
     assert len(result["goals"]) == 1 and sum("strong-oracle" in k for k in result["runs"]) == 1
     assert len(result["runs"]) == 5 and SCALES["quick"].goals == 3  # one SO-MBRL run per test goal
+    assert result["runs"][str(disc)] == 40_200  # the given run's steps are reported
     md = (out / "summary.md").read_text()
-    assert "| SO-MBRL |" in md and "--budget-factor 0.01 --goals 1" in md
+    assert "| SO-MBRL |" in md and "--budget-factor 0.01 --goals 1 --use dads-d=" in md
     logs: list[str] = []  # the same command again: every run reused, the cached evaluations
-    again = reproduce("fig7-mbrl", "quick", 1, out, budget_factor=0.01, log=logs.append, goals=1)
-    assert sum(m.startswith("reuse ") for m in logs) == 5 and not any(m.startswith("train ") for m in logs)
+    again = reproduce("fig7-mbrl", "quick", 1, out, budget_factor=0.01, log=logs.append, goals=1,
+                      use={"dads-d": str(disc)})  # fmt: skip
+    assert sum(m.startswith("reuse ") for m in logs) == 4 and not any(m.startswith("train ") for m in logs)
     assert again["delta"] == result["delta"]
 
 
@@ -75,8 +79,6 @@ def test_reproduce_refusals(argv, needle, capsys):
 
 
 def test_use_stands_a_given_run_in_for_seed_0(tmp_path):
-    from pathlib import Path
-
     from dads.reproduce import Reproduction
 
     given = Path(__file__).parents[1] / "pretrained" / "point-mass-dads"

@@ -209,7 +209,12 @@ class Reproduction:
         values = {**mbrl_config(s.env, variant, goal).__dict__, **s.overrides.get("mbrl", {}), "seed": seed,
                   "total_env_steps": self._budget(s.mbrl_steps), "run_dir": str(run_dir),
                   "progress": False}  # fmt: skip
-        return self._finish(TrainConfig.from_dict(self._cap(values)))
+        values = self._cap(values)
+        if variant == "strong-oracle":  # its learning curve (fig. 7 right): ~10 evaluations on its goal
+            rest = values["total_env_steps"] - values["initial_collect_steps"]
+            iterations = rest // values["collect_steps"]
+            values["eval_every"] = max(1, iterations // 10)
+        return self._finish(TrainConfig.from_dict(values))
 
     def gcrl(self, reward: str, seed: int) -> Path:
         from dads.baselines.gcrl import gcrl_config

@@ -59,7 +59,7 @@ ACTION_SIGMA = 0.25
 TEMPERATURE = 10.0
 """MPPI softmax temperature on the candidates' returns (the skill planner's gamma)."""
 EVAL_GOALS = 4
-"""Training-time evaluation goals of the random and weak-oracle variants (seeded test-set draws)."""
+"""Training-time evaluation goals of the random and weak-oracle variants (``eval_goals``)."""
 
 DEFAULTS: dict[str, Any] = dict(
     algorithm="mbrl", hidden=400, ensemble_size=3, dynamics_lr=1e-3, batch_size=256, on_policy=False,
@@ -170,12 +170,15 @@ def random_actions(act_dim: int):
 
 
 def eval_goals(cfg: TrainConfig) -> np.ndarray:
-    """Training-time evaluation goals: strong-oracle's goal; else ``EVAL_GOALS`` seeded draws from
-    Uniform[-goal_range, goal_range]^2 (the test distribution)."""
+    """Training-time evaluation goals: strong-oracle's goal; else the first ``EVAL_GOALS`` seeded
+    random-goals draws at least 5 m from the start (as fig. 7's), scaled from [-15, 15]^2 to
+    [-goal_range, goal_range]^2 (the test distribution)."""
+    from dads.protocols import goal_set
+
     if cfg.mbrl_variant == "strong-oracle":
         return np.asarray([parse_goal(cfg.goal)], np.float32)
-    r = cfg.goal_range
-    return np.random.default_rng(2020).uniform(-r, r, (EVAL_GOALS, 2)).astype(np.float32)
+    goals = goal_set("random-goals", num_random=EVAL_GOALS, min_distance=5.0) * cfg.goal_range / 15.0
+    return goals.astype(np.float32)
 
 
 def _fit_phase(ens: Ensemble):

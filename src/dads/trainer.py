@@ -174,6 +174,22 @@ def _prepare_run_dir(cfg: TrainConfig, resume: bool):
     return run_dir, lock
 
 
+def resume_at(run_dir: Path, iteration: int) -> None:
+    """After loading the checkpoint of ``iteration``: metrics truncated to it, and the unreadable
+    checkpoints newer than it set aside (``.corrupt``). Shared by every trainer."""
+    truncate_metrics(run_dir, iteration)
+    for newer in list_checkpoints(run_dir):
+        if int(CKPT_RE.search(newer.name).group(1)) > iteration:
+            newer.rename(newer.with_name(newer.name + ".corrupt"))
+
+
+def save_rotating(run_dir: Path, iteration: int, tree, meta: dict, extra: dict) -> None:
+    """Write the checkpoint of ``iteration`` and keep the newest ``KEEP_CHECKPOINTS``."""
+    checkpoint.save(checkpoint_path(run_dir, iteration), tree, meta, extra)
+    for old in list_checkpoints(run_dir)[KEEP_CHECKPOINTS:]:
+        old.unlink(missing_ok=True)
+
+
 @jax.jit
 def _finite(tree) -> jax.Array:
     return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(tree)]))
@@ -241,10 +257,7 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
         sample_rng.bit_generator.state = meta["rng"]["sample"]
         if extra:
             buffer.load_state_dict({k[len("replay/"):]: v for k, v in extra.items()})
-        truncate_metrics(run_dir, iteration)
-        for newer in list_checkpoints(run_dir):  # unreadable ones newer than the one loaded
-            if int(CKPT_RE.search(newer.name).group(1)) > iteration:
-                newer.rename(newer.with_name(newer.name + ".corrupt"))
+        resume_at(run_dir, iteration)
     else:
         state = models.init(jax.random.PRNGKey(cfg.seed))
         sac_state, dyn_state, key = state["sac"], state.get(models.skill_key), state["key"]
@@ -290,9 +303,7 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
                 "rng": {"collector": collector.rng.bit_generator.state,
                         "sample": sample_rng.bit_generator.state}}  # fmt: skip
         extra = {f"replay/{k}": v for k, v in buffer.state_dict().items()} if not cfg.on_policy else {}
-        checkpoint.save(checkpoint_path(run_dir, iteration), tree, meta, extra)
-        for old in list_checkpoints(run_dir)[KEEP_CHECKPOINTS:]:
-            old.unlink(missing_ok=True)
+        save_rotating(run_dir, iteration, tree, meta, extra)
 
     columns = DIAYN_COLUMNS if diayn else HIERARCHICAL_COLUMNS if task else COLUMNS
     logger = MetricsLogger(run_dir, columns=columns)

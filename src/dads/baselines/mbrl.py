@@ -48,10 +48,10 @@ from dads.baselines.ensemble import Ensemble, EnsembleState, action_returns
 from dads.collect import Collector
 from dads.config import ConfigError, TrainConfig
 from dads.envs import make_env, to_env_action, true_next_obs
-from dads.metrics import MetricsLogger, truncate_metrics
+from dads.metrics import MetricsLogger
 from dads.planning import MPPIConfig, mppi_refine
 from dads.replay import ReplayBuffer
-from dads.runs import CKPT_RE, LoadedRun, Models, checkpoint_path, list_checkpoints, load_latest, spec_to_json
+from dads.runs import LoadedRun, Models, load_latest, spec_to_json
 from dads.tasks import REACH_RADIUS, eval_navigation, goal_task, navigation_metrics, parse_goal
 
 ACTION_SIGMA = 0.25
@@ -247,7 +247,7 @@ def navigate(run: LoadedRun, goals: np.ndarray, sparse: bool = False, steps: int
 def train_mbrl(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
     """Train an MBRL baseline as ``cfg`` says (module docstring); returns the summary also written
     to summary.json. ``resume=True`` continues the run in ``cfg.run_dir``."""
-    from dads.trainer import KEEP_CHECKPOINTS, _check_finite, _prepare_run_dir
+    from dads.trainer import _check_finite, _prepare_run_dir, resume_at, save_rotating
 
     cfg.validate()
     with contextlib.ExitStack() as stack:
@@ -278,10 +278,7 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
             collector.rng.bit_generator.state = meta["rng"]["collector"]
             sample_rng.bit_generator.state = meta["rng"]["sample"]
             buffer.load_state_dict({k[len("replay/"):]: v for k, v in extra.items()})
-            truncate_metrics(run_dir, iteration)
-            for newer in list_checkpoints(run_dir):
-                if int(CKPT_RE.search(newer.name).group(1)) > iteration:
-                    newer.rename(newer.with_name(newer.name + ".corrupt"))
+            resume_at(run_dir, iteration)
         else:
             init = models.init(jax.random.PRNGKey(cfg.seed))
             state, key = init["model"], init["key"]
@@ -294,9 +291,7 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
             meta = {"config": asdict(cfg), "iteration": it, "env_steps": env_steps, "episodes": episodes,
                     "env_spec": spec_to_json(spec), "rng": rng}
             extra = {f"replay/{k}": v for k, v in buffer.state_dict().items()}
-            checkpoint.save(checkpoint_path(run_dir, it), {"model": state, "key": key}, meta, extra)
-            for old in list_checkpoints(run_dir)[KEEP_CHECKPOINTS:]:
-                old.unlink(missing_ok=True)
+            save_rotating(run_dir, it, {"model": state, "key": key}, meta, extra)
 
         logger = MetricsLogger(run_dir, columns=MBRL_COLUMNS)
         stack.callback(logger.close)

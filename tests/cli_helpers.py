@@ -1,5 +1,6 @@
 """Shared by the CLI tests: run ``dads`` in a subprocess, and the overrides of a tiny run."""
 
+import os
 import subprocess
 import sys
 
@@ -28,3 +29,9 @@ def refused(capsys, needle, *argv) -> bool:
     code = main([str(a) for a in argv])
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     return code == 2 and len(err) == 1 and needle in err[0]
+
+
+def no_jax_cache_env() -> dict[str, str]:
+    """The environment without JAX's persistent compilation cache (see conftest): for processes a
+    test kills, which could otherwise leave a torn cache entry behind."""
+    return {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}

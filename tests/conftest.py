@@ -1,7 +1,27 @@
 import os
+import shutil
+import tempfile
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
+
+# JAX's persistent compilation cache, one fresh directory per pytest worker (a worker and the `dads`
+# subprocesses it starts never compile at the same time, so no entry is read while being written).
+# Most subprocess tests compile the same small programs: a 3,000-step run takes 20 s cold and 7 s
+# warm. Tests that SIGKILL a process start it without the cache (`cli_helpers.no_jax_cache_env`), so no torn
+# entry is ever left behind.
+_JAX_CACHE = None
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    _worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
+    _JAX_CACHE = tempfile.mkdtemp(prefix=f"dads-test-jax-cache-{_worker}-")
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = _JAX_CACHE
+    os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
+    os.environ["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"] = "0"
+
+
+def pytest_unconfigure(config):
+    if _JAX_CACHE is not None:
+        shutil.rmtree(_JAX_CACHE, ignore_errors=True)
 
 # The longest test files first: `pytest -n 2 --dist loadfile` hands files to the two workers in
 # collection order, so a long file collected last would run alone at the end while the other

@@ -15,15 +15,19 @@ def test_print_config_applies_overrides():
     assert cfg["seed"] == 3 and cfg["xy_prior"] is False and cfg["env"] == "ant"
 
 
-def test_demo_writes_figure_and_summary(tmp_path):
+def test_demo_writes_figure_and_summary(tmp_path, capsys):
+    from dads.cli import main
+
     run = tmp_path / "demo"
     r = dads("demo", "--run-dir", str(run), "--total-env-steps", "1500")
     assert r.returncode == 0, r.stderr[-2000:]
     assert (run / "skills.png").stat().st_size > 1000
     text = (run / "summary.txt").read_text()
     assert "predictability" in text and "distinctness" in text
-    # a second demo replaces the first
-    assert dads("demo", "--run-dir", str(run), "--total-env-steps", "600").returncode == 0
+    # a second demo (in-process: no second JAX start-up) replaces the first
+    (run / "summary.txt").write_text("stale")
+    assert main(["demo", "--run-dir", str(run), "--total-env-steps", "600"]) == 0
+    assert "predictability" in (run / "summary.txt").read_text()
 
 
 @pytest.mark.parametrize(

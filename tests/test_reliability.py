@@ -5,16 +5,18 @@ import fcntl
 import json
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import jax
 import numpy as np
 import pytest
-from cli_helpers import dads, one_line_error
+from cli_helpers import dads, no_jax_cache_env, one_line_error, refused
 
 from dads import checkpoint
 from dads.collect import Collector
@@ -53,7 +55,7 @@ def _spec():
 def _start(args):
     return subprocess.Popen([sys.executable, "-m", "dads.cli", *map(str, args)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)  # fmt: skip
+                            start_new_session=True, env=no_jax_cache_env())  # fmt: skip
 
 
 def test_sigkill_at_random_points_then_resume(tmp_path):
@@ -82,9 +84,22 @@ def test_sigkill_at_random_points_then_resume(tmp_path):
     assert summary["env_steps"] == EXPECTED_STEPS
 
 
-def test_truncated_checkpoint_is_survived(tmp_path):
-    run = tmp_path / "run"
-    assert dads("train", "--run-dir", run, *FAST).returncode == 0
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    """One finished FAST run (trained in-process once); each test works on its own copy."""
+    from dads.cli import main
+
+    run = tmp_path_factory.mktemp("finished") / "run"
+    assert main(["train", "--run-dir", str(run), *FAST]) == 0
+    return run
+
+
+def _copy(run, tmp_path):
+    return Path(shutil.copytree(run, tmp_path / "run"))
+
+
+def test_truncated_checkpoint_is_survived(finished, tmp_path):
+    run = _copy(finished, tmp_path)
     newest = list_checkpoints(run)[0]
     newest.write_bytes(newest.read_bytes()[:100])  # torn write
     r = dads("train", "--resume", run, "--total-env-steps", "3400", "--no-progress")
@@ -95,12 +110,14 @@ def test_truncated_checkpoint_is_survived(tmp_path):
     assert len(rows) == 6  # resumed from iteration 4, the torn 5 done again, then 6
 
 
-def test_resume_of_a_finished_run_does_nothing(tmp_path):
-    run = tmp_path / "run"
-    assert dads("train", "--run-dir", run, *FAST).returncode == 0
+def test_resume_of_a_finished_run_does_nothing(finished, tmp_path, capsys):
+    from dads.cli import main
+
+    run = _copy(finished, tmp_path)
     before = (run / "metrics.csv").read_text()
-    r = dads("train", "--resume", run, "--no-progress")
-    assert r.returncode == 0 and (run / "metrics.csv").read_text() == before
+    assert main(["train", "--resume", str(run), "--no-progress"]) == 0
+    assert (run / "metrics.csv").read_text() == before
+    assert [p.name for p in list_checkpoints(run)] == [p.name for p in list_checkpoints(finished)]
 
 
 def test_injected_nan_stops_the_run_and_keeps_the_last_good_checkpoint(tmp_path):
@@ -122,13 +139,12 @@ def test_injected_nan_stops_the_run_and_keeps_the_last_good_checkpoint(tmp_path)
     assert int(_assert_consistent(run)[-1]["env_steps"]) == EXPECTED_STEPS
 
 
-def test_resume_into_a_different_architecture_fails_clearly(tmp_path):
-    run = tmp_path / "run"
-    assert dads("train", "--run-dir", run, *FAST).returncode == 0
+def test_resume_into_a_different_architecture_fails_clearly(finished, tmp_path, capsys):
+    run = _copy(finished, tmp_path)
     cfg_before = (run / "config.json").read_text()
     metrics_before = (run / "metrics.csv").read_text()
-    r = dads("train", "--resume", run, "--hidden", "64", "--total-env-steps", "5000")
-    assert one_line_error(r, "does not fit this model"), r.stderr
+    assert refused(capsys, "does not fit this model",
+                   "train", "--resume", run, "--hidden", "64", "--total-env-steps", "5000")  # fmt: skip
     assert (run / "config.json").read_text() == cfg_before  # nothing overwritten
     assert (run / "metrics.csv").read_text() == metrics_before
     assert one_line_error(dads("train", "--resume", tmp_path / "nope"), "not a dads run directory")

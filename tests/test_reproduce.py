@@ -43,9 +43,12 @@ def test_random_goals_min_distance_filters_the_same_seeded_draws():
 
 def test_fig7_end_to_end_in_a_subprocess(tmp_path):
     out = tmp_path / "fig7"
-    disc = Path(__file__).parents[1] / "pretrained" / "point-mass-discrete"  # DADS-d given: 20 s less
+    # DADS-c and DADS-d given (pretrained/, ~40 s less): the MBRL variants are trained here
+    pretrained = Path(__file__).parents[1] / "pretrained"
+    cont, disc = pretrained / "point-mass-dads", pretrained / "point-mass-discrete"
+    use = ["--use", f"dads={cont}", "--use", f"dads-d={disc}"]
     r = dads("reproduce", "fig7-mbrl", "--scale", "quick", "--seeds", "1", "--budget-factor", "0.01",
-             "--goals", "1", "--use", f"dads-d={disc}", "--out", out, timeout=900)  # fmt: skip
+             "--goals", "1", *use, "--out", out, timeout=900)  # fmt: skip
     assert r.returncode == 0, r.stderr[-2000:]
     assert (out / "fig7-mbrl.png").stat().st_size > 10_000 and (out / "summary.md").is_file()
     with open(out / "fig7-mbrl.csv", newline="") as f:
@@ -55,13 +58,13 @@ def test_fig7_end_to_end_in_a_subprocess(tmp_path):
     result = json.loads((out / "fig7-mbrl.json").read_text())
     assert len(result["goals"]) == 1 and sum("strong-oracle" in k for k in result["runs"]) == 1
     assert len(result["runs"]) == 5 and SCALES["quick"].goals == 3  # one SO-MBRL run per test goal
-    assert result["runs"][str(disc)] == 40_200  # the given run's steps are reported
+    assert result["runs"][str(disc)] == 40_200 and result["runs"][str(cont)] == 40_200  # given runs' steps
     md = (out / "summary.md").read_text()
-    assert "| SO-MBRL |" in md and "--budget-factor 0.01 --goals 1 --use dads-d=" in md
+    assert "| SO-MBRL |" in md and "--budget-factor 0.01 --goals 1 --use dads=" in md
     logs: list[str] = []  # the same command again: every run reused, the cached evaluations
     again = reproduce("fig7-mbrl", "quick", 1, out, budget_factor=0.01, log=logs.append, goals=1,
-                      use={"dads-d": str(disc)})  # fmt: skip
-    assert sum(m.startswith("reuse ") for m in logs) == 4 and not any(m.startswith("train ") for m in logs)
+                      use={"dads": str(cont), "dads-d": str(disc)})  # fmt: skip
+    assert sum(m.startswith("reuse ") for m in logs) == 3 and not any(m.startswith("train ") for m in logs)
     assert again["delta"] == result["delta"]
 
 

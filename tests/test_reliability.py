@@ -155,8 +155,11 @@ def test_a_run_directory_is_locked_against_a_second_process(tmp_path):
     run.mkdir()
     with open(run / ".lock", "w") as f:
         fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        with pytest.raises(ConfigError, match="in use"):
+        f.write("4242\n")  # a trainer writes its pid there (dads sweep's fault test reads it)
+        f.flush()
+        with pytest.raises(ConfigError, match=r"in use by another dads process \(pid 4242\)"):
             train(preset_config("point-mass", run_dir=str(run), total_env_steps=1, progress=False))
+        assert (run / ".lock").read_text() == "4242\n"  # the refused process changed nothing
 
 
 def test_same_seed_same_metrics(tmp_path):

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 from tensorboardX import SummaryWriter
@@ -53,9 +54,12 @@ HIERARCHICAL_COLUMNS = [
 
 
 class MetricsLogger:
-    """Appends rows to ``metrics.csv`` and scalars to TensorBoard events in ``run_dir/tb``."""
+    """Appends rows to ``metrics.csv`` and scalars to TensorBoard events in ``run_dir/tb``; then
+    hands each row to ``on_row`` when given (e.g. ``dads sweep`` reporting to Ray Tune)."""
 
-    def __init__(self, run_dir: Path, tensorboard: bool = True, columns: list[str] = COLUMNS):
+    def __init__(self, run_dir: Path, tensorboard: bool = True, columns: list[str] = COLUMNS,
+                 on_row: Callable[[dict], None] | None = None):  # fmt: skip
+        self.on_row = on_row
         self.path = Path(run_dir) / "metrics.csv"
         new = not self.path.exists()
         self._file = open(self.path, "a", newline="")
@@ -74,6 +78,8 @@ class MetricsLogger:
                 if k not in ("iteration", "env_steps") and isinstance(v, int | float):
                     if not (isinstance(v, float) and math.isnan(v)):
                         self._tb.add_scalar(k, v, step)
+        if self.on_row is not None:
+            self.on_row(dict(row))
 
     def close(self) -> None:
         self._file.close()

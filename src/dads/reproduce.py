@@ -41,7 +41,6 @@ from typing import Any
 import numpy as np
 
 from dads.config import ConfigError, TrainConfig, preset_config
-from dads.runs import list_checkpoints
 
 FIGURES = ("fig5-skill-space", "fig6-variance", "fig7-mbrl", "fig8-hierarchical", "fig8-gcrl")
 FIG7_MIN_DISTANCE = 5.0
@@ -155,23 +154,15 @@ class Reproduction:
 
     def _finish(self, cfg: TrainConfig) -> Path:
         """Train ``cfg`` unless its run is finished; resume it when it has a checkpoint."""
-        from dads.trainer import train
+        from dads.trainer import run_state, train_to_budget
 
         run_dir = Path(cfg.run_dir)
-        summary_path = run_dir / "summary.json"
-        done = summary_path.is_file() and json.loads(summary_path.read_text()).get("env_steps", 0)
-        if done and done >= cfg.total_env_steps:
-            self.log(f"reuse  {run_dir}")
-        elif list_checkpoints(run_dir):
-            self.log(f"resume {run_dir}")
-            saved = json.loads((run_dir / "config.json").read_text())
-            train(TrainConfig.from_dict({**saved, "total_env_steps": cfg.total_env_steps}), resume=True)
-        else:
-            if run_dir.exists():  # killed before its first checkpoint: nothing to resume
-                shutil.rmtree(run_dir)
+        state = run_state(cfg)
+        if state == "new":
             self.log(f"train  {run_dir} ({cfg.algorithm}, {cfg.total_env_steps} env steps)")
-            train(cfg.validate())
-        self.trained[str(run_dir)] = json.loads(summary_path.read_text())
+        else:
+            self.log(f"{'reuse ' if state == 'finished' else 'resume'} {run_dir}")
+        _, self.trained[str(run_dir)] = train_to_budget(cfg)
         return run_dir
 
     def _cap(self, values: dict) -> dict:

@@ -26,6 +26,7 @@ import contextlib
 import fcntl
 import json
 import os
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import asdict, replace
@@ -163,14 +164,21 @@ def _prepare_run_dir(cfg: TrainConfig, resume: bool):
     try:
         for sub in ("checkpoints", "plots"):
             (run_dir / sub).mkdir(parents=True, exist_ok=True)
-        lock = open(run_dir / ".lock", "w")  # noqa: SIM115 - held for the whole run
+        lock = open(run_dir / ".lock", "a+")  # noqa: SIM115 - held for the whole run
     except OSError as e:
         raise ConfigError(f"cannot write run directory {run_dir}: {e.strerror}") from None
     try:  # released by the OS when the process ends, however it ends
         fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
+        lock.seek(0)
+        holder = lock.read().strip()
         lock.close()
-        raise ConfigError(f"run directory {run_dir} is in use by another dads process") from None
+        raise ConfigError(f"run directory {run_dir} is in use by another dads process"
+                          + (f" (pid {holder})" if holder.isdigit() else "")) from None  # fmt: skip
+    lock.seek(0)
+    lock.truncate()
+    lock.write(f"{os.getpid()}\n")  # who holds it (the lock itself is the flock, not this text)
+    lock.flush()
     return run_dir, lock
 
 
@@ -208,22 +216,55 @@ def _check_finite(iteration: int, infos: dict, states: dict) -> None:
             raise NumericsError(f"non-finite {name} at iteration {iteration}")
 
 
-def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
+def train(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], None] | None = None
+          ) -> dict[str, Any]:  # fmt: skip
     """Train DADS skills as ``cfg`` says; returns the summary also written to summary.json.
 
     ``resume=True`` continues the run in ``cfg.run_dir`` from its newest good checkpoint. An MBRL
     config (``--algorithm mbrl``: no SAC) is trained by ``dads.baselines.mbrl.train_mbrl``, which
-    shares the run directory, checkpoints, replay and metrics."""
+    shares the run directory, checkpoints, replay and metrics. ``on_row`` receives every metrics
+    row once it is written (``dads sweep`` reports them to Ray Tune)."""
     if cfg.algorithm == "mbrl":
         from dads.baselines.mbrl import train_mbrl
 
-        return train_mbrl(cfg, resume)
+        return train_mbrl(cfg, resume, on_row)
     cfg.validate()
     with contextlib.ExitStack() as stack:
-        return _train(cfg, resume, stack)
+        return _train(cfg, resume, stack, on_row)
 
 
-def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[str, Any]:
+def run_state(cfg: TrainConfig) -> str:
+    """Where the run of ``cfg`` stands against its budget: ``"finished"`` (its summary has
+    ``cfg.total_env_steps`` or more), ``"resumable"`` (it has a checkpoint) or ``"new"`` (no run,
+    or one killed before its first checkpoint)."""
+    run_dir = Path(cfg.run_dir)
+    summary_path = run_dir / "summary.json"
+    done = summary_path.is_file() and json.loads(summary_path.read_text()).get("env_steps", 0)
+    if done and done >= cfg.total_env_steps:
+        return "finished"
+    return "resumable" if list_checkpoints(run_dir) else "new"
+
+
+def train_to_budget(cfg: TrainConfig, on_row: Callable[[dict], None] | None = None) -> tuple[str, dict]:
+    """Bring the run of ``cfg`` to ``cfg.total_env_steps`` from wherever it stands (``run_state``):
+    finished: nothing is trained; resumable: from its newest good checkpoint, with its own
+    config.json and this budget; new: from scratch (a run killed before its first checkpoint is
+    cleared first). Returns (the state it was in, the run's summary)."""
+    run_dir = Path(cfg.run_dir)
+    state = run_state(cfg)
+    if state == "finished":
+        return state, json.loads((run_dir / "summary.json").read_text())
+    if state == "resumable":
+        saved = json.loads((run_dir / "config.json").read_text())
+        resumed = TrainConfig.from_dict({**saved, "total_env_steps": cfg.total_env_steps})
+        return state, train(resumed, resume=True, on_row=on_row)
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
+    return state, train(cfg.validate(), on_row=on_row)
+
+
+def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack,
+           on_row: Callable[[dict], None] | None = None) -> dict[str, Any]:  # fmt: skip
     venv, spec = make_env(cfg)
     stack.callback(venv.close)
     run_dir, lock = _prepare_run_dir(cfg, resume)
@@ -306,7 +347,7 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack) -> dict[
         save_rotating(run_dir, iteration, tree, meta, extra)
 
     columns = DIAYN_COLUMNS if diayn else HIERARCHICAL_COLUMNS if task else COLUMNS
-    logger = MetricsLogger(run_dir, columns=columns)
+    logger = MetricsLogger(run_dir, columns=columns, on_row=on_row)
     stack.callback(logger.close)
     per_iter = -(-cfg.collect_steps // (cfg.num_envs * per_transition))
     fault_at = int(os.environ.get(FAULT_ENV, "0") or 0)

@@ -35,6 +35,7 @@ from __future__ import annotations
 import contextlib
 import json
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from functools import lru_cache
 from typing import Any
@@ -244,9 +245,11 @@ def navigate(run: LoadedRun, goals: np.ndarray, sparse: bool = False, steps: int
     return NavigationResult(goals, traj, actions, metrics, frames or None)
 
 
-def train_mbrl(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
+def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], None] | None = None
+               ) -> dict[str, Any]:  # fmt: skip
     """Train an MBRL baseline as ``cfg`` says (module docstring); returns the summary also written
-    to summary.json. ``resume=True`` continues the run in ``cfg.run_dir``."""
+    to summary.json. ``resume=True`` continues the run in ``cfg.run_dir``; ``on_row`` as
+    ``dads.trainer.train``'s."""
     from dads.trainer import _check_finite, _prepare_run_dir, resume_at, save_rotating
 
     cfg.validate()
@@ -293,7 +296,7 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
             extra = {f"replay/{k}": v for k, v in buffer.state_dict().items()}
             save_rotating(run_dir, it, {"model": state, "key": key}, meta, extra)
 
-        logger = MetricsLogger(run_dir, columns=MBRL_COLUMNS)
+        logger = MetricsLogger(run_dir, columns=MBRL_COLUMNS, on_row=on_row)
         stack.callback(logger.close)
         per_iter = -(-cfg.collect_steps // n)
         start, row = time.time(), {}

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 from cli_helpers import dads, refused
 
-from dads.reproduce import SCALES, mean_ci, reproduce
+from dads.reproduce import SCALES, reproduce
+from dads.statistics import mean_ci
 
 
 def test_mean_ci_one_seed_is_the_point_and_equal_seeds_have_zero_width():

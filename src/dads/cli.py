@@ -1,5 +1,5 @@
 """Command line: ``dads train``, ``dads plan``, ``dads evaluate``, ``dads analyze``, ``dads export``,
-``dads hierarchical``, ``dads gcrl``, ``dads mbrl``, ``dads reproduce``, ``dads demo``.
+``dads hierarchical``, ``dads gcrl``, ``dads mbrl``, ``dads reproduce``, ``dads sweep``, ``dads demo``.
 
 Every TrainConfig field is a flag (``--total-env-steps 200000``); booleans take
 ``--flag``/``--no-flag``. Bad input gives one line on stderr and exit status 2.
@@ -159,6 +159,35 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--goals", type=int, default=None,
                     help="test goals of fig7-mbrl (one SO-MBRL run each) and fig8-hierarchical "
                          "(default: quick 3, paper 6)")  # fmt: skip
+    sw = sub.add_parser("sweep", help="configs x seeds as Ray Tune trials (one machine or a Ray cluster), "
+                        "each an ordinary run directory; --report: statistics over seeds")  # fmt: skip
+    sw.add_argument("--preset", default="point-mass", choices=list(PRESETS),
+                    help="the trials' base config (default point-mass)")
+    sw.add_argument("--seeds", default="0", help="seeds of every grid point: A-B or a comma list (default 0)")
+    sw.add_argument("--grid", action="append", default=[], metavar="FIELD=V1,V2",
+                    help="a TrainConfig field and its values; repeated: the product (e.g. --grid "
+                         "num_alt_skills=50,100)")  # fmt: skip
+    sw.add_argument("--set", action="append", default=[], metavar="FIELD=V",
+                    help="a TrainConfig field fixed for every trial (e.g. --set total_env_steps=20000, "
+                         "--set algorithm=diayn)")  # fmt: skip
+    sw.add_argument("--run-dir", default=None, help="the sweep's directory: one run directory per trial")
+    sw.add_argument("--address", default=None, help="a running Ray cluster: auto or HOST:PORT (default: "
+                    "start Ray on this machine for the sweep)")  # fmt: skip
+    sw.add_argument("--cpus-per-trial", type=float, default=1.0,
+                    help="CPUs Ray reserves per trial (default 1)")
+    sw.add_argument("--gpus-per-trial", type=float, default=0.0,
+                    help="GPUs Ray reserves per trial (default 0)")
+    sw.add_argument("--max-concurrent", type=int, default=None,
+                    help="trials at once (default: as many as the CPUs allow)")
+    sw.add_argument("--max-failures", type=int, default=3,
+                    help="retries of a trial whose worker dies, each from its newest checkpoint (default 3)")
+    sw.add_argument("--report", metavar="DIR", default=None,
+                    help="instead of running: the table and learning curves of the sweep in DIR")
+    sw.add_argument("--metric", default="eval_reward", help="--report: the metrics.csv column (default "
+                    "eval_reward; baselines: eval_delta)")  # fmt: skip
+    sw.add_argument("--by", action="append", default=None, metavar="FIELD",
+                    help="--report: group by these fields (default: the sweep's --grid fields)")
+    sw.add_argument("--out", default=None, help="--report: output directory (default DIR/report)")
     an.add_argument("--figure", default=None, choices=["hierarchical"],
                     help="with --compare: 'hierarchical' plots Delta against meta-training env "
                          "steps of meta-controller runs, grouped by label (default: the skills "
@@ -453,6 +482,31 @@ def cmd_reproduce(ns: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(ns: argparse.Namespace) -> int:
+    from dads.sweep import Sweep, report, run_sweep
+
+    if ns.report is not None:
+        if ns.run_dir is not None or ns.grid or ns.set:
+            raise ConfigError("--report DIR reads a finished sweep; drop --run-dir, --grid and --set")
+        print(json.dumps(report(Path(ns.report), ns.metric, ns.by, ns.out and Path(ns.out)), indent=2))
+        return 0
+    if ns.run_dir is None:
+        raise ConfigError("dads sweep needs --run-dir DIR (or --report DIR)")
+    sweep = Sweep.from_args(ns.preset, ns.seeds, ns.grid, ns.set, ns.run_dir)
+    log = lambda m: print(m, file=sys.stderr)  # noqa: E731
+    result = run_sweep(sweep, ns.address, ns.cpus_per_trial, ns.gpus_per_trial, ns.max_concurrent,
+                       ns.max_failures, log=log)  # fmt: skip
+    if not result["failed"]:
+        try:
+            result["report"] = report(sweep.run_dir, ns.metric, ns.by, ns.out and Path(ns.out))["out"]
+        except ConfigError as e:
+            log(f"no report: {e}")
+    print(json.dumps(result, indent=2))
+    for name, why in result["failed"].items():
+        print(f"dads: error: trial {name} failed: {_one_line(why)}", file=sys.stderr)
+    return 1 if result["failed"] else 0
+
+
 def cmd_demo(ns: argparse.Namespace) -> int:
     from dads.demo import run_demo
 
@@ -467,7 +521,7 @@ def main(argv: list[str] | None = None) -> int:
         commands = {"train": cmd_train, "plan": cmd_plan, "evaluate": cmd_evaluate,
                     "analyze": cmd_analyze, "export": cmd_export, "demo": cmd_demo,
                     "hierarchical": cmd_hierarchical, "gcrl": cmd_gcrl, "mbrl": cmd_mbrl,
-                    "reproduce": cmd_reproduce}  # fmt: skip
+                    "reproduce": cmd_reproduce, "sweep": cmd_sweep}  # fmt: skip
         return commands[ns.command](ns)
     except (ConfigError, CheckpointError) as e:
         print(f"dads: error: {_one_line(e)}", file=sys.stderr)

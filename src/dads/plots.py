@@ -114,14 +114,16 @@ def plot_learning_curves(curves: dict[str, tuple[np.ndarray, np.ndarray, np.ndar
     _save(fig, path)
 
 
-def plot_bands(x: np.ndarray, curves: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]], path: Path,
+def plot_bands(x: np.ndarray | None, curves: dict[str, tuple[np.ndarray, ...]], path: Path,
                xlabel: str, ylabel: str, title: str = "", hlines: dict[str, float] | None = None) -> None:
-    """Lines with a shaded confidence band: curves = {label: (mean, lo, hi)} over x; dashed
-    horizontal reference lines {label: y}."""
+    """Lines with a shaded confidence band: curves = {label: (mean, lo, hi)} over x, or, with
+    ``x=None``, {label: (x, mean, lo, hi)} each over its own x; dashed horizontal reference lines
+    {label: y}."""
     fig, ax = plt.subplots(figsize=(6, 4))
-    for label, (mean, lo, hi) in curves.items():
-        ax.plot(x, mean, "o-", label=label, ms=3)
-        ax.fill_between(x, lo, hi, alpha=0.2)
+    for label, curve in curves.items():
+        cx, mean, lo, hi = curve if x is None else (x, *curve)
+        ax.plot(cx, mean, "o-", label=label, ms=3)
+        ax.fill_between(cx, lo, hi, alpha=0.2)
     for i, (label, y) in enumerate((hlines or {}).items()):
         ax.axhline(y, ls="--", color=plt.cm.Dark2(i), label=f"{label} ({y:.2f})")
     ax.set_xlabel(xlabel)

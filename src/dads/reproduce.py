@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from dads.config import ConfigError, TrainConfig, preset_config
+from dads.statistics import mean_ci
 
 FIGURES = ("fig5-skill-space", "fig6-variance", "fig7-mbrl", "fig8-hierarchical", "fig8-gcrl")
 FIG7_MIN_DISTANCE = 5.0
@@ -101,22 +102,6 @@ HOURS = {
 """Estimated hours per seed at ``--scale paper`` on 2 CPU cores, from measured throughputs
 (DADS/DIAYN Ant ~230 env steps/s, meta-controller ~600, GCRL ~300, MBRL planner variants ~30 with
 K = 64, R = 2; docs/reproduction.md)."""
-
-
-def mean_ci(values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Mean over axis 0 (seeds) and its 95% bootstrap confidence interval (percentile, 2,000
-    resamples, seeded). One seed: the interval is the mean itself."""
-    from scipy.stats import bootstrap
-
-    v = np.asarray(values, float)
-    mean = v.mean(0)
-    if len(v) < 2:
-        return mean, mean.copy(), mean.copy()
-    res = bootstrap((v,), np.mean, axis=0, confidence_level=0.95, n_resamples=2000, method="percentile",
-                    random_state=np.random.default_rng(0), vectorized=True)  # fmt: skip
-    lo, hi = res.confidence_interval
-    same = np.all(v == v[:1], axis=0)  # every seed equal: a degenerate, zero-width interval
-    return mean, np.where(same, mean, lo), np.where(same, mean, hi)
 
 
 class Reproduction:

@@ -1,0 +1,33 @@
+"""Statistics over training seeds: mean, interquartile mean and a 95% bootstrap confidence
+interval (``scipy.stats``), as ``dads reproduce`` and ``dads sweep --report`` write them."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def mean_ci(values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean over axis 0 (seeds) and its 95% bootstrap confidence interval (percentile, 2,000
+    resamples, seeded). One seed: the interval is the mean itself."""
+    from scipy.stats import bootstrap
+
+    v = np.asarray(values, float)
+    mean = v.mean(0)
+    if len(v) < 2:
+        return mean, mean.copy(), mean.copy()
+    res = bootstrap((v,), np.mean, axis=0, confidence_level=0.95, n_resamples=2000, method="percentile",
+                    random_state=np.random.default_rng(0), vectorized=True)  # fmt: skip
+    lo, hi = res.confidence_interval
+    same = np.all(v == v[:1], axis=0)  # every seed equal: a degenerate, zero-width interval
+    return mean, np.where(same, mean, lo), np.where(same, mean, hi)
+
+
+def iqm(values: np.ndarray) -> np.ndarray:
+    """Interquartile mean over axis 0 (seeds): the mean of the middle 50% (``trim_mean`` cutting
+    25% at each end, rliable's IQM). Fewer than 4 seeds cut nothing: the mean."""
+    from scipy.stats import trim_mean
+
+    return np.asarray(trim_mean(np.asarray(values, float), 0.25, axis=0))
+
+
+__all__ = ["iqm", "mean_ci"]

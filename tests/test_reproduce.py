@@ -82,6 +82,31 @@ def test_reproduce_refusals(argv, needle, capsys):
     assert refused(capsys, needle, *argv)
 
 
+def test_cached_evaluations_are_redone_once_the_run_has_a_newer_checkpoint(tmp_path, monkeypatch):
+    import shutil
+
+    import dads.protocols
+    from dads.reproduce import Reproduction
+
+    calls = []
+
+    def fake(run, protocol, out, *args, **kwargs):  # stands in for the planner's episodes
+        calls.append(protocol)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "episodes.csv").write_text(f"delta\n{len(calls)}\n")
+
+    monkeypatch.setattr(dads.protocols, "evaluate_protocol", fake)
+    monkeypatch.setattr("dads.runs.load_run", lambda path: None)
+    run = tmp_path / "runs" / "dads-s0"
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "checkpoints" / "ckpt_000010.npz").write_bytes(b"x")
+    r = Reproduction("fig7-mbrl", "quick", 1, tmp_path)
+    assert r.evaluate(run, "random-goals", ("dense",), 0.4) == [{"delta": 1}]
+    assert r.evaluate(run, "random-goals", ("dense",), 0.4) == [{"delta": 1}] and len(calls) == 1  # cached
+    shutil.copy(run / "checkpoints" / "ckpt_000010.npz", run / "checkpoints" / "ckpt_000020.npz")
+    assert r.evaluate(run, "random-goals", ("dense",), 0.4) == [{"delta": 2}] and len(calls) == 2  # anew
+
+
 def test_use_stands_a_given_run_in_for_seed_0(tmp_path):
     from dads.reproduce import Reproduction
 

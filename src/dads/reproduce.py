@@ -215,11 +215,13 @@ class Reproduction:
         """The protocol's episode rows (one evaluation seed per run: the seeds are the runs'),
         cached in OUT/eval/<run name>/<protocol>/ (never inside a given run, e.g. pretrained/)."""
         from dads.protocols import evaluate_protocol
-        from dads.runs import load_run
+        from dads.runs import load_run, model_file
 
         out = self.out / "eval" / Path(run_dir).name / protocol
+        newest = model_file(run_dir)  # what load_run plans with: a run trained further is evaluated anew
         key = {"rewards": list(rewards), "scale": goals_scale, "steps": self.scale.eval_steps,
-               "num_random": num_random, "min_distance": min_distance}  # fmt: skip
+               "num_random": num_random, "min_distance": min_distance,
+               "model": f"{newest.name}@{newest.stat().st_mtime_ns}" if newest else None}  # fmt: skip
         cache = out / "request.json"
         fresh = cache.is_file() and json.loads(cache.read_text()) == key and (out / "episodes.csv").is_file()
         if not fresh:

@@ -182,6 +182,15 @@ def export_run(run_dir: str | Path, out_dir: str | Path) -> Path:
     return out_dir / MODEL_FILE
 
 
+def model_file(run_dir: str | Path) -> Path | None:
+    """The file ``load_run`` plans with: the newest checkpoint, or an exported run's model.npz."""
+    run_dir = Path(run_dir)
+    ckpts = list_checkpoints(run_dir)
+    if ckpts:
+        return ckpts[0]
+    return run_dir / MODEL_FILE if (run_dir / MODEL_FILE).is_file() else None
+
+
 def load_run(run_dir: str | Path) -> LoadedRun:
     """Load the config and newest good checkpoint of a run directory."""
     run_dir = Path(run_dir)

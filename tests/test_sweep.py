@@ -128,6 +128,7 @@ def test_a_trial_whose_worker_is_killed_is_retried_and_resumes_from_its_checkpoi
     (["--address", "nohost"], "--address takes auto or HOST:PORT"),
     (["--max-concurrent", "0"], "--max-concurrent must be >= 1"),
     (["--cpus-per-trial", "0"], "--cpus-per-trial must be > 0"),
+    (["--cpus-per-trial", "9999"], "--cpus-per-trial 9999: the Ray cluster has"),  # more than there are
 ])  # fmt: skip
 def test_bad_sweep_specs_give_one_line_before_any_trial(argv, needle, tmp_path, capsys):
     out = tmp_path / "sw"

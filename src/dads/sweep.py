@@ -293,12 +293,12 @@ def run_sweep(sweep: Sweep, address: str | None = None, cpus_per_trial: float = 
 
     _connect(ray, address)
     try:
-        write_spec()
         have = ray.cluster_resources()
         for kind, want in (("CPU", cpus_per_trial), ("GPU", gpus_per_trial)):
             if want > have.get(kind, 0):
                 raise ConfigError(f"--{kind.lower()}s-per-trial {want:g}: the Ray cluster has "
                                   f"{have.get(kind, 0):g} {kind}s")  # fmt: skip
+        write_spec()
         by_name = {t.name: t for t in todo}
 
         class Progress(tune.Callback):

@@ -174,6 +174,29 @@ def test_trials_are_the_product_of_the_grid_times_the_seeds(tmp_path):
     assert Path(t.cfg.run_dir) == (tmp_path / t.name).absolute() and t.cfg.progress is False
 
 
+def test_algorithm_flag_and_skills_run_paths(tmp_path, monkeypatch):
+    import dads.sweep
+
+    seen = {}
+
+    def fake_run_sweep(sweep, *args, **kwargs):  # stands in for Ray: only the sweep's spec matters here
+        seen["sweep"] = sweep
+        return {"failed": {"x": "boom"}}
+
+    monkeypatch.setattr(dads.sweep, "run_sweep", fake_run_sweep)
+    from dads.cli import main
+
+    assert main(["sweep", "--algorithm", "diayn", "--seeds", "1", "--run-dir", str(tmp_path)]) == 1  # failed
+    (t,) = seen["sweep"].trials()
+    assert t.cfg.algorithm == "diayn" and t.cfg.seed == 1
+    monkeypatch.chdir(tmp_path)
+    given = Path(__file__).parents[1] / "pretrained" / "point-mass-dads"
+    rel = os.path.relpath(given, tmp_path)
+    sets = ["algorithm=hierarchical", f"skills_run={rel}", "goal=6,6"]
+    sw = Sweep.from_args("point-mass", "0", [], sets, "sw")
+    assert sw.trials()[0].cfg.skills_run == str(given.resolve())  # trials run in Tune's own directories
+
+
 def test_baselines_take_their_own_defaults():
     from dads.baselines.gcrl import DEFAULTS as GCRL
     from dads.baselines.mbrl import DEFAULTS as MBRL

@@ -14,7 +14,7 @@ import os
 import sys
 from pathlib import Path
 
-from dads.config import PRESETS, TrainConfig, field_docs, preset_config
+from dads.config import ALGORITHMS, PRESETS, TrainConfig, field_docs, preset_config
 from dads.errors import CheckpointError, ConfigError, NumericsError
 
 EXIT_USAGE = 2
@@ -170,6 +170,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--set", action="append", default=[], metavar="FIELD=V",
                     help="a TrainConfig field fixed for every trial (e.g. --set total_env_steps=20000, "
                          "--set algorithm=diayn)")  # fmt: skip
+    sw.add_argument("--algorithm", default=None, choices=list(ALGORITHMS),
+                    help="the same as --set algorithm=... (a baseline takes its own defaults)")
     sw.add_argument("--run-dir", default=None, help="the sweep's directory: one run directory per trial")
     sw.add_argument("--address", default=None, help="a running Ray cluster: auto or HOST:PORT (default: "
                     "start Ray on this machine for the sweep)")  # fmt: skip
@@ -492,7 +494,8 @@ def cmd_sweep(ns: argparse.Namespace) -> int:
         return 0
     if ns.run_dir is None:
         raise ConfigError("dads sweep needs --run-dir DIR (or --report DIR)")
-    sweep = Sweep.from_args(ns.preset, ns.seeds, ns.grid, ns.set, ns.run_dir)
+    sets = ns.set + ([f"algorithm={ns.algorithm}"] if ns.algorithm else [])
+    sweep = Sweep.from_args(ns.preset, ns.seeds, ns.grid, sets, ns.run_dir)
     log = lambda m: print(m, file=sys.stderr)  # noqa: E731
     result = run_sweep(sweep, ns.address, ns.cpus_per_trial, ns.gpus_per_trial, ns.max_concurrent,
                        ns.max_failures, log=log)  # fmt: skip

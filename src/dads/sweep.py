@@ -183,6 +183,8 @@ class Sweep:
                 name = trial_name(point, seed)
                 values = {**self.fixed, **point, "seed": seed, "progress": False,
                           "run_dir": str((self.run_dir / name).absolute())}  # fmt: skip
+                if values.get("skills_run"):  # trials run in Tune's trial directories: no relative paths
+                    values["skills_run"] = str(Path(values["skills_run"]).resolve())
                 try:
                     cfg = trial_config(self.preset, values)
                 except ConfigError as e:
@@ -331,7 +333,9 @@ def run_sweep(sweep: Sweep, address: str | None = None, cpus_per_trial: float = 
             name = r.config["trial"]["name"]
             if r.error is not None or run_state(by_name[name].cfg) != "finished":
                 lines = str(r.error or "did not reach its budget").strip().splitlines()
-                result["failed"][name] = lines[-1] if lines else type(r.error).__name__
+                where = sweep.run_dir / TUNE_DIR / name / "error.txt"
+                result["failed"][name] = (lines[-1] if lines else type(r.error).__name__) + (
+                    f" (traceback: {where})" if where.is_file() else "")  # fmt: skip
             else:
                 result["trained"].append(name)
     finally:

@@ -218,3 +218,28 @@ def test_load_latest_skips_corrupt_and_refuses_mismatch(tmp_path):
     other = Models.build(preset_config("point-mass", hidden=8), _spec())
     with pytest.raises(checkpoint.CheckpointError, match="does not fit"):
         load_latest(other, tmp_path / "r")
+
+
+def test_train_to_budget_from_every_state_a_run_can_be_in(finished, tmp_path):
+    """What `dads sweep` and `dads reproduce` do with a trial's run directory, however they find it."""
+    from dads.trainer import run_state, train_to_budget
+
+    run = _copy(finished, tmp_path)
+    saved = json.loads((run / "config.json").read_text())
+    cfg = preset_config("point-mass", **{**saved, "run_dir": str(run)})  # the copy, not the original
+    before = (run / "metrics.csv").read_text()
+    assert train_to_budget(cfg)[0] == "finished" and (run / "metrics.csv").read_text() == before
+    bigger = preset_config("point-mass", **{**cfg.__dict__, "total_env_steps": 3400})
+    assert run_state(bigger) == "resumable"  # a larger budget, or a run whose process was killed
+    state, summary = train_to_budget(bigger)
+    assert state == "resumable" and summary["env_steps"] == 3400
+    rows = _assert_consistent(run)
+    assert (run / "metrics.csv").read_text().startswith(before) and len(rows) == 6  # extended, not redone
+    # killed before its first checkpoint: a config and a metrics header but nothing to resume from
+    fresh = tmp_path / "fresh"
+    fresh.mkdir()
+    (fresh / "metrics.csv").write_text("iteration,env_steps\n")
+    small = preset_config("point-mass", **{**cfg.__dict__, "run_dir": str(fresh), "total_env_steps": 1400})
+    assert run_state(small) == "new"
+    state, summary = train_to_budget(small)
+    assert state == "new" and summary["env_steps"] == 1400 and _assert_consistent(fresh)

@@ -4,6 +4,7 @@ import csv
 import json
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -58,7 +59,9 @@ def test_local_sweep_writes_one_run_per_trial_and_a_report_of_their_metrics(tmp_
     assert "| num_alt_skills | seeds |" in (out / "report" / "report.md").read_text()
     assert json.loads((out / "sweep.json").read_text())["grid"] == {"num_alt_skills": [4, 8]}
 
-    # the same command again: every trial is finished, so nothing trains (Ray is not started)
+    # the same command again (on the sweep moved elsewhere): every trial is finished, so nothing
+    # trains (Ray is not started)
+    out = Path(shutil.move(out, tmp_path / "moved"))
     before = {n: (out / n / "metrics.csv").read_text() for n in names}
     from dads.cli import main
 

@@ -43,8 +43,9 @@ from dads.statistics import iqm, mean_ci
 
 SWEEP_FILE = "sweep.json"
 TUNE_DIR = ".tune"
-IGNORED_ON_RERUN = ("total_env_steps", "progress")
-"""Config fields a re-run may change on an existing trial (a larger budget extends it)."""
+IGNORED_ON_RERUN = ("total_env_steps", "progress", "run_dir")
+"""Config fields a re-run may change on an existing trial (a larger budget extends it; the sweep's
+directory may have moved)."""
 RESERVED = {"seed": "--seeds", "run_dir": "--run-dir"}
 MISSING_RAY = "dads sweep needs Ray Tune, the 'sweep' extra: pip install -e '.[sweep]'"
 

@@ -256,7 +256,8 @@ def train_to_budget(cfg: TrainConfig, on_row: Callable[[dict], None] | None = No
         return state, json.loads((run_dir / "summary.json").read_text())
     if state == "resumable":
         saved = json.loads((run_dir / "config.json").read_text())
-        resumed = TrainConfig.from_dict({**saved, "total_env_steps": cfg.total_env_steps})
+        resumed = TrainConfig.from_dict({**saved, "total_env_steps": cfg.total_env_steps,
+                                         "run_dir": cfg.run_dir})  # where it is now (it may have moved)
         return state, train(resumed, resume=True, on_row=on_row)
     if run_dir.exists():
         shutil.rmtree(run_dir)

@@ -99,19 +99,9 @@ def plot_learning_curves(curves: dict[str, tuple[np.ndarray, np.ndarray, np.ndar
                          hlines: dict[str, float], path: Path, xlabel: str, ylabel: str,
                          title: str = "") -> None:  # fmt: skip
     """Curves {label: (x, mean, std)} with std bands, each on its own x, and dashed horizontal
-    reference lines {label: y}."""
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for label, (x, mean, std) in curves.items():
-        ax.plot(x, mean, "o-", label=label, ms=3)
-        ax.fill_between(x, mean - std, mean + std, alpha=0.2)
-    for i, (label, y) in enumerate(hlines.items()):
-        ax.axhline(y, ls="--", color=plt.cm.Dark2(i), label=f"{label} ({y:.2f})")
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    _save(fig, path)
+    reference lines {label: y} (``plot_bands`` with the band mean +- std)."""
+    bands = {k: (x, m, np.asarray(m) - s, np.asarray(m) + s) for k, (x, m, s) in curves.items()}
+    plot_bands(None, bands, path, xlabel, ylabel, title, hlines)
 
 
 def plot_bands(x: np.ndarray | None, curves: dict[str, tuple[np.ndarray, ...]], path: Path,

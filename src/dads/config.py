@@ -165,7 +165,11 @@ class TrainConfig:
     run_dir: str = "runs/default"
     """Directory for config, metrics, TensorBoard events, checkpoints and plots."""
     checkpoint_every: int = 10
-    """Write a checkpoint every this many iterations (and at the end)."""
+    """Write a checkpoint every this many iterations (and at the end); the newest three are kept."""
+    keep_every: int = 0
+    """Also keep a checkpoint each time the run passes a multiple of this many env steps (0: none),
+    in checkpoints/kept/, outside the rotation: policy, critics, skill model and optimiser states,
+    without the replay buffer (for evaluation along a run and warm restarts)."""
     eval_every: int = 10
     """Write an x-y trace plot of evaluation skills every this many iterations (0: only at end)."""
     eval_skills: int = 9
@@ -193,7 +197,7 @@ class TrainConfig:
         for name in ["dynamics_lr", "actor_lr", "critic_lr", "alpha_lr", "arena_size", "reward_scale"]:
             if not getattr(self, name) > 0:
                 raise ConfigError(f"--{_flag(name)} must be > 0, got {getattr(self, name)}")
-        for name in ["initial_collect_steps", "resample_min_steps", "eval_every"]:
+        for name in ["initial_collect_steps", "resample_min_steps", "eval_every", "keep_every"]:
             if getattr(self, name) < 0:
                 raise ConfigError(f"--{_flag(name)} must be >= 0, got {getattr(self, name)}")
         if not 0.0 <= self.gamma < 1.0:
@@ -341,13 +345,13 @@ _HUMANOID = dict(env="humanoid", episode_length=1000, skill_dim=5, xy_prior=Fals
 PRESETS: dict[str, dict[str, Any]] = {
     "ant-xy-onpolicy": dict(
         _ANT, on_policy=True, collect_steps=2000, dynamics_steps=32, agent_steps=64,
-        batch_size=256, gamma=0.995, importance_sampling=False, total_env_steps=10_000_000,
-    ),
+        batch_size=256, gamma=0.995, importance_sampling=False, total_env_steps=20_000_000,
+    ),  # released: 10,000 iterations x 2,000 steps
     "ant-xy-offpolicy": dict(
         _ANT, num_envs=5, on_policy=False, collect_steps=500, initial_collect_steps=2000,
         dynamics_steps=8, agent_steps=64, batch_size=256, buffer_size=10_000, gamma=0.99,
-        importance_sampling=True, is_clip=10.0, total_env_steps=10_000_000,
-    ),
+        importance_sampling=True, is_clip=10.0, total_env_steps=5_002_000,
+    ),  # released: 2,000 initial + 10,000 iterations x 500 steps
     "humanoid-onpolicy": dict(
         _HUMANOID, num_envs=4, on_policy=True, collect_steps=4000, dynamics_steps=32,
         agent_steps=64, batch_size=256, gamma=0.995, importance_sampling=False,

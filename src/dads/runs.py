@@ -44,6 +44,18 @@ def checkpoint_path(run_dir: Path, iteration: int) -> Path:
     return checkpoint_dir(run_dir) / f"ckpt_{iteration:06d}.npz"
 
 
+def kept_dir(run_dir: Path) -> Path:
+    """Where ``--keep-every`` keeps checkpoints along a run (outside the rotation)."""
+    return checkpoint_dir(run_dir) / "kept"
+
+
+def list_kept(run_dir: Path) -> list[Path]:
+    """The kept checkpoints of a run (``--keep-every``), oldest first."""
+    d = kept_dir(run_dir)
+    found = [p for p in d.glob("ckpt_*.npz") if CKPT_RE.search(p.name)] if d.is_dir() else []
+    return sorted(found, key=lambda p: int(CKPT_RE.search(p.name).group(1)))
+
+
 def list_checkpoints(run_dir: Path) -> list[Path]:
     """Checkpoints of a run, newest first."""
     d = checkpoint_dir(run_dir)

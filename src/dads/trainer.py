@@ -52,7 +52,8 @@ from dads.metrics import COLUMNS, DIAYN_COLUMNS, HIERARCHICAL_COLUMNS, MetricsLo
 from dads.networks import tanh_gaussian_log_prob_of_action
 from dads.plots import plot_navigation, plot_traces
 from dads.replay import ReplayBuffer
-from dads.runs import CKPT_RE, Models, checkpoint_path, list_checkpoints, load_latest, spec_to_json
+from dads.runs import (CKPT_RE, Models, checkpoint_path, kept_dir, list_checkpoints, load_latest,
+                       spec_to_json)
 from dads.sac import SACBatch
 from dads.skill_dynamics import importance_weights
 from dads.tasks import REACH_RADIUS, parse_goal
@@ -336,7 +337,7 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack,
                  skills=eval_skills)  # fmt: skip
         return q
 
-    def save_checkpoint(iteration: int) -> None:
+    def save_checkpoint(iteration: int, kept: bool = False) -> None:
         tree = {"sac": sac_state, "key": key}
         if models.skill_key:
             tree[models.skill_key] = dyn_state
@@ -344,6 +345,10 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack,
                 "episodes": episodes, "env_spec": spec_to_json(spec),
                 "rng": {"collector": collector.rng.bit_generator.state,
                         "sample": sample_rng.bit_generator.state}}  # fmt: skip
+        if kept:  # --keep-every: outside the rotation, without the replay buffer
+            kept_dir(run_dir).mkdir(parents=True, exist_ok=True)
+            checkpoint.save(kept_dir(run_dir) / checkpoint_path(run_dir, iteration).name, tree, meta)
+            return
         extra = {f"replay/{k}": v for k, v in buffer.state_dict().items()} if not cfg.on_policy else {}
         save_rotating(run_dir, iteration, tree, meta, extra)
 
@@ -370,6 +375,7 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack,
             save_checkpoint(0)
         while iteration == 0 or env_steps < cfg.total_env_steps:
             t0 = time.time()
+            steps_before = env_steps
             iteration += 1
             key, k_col, k_agent, k_eval = jax.random.split(key, 4)
             traj = collector.collect(sac_state.actor, per_iter, k_col)
@@ -413,6 +419,8 @@ def _train(cfg: TrainConfig, resume: bool, stack: contextlib.ExitStack,
             logger.log(row)
             if iteration % cfg.checkpoint_every == 0 or last:
                 save_checkpoint(iteration)
+            if cfg.keep_every and env_steps // cfg.keep_every > steps_before // cfg.keep_every:
+                save_checkpoint(iteration, kept=True)
             bar.update(len(traj.obs) * per_transition)
             if task:
                 bar.set_postfix(r=f"{row['task_reward']:.1f}", alpha=f"{row['alpha']:.3f}")

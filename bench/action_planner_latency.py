@@ -1,4 +1,4 @@
-"""Latency of one MBRL decision (``dads.baselines.mbrl``: action MPPI over the PETS-style
+"""Latency of one MBRL decision (``dads.methods.mbrl``: action MPPI over the PETS-style
 ensemble, trajectory sampling over 3 members of 2 x 400) on Ant's dimensions (29-D state, 8-D
 action, untrained weights: the cost does not depend on the values), for 1 env and for the 5
 collection envs planned at once, at the default K = 64, R = 2, H = 20 and two other settings.
@@ -13,8 +13,8 @@ import jax.numpy as jnp
 import numpy as np
 from _common import save, timeit
 
-from dads.baselines.ensemble import Ensemble
-from dads.baselines.mbrl import make_decide, mbrl_config
+from dads.methods.ensemble import Ensemble
+from dads.methods.mbrl import make_decide, mbrl_config
 
 
 def latency(candidates: int, refinements: int, envs: int) -> float:

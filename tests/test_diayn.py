@@ -11,8 +11,8 @@ import pytest
 from cli_helpers import TINY, dads, refused
 from scipy import stats
 
-from dads.baselines.diayn import SkillDiscriminator, squashed_gaussian_log_prob
 from dads.config import ConfigError, preset_config
+from dads.methods.diayn import SkillDiscriminator, squashed_gaussian_log_prob
 from dads.metrics import read_metrics
 from dads.trainer import train
 

@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from dads.baselines.ensemble import BOUND_PENALTY, Ensemble
+from dads.methods.ensemble import BOUND_PENALTY, Ensemble
 
 SIGMA = 0.05
 A = np.array([[0.0, 0.3, -0.2], [0.0, -0.1, 0.2], [0.0, 0.2, 0.1]])  # column 0 (global) unused
@@ -88,7 +88,7 @@ def test_trajectory_sampling_draws_from_each_rows_member():
 
 
 def test_action_mppi_on_the_ensemble_improves_on_its_initial_sample():
-    from dads.baselines.ensemble import action_returns
+    from dads.methods.ensemble import action_returns
     from dads.planning import MPPIConfig, mppi_refine
 
     # a member that moves x-y by 0.2 a per step, nearly noiseless: hand-set parameters are not

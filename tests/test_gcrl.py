@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from cli_helpers import refused
 
-from dads.baselines.gcrl import GoalConditionedEnv, gcrl_config, make_gcrl_env
 from dads.config import ConfigError
 from dads.envs import PointMass
+from dads.methods.gcrl import GoalConditionedEnv, gcrl_config, make_gcrl_env
 from dads.protocols import evaluate_protocol
 from dads.runs import load_run
 from dads.trainer import train

@@ -12,9 +12,9 @@ import pytest
 from cli_helpers import dads, one_line_error, refused
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
-from dads.baselines.hierarchical import MetaControllerEnv, hierarchical_config, step_positions
 from dads.config import ConfigError
 from dads.envs import PointMass
+from dads.methods.hierarchical import MetaControllerEnv, hierarchical_config, step_positions
 from dads.runs import load_run
 from dads.trainer import train
 from dads.zero_shot import navigate

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from cli_helpers import dads, refused
 
-from dads.baselines.mbrl import GoalPrior, mbrl_config
 from dads.config import ConfigError, TrainConfig
+from dads.methods.mbrl import GoalPrior, mbrl_config
 from dads.protocols import evaluate_protocol
 from dads.runs import list_checkpoints, load_run
 from dads.trainer import train

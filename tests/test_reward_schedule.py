@@ -148,7 +148,7 @@ def _count_reward_calls(monkeypatch):
         jax.debug.callback(lambda o: calls.append(o.shape[0]), obs)
         return real(log_prob, obs, *args, **kwargs)
 
-    monkeypatch.setattr("dads.trainer.skill_rewards", counting)
+    monkeypatch.setattr("dads.methods.dads.skill_rewards", counting)
     return calls
 
 

@@ -201,8 +201,8 @@ def test_algorithm_flag_and_skills_run_paths(tmp_path, monkeypatch):
 
 
 def test_baselines_take_their_own_defaults():
-    from dads.baselines.gcrl import DEFAULTS as GCRL
-    from dads.baselines.mbrl import DEFAULTS as MBRL
+    from dads.methods.gcrl import DEFAULTS as GCRL
+    from dads.methods.mbrl import DEFAULTS as MBRL
 
     g = trial_config("point-mass", {"algorithm": "gcrl", "goal_reward": "sparse"})
     assert (g.algorithm, g.env, g.goal_reward) == ("gcrl", "point-mass", "sparse")

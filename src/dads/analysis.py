@@ -33,9 +33,11 @@ import numpy as np
 from dads.config import ConfigError, TrainConfig
 from dads.envs import make_env
 from dads.evaluation import env_policy, rollout
+from dads.method import method_for
 from dads.plots import plot_curves, plot_heatmap, plot_learning_curves, plot_traces, plot_traces_side_by_side
-from dads.runs import LoadedRun
-from dads.zero_shot import dynamics_predictor
+from dads.runs import LoadedRun, load_run
+from dads.tasks import parse_goal
+from dads.zero_shot import dynamics_predictor, navigate
 
 
 def rollout_skills(run: LoadedRun, skills: np.ndarray, steps: int, seed: int = 0,
@@ -127,7 +129,7 @@ def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int =
 
     # prediction error vs horizon: open-loop dynamics vs the real trajectory (DADS runs only:
     # DIAYN learns no dynamics)
-    if cfg.algorithm != "diayn":
+    if run.models.has_dynamics:
         results.update(_prediction_error(run, out, steps, seed, xy))
 
     # coverage: distinct 1x1 cells over 48 skills from the prior
@@ -219,7 +221,7 @@ def compare(runs: list[LoadedRun], labels: list[str], out_dir: Path, steps: int 
     return {"final_normalised_std": result}
 
 
-def _eval_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
+def eval_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
     """(env_steps, eval_delta) of a meta-controller run's evaluation rows."""
     with open(run_dir / "metrics.csv", newline="") as f:
         rows = [r for r in csv.DictReader(f) if r.get("eval_delta")]
@@ -242,10 +244,6 @@ def hierarchical_figure(run_dirs: list[Path], out_dir: Path, labels: list[str] |
     Writes ``hierarchical.png``, ``hierarchical.csv`` (label, env_steps, delta mean/std over
     skills runs, the number of skills runs and of meta-controller runs)
     and ``hierarchical.json``; returns the final Delta per label and the references."""
-    from dads.runs import load_run
-    from dads.tasks import parse_goal
-    from dads.zero_shot import navigate
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
 
@@ -256,12 +254,12 @@ def hierarchical_figure(run_dirs: list[Path], out_dir: Path, labels: list[str] |
         return TrainConfig.from_dict(json.loads(path.read_text()))
 
     cfgs = [config(d) for d in run_dirs]
-    bad = [d for d, c in zip(run_dirs, cfgs, strict=True) if c.algorithm != "hierarchical"]
+    bad = [d for d, c in zip(run_dirs, cfgs, strict=True) if not c.skills_run]  # a meta-controller's
     if bad:
         raise ConfigError(f"--figure hierarchical compares meta-controller runs; {bad[0]} is not one")
     skills = [config(c.skills_run) for c in cfgs]
     labels = labels or [f"hierarchical {s.algorithm.upper()}" for s in skills]
-    curves_raw = [_eval_curve(Path(d)) for d in run_dirs]
+    curves_raw = [eval_curve(Path(d)) for d in run_dirs]
     curves, table, final = {}, [], {}
     for label in dict.fromkeys(labels):
         members = [(c, cfg.skills_run) for c, cfg, lab in zip(curves_raw, cfgs, labels, strict=True)
@@ -278,7 +276,7 @@ def hierarchical_figure(run_dirs: list[Path], out_dir: Path, labels: list[str] |
         final[label] = float(ys.mean(0)[-1])
     goals_of: dict[str, list] = {}
     for c, s in zip(cfgs, skills, strict=True):
-        if s.algorithm == "dads":
+        if not isinstance(method_for(s).navigator, str) and not method_for(s).no_skills:  # plans on skills
             goals_of.setdefault(c.skills_run, []).append((parse_goal(c.goal), c.episode_length))
     references: dict[str, float] = {}
     if goals_of:

@@ -14,8 +14,9 @@ import os
 import sys
 from pathlib import Path
 
-from dads.config import ALGORITHMS, PRESETS, TrainConfig, field_docs, preset_config
+from dads.config import PRESETS, TrainConfig, field_docs, preset_config
 from dads.errors import CheckpointError, ConfigError, NumericsError
+from dads.method import get_method, method_for, method_names
 
 EXIT_USAGE = 2
 EXIT_NUMERICS = 3
@@ -36,17 +37,17 @@ HIERARCHICAL_FLAGS = ("total_env_steps", "run_dir", "seed", "hold_steps", "episo
                       "buffer_size", "reward_scale", "gamma", "eval_every", "checkpoint_every",
                       "progress")  # fmt: skip
 """The TrainConfig fields ``dads hierarchical`` takes as flags (the rest are the skills run's or
-``dads.baselines.hierarchical.DEFAULTS``)."""
+``dads.methods.hierarchical.DEFAULTS``)."""
 
 
 _COMMON_FLAGS = ("total_env_steps", "run_dir", "seed", "episode_length", "num_envs", "hidden",
                  "batch_size", "collect_steps", "initial_collect_steps", "buffer_size", "eval_every",
                  "checkpoint_every", "arena_size", "progress")  # fmt: skip
 GCRL_FLAGS = _COMMON_FLAGS + ("goal_range", "agent_steps", "reward_scale", "gamma", "actor_lr", "critic_lr")
-"""The TrainConfig fields ``dads gcrl`` takes as flags (the rest: ``dads.baselines.gcrl``)."""
+"""The TrainConfig fields ``dads gcrl`` takes as flags (the rest: ``dads.methods.gcrl``)."""
 MBRL_FLAGS = _COMMON_FLAGS + ("goal_range", "ensemble_size", "dynamics_lr", "dynamics_steps", "plan_horizon",
                               "plan_candidates", "plan_refinements")  # fmt: skip
-"""The TrainConfig fields ``dads mbrl`` takes as flags (the rest: ``dads.baselines.mbrl``)."""
+"""The TrainConfig fields ``dads mbrl`` takes as flags (the rest: ``dads.methods.mbrl``)."""
 
 
 def _add_config_flags(p: argparse.ArgumentParser, only: tuple[str, ...] | None = None) -> None:
@@ -170,7 +171,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--set", action="append", default=[], metavar="FIELD=V",
                     help="a TrainConfig field fixed for every trial (e.g. --set total_env_steps=20000, "
                          "--set algorithm=diayn)")  # fmt: skip
-    sw.add_argument("--algorithm", default=None, choices=list(ALGORITHMS),
+    sw.add_argument("--algorithm", default=None, choices=list(method_names()),
                     help="the same as --set algorithm=... (a baseline takes its own defaults)")
     sw.add_argument("--run-dir", default=None, help="the sweep's directory: one run directory per trial")
     sw.add_argument("--address", default=None, help="a running Ray cluster: auto or HOST:PORT (default: "
@@ -243,12 +244,8 @@ def cmd_train(ns: argparse.Namespace) -> int:
         cfg = _resume_config(ns.resume, overrides)
     else:
         cfg = preset_config(ns.preset, **overrides)
-        other = {"hierarchical": "a meta-controller is trained with `dads hierarchical --run SKILLS_RUN "
-                                 "--goal X,Y`",
-                 "gcrl": "goal-conditioned RL is trained with `dads gcrl --reward dense|sparse`",
-                 "mbrl": "model-based RL is trained with `dads mbrl --variant VARIANT`"}  # fmt: skip
-        if cfg.algorithm in other:
-            raise ConfigError(other[cfg.algorithm])
+        if method_for(cfg).trained_by:  # a method with its own command
+            raise ConfigError(method_for(cfg).trained_by)
         cfg.validate()
     return _run_training(cfg, ns)
 
@@ -260,17 +257,16 @@ def cmd_hierarchical(ns: argparse.Namespace) -> int:
             raise ConfigError("--resume takes the skills run and goal from the run's config.json; "
                               "drop --run and --goal")  # fmt: skip
         cfg = _resume_config(ns.resume, overrides)
-        if cfg.algorithm != "hierarchical":
+        if method_for(cfg) is not get_method("hierarchical"):
             raise ConfigError(f"--resume {ns.resume}: not a meta-controller run (resume it with dads train)")
         return _run_training(cfg, ns)
     if ns.run is None or ns.goal is None:
         raise ConfigError("dads hierarchical needs --run SKILLS_RUN and --goal X,Y (or --resume RUN)")
     if not Path(ns.run).is_dir():
         raise ConfigError(f"--run {ns.run}: no such run directory")
-    from dads.baselines.hierarchical import hierarchical_config
-
     overrides.setdefault("run_dir", "runs/hierarchical")
-    cfg = hierarchical_config(ns.run, ns.goal, **overrides).validate()
+    values = {"skills_run": ns.run, "goal": ns.goal, **overrides}
+    cfg = get_method("hierarchical").defaults("", values).validate()
     return _run_training(cfg, ns)
 
 
@@ -280,7 +276,7 @@ def _resume_baseline(ns: argparse.Namespace, algorithm: str, given: dict) -> Tra
     if dropped:
         raise ConfigError(f"--resume takes {', '.join(dropped)} from the run's config.json; drop them")
     cfg = _resume_config(ns.resume, _overrides(ns))
-    if cfg.algorithm != algorithm:
+    if method_for(cfg) is not get_method(algorithm):
         raise ConfigError(f"--resume {ns.resume}: not a {algorithm.upper()} run (it is {cfg.algorithm!r})")
     return cfg
 
@@ -288,12 +284,11 @@ def _resume_baseline(ns: argparse.Namespace, algorithm: str, given: dict) -> Tra
 def cmd_gcrl(ns: argparse.Namespace) -> int:
     if ns.resume is not None:
         return _run_training(_resume_baseline(ns, "gcrl", {"reward": ns.reward, "env": ns.env}), ns)
-    from dads.baselines.gcrl import gcrl_config
-
     overrides = _overrides(ns)
     overrides.setdefault("run_dir", "runs/gcrl")
     overrides.pop("env", None)
-    cfg = gcrl_config(ns.env or "ant", ns.reward or "dense", **overrides).validate()
+    cfg = get_method("gcrl").defaults(ns.env or "ant", {"goal_reward": ns.reward or "dense", **overrides})
+    cfg.validate()
     return _run_training(cfg, ns)
 
 
@@ -301,11 +296,10 @@ def cmd_mbrl(ns: argparse.Namespace) -> int:
     if ns.resume is not None:
         given = {"variant": ns.variant, "goal": ns.goal, "env": ns.env}
         return _run_training(_resume_baseline(ns, "mbrl", given), ns)
-    from dads.baselines.mbrl import mbrl_config
-
     overrides = {k: v for k, v in _overrides(ns).items() if k not in ("goal", "env")}
     overrides.setdefault("run_dir", "runs/mbrl")
-    cfg = mbrl_config(ns.env or "ant", ns.variant or "random", ns.goal or "", **overrides).validate()
+    values = {"mbrl_variant": ns.variant or "random", "goal": ns.goal or "", **overrides}
+    cfg = get_method("mbrl").defaults(ns.env or "ant", values).validate()
     return _run_training(cfg, ns)
 
 
@@ -341,8 +335,9 @@ def cmd_plan(ns: argparse.Namespace) -> int:
                    deterministic=ns.deterministic, render=ns.video,
                    sparse_reward=ns.sparse_reward)  # fmt: skip
     reward = ("sparse" if ns.sparse_reward == "released" else "sparse-unit") if ns.sparse else "dense"
-    if run.models.cfg.algorithm == "gcrl":  # its policy was trained for one reward
-        reward = run.models.cfg.goal_reward
+    own_reward = method_for(run.models.cfg).own_reward
+    if own_reward is not None:  # a policy trained for one reward
+        reward = own_reward(run.models.cfg)
     stem = f"plan_{goal[0]:g}_{goal[1]:g}_{reward}"
     plot_navigation(res.positions, res.goals, out / f"{stem}.png",
                     f"goal {goal}, {reward} reward, Delta={res.metrics[0]['delta']:.3f}",
@@ -384,7 +379,7 @@ def cmd_analyze(ns: argparse.Namespace) -> int:
     if ns.compare is not None:
         return _compare(ns)
     run = _load(ns.run)
-    _skills_run_only(ns.run, run.models.cfg.algorithm)
+    _skills_run_only(ns.run, run.models.cfg)
     out = Path(ns.out or Path(ns.run) / "analysis")
     _writable(out)
     from dads.analysis import analyze
@@ -393,21 +388,16 @@ def cmd_analyze(ns: argparse.Namespace) -> int:
     return 0
 
 
-def _skills_run_only(path: str, algorithm: str) -> None:
-    """analyze and --compare read skills; the other methods' runs are refused in one line."""
-    if algorithm == "hierarchical":
-        raise ConfigError(f"{path} is a meta-controller run; analyze it with --figure hierarchical "
-                          "--compare RUN ...")  # fmt: skip
-    if algorithm in ("gcrl", "mbrl"):
-        raise ConfigError(f"{path} is a {algorithm.upper()} run, with no skills to analyze; measure it "
-                          "with dads evaluate")  # fmt: skip
+def _skills_run_only(path: str, cfg: TrainConfig) -> None:
+    """analyze and --compare read skills; the runs of methods with none are refused in one line."""
+    if method_for(cfg).no_skills:
+        raise ConfigError(f"{path} is {method_for(cfg).no_skills}")
 
 
 def cmd_export(ns: argparse.Namespace) -> int:
     run = _load(ns.run)  # the same checks and errors as plan/evaluate
-    if run.models.cfg.algorithm == "mbrl":
-        raise ConfigError("dads export writes a policy and its skill model; an MBRL run has no policy "
-                          "(its checkpoint holds the model: plan or evaluate the run directory)")  # fmt: skip
+    if method_for(run.models.cfg).no_export:
+        raise ConfigError(method_for(run.models.cfg).no_export)
     out = Path(ns.out)
     if out.resolve() == Path(ns.run).resolve():
         raise ConfigError("--out must differ from --run")
@@ -424,7 +414,7 @@ def _compare(ns: argparse.Namespace) -> int:
         return _hierarchical_figure(ns)
     runs = [_load(r) for r in ns.compare]
     for path, r in zip(ns.compare, runs, strict=True):
-        _skills_run_only(path, r.models.cfg.algorithm)
+        _skills_run_only(path, r.models.cfg)
     labels = ns.labels.split(",") if ns.labels else [r.models.cfg.algorithm for r in runs]
     if len(labels) != len(runs) or not all(labels):
         raise ConfigError(f"--labels must give one non-empty label per run ({len(runs)}), got {ns.labels!r}")

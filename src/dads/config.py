@@ -17,12 +17,9 @@ from functools import cache
 from typing import Any
 
 from dads.errors import ConfigError
+from dads.method import method_for
 
-ALGORITHMS = ("dads", "diayn", "hierarchical", "gcrl", "mbrl")
-MBRL_VARIANTS = ("random", "weak-oracle", "strong-oracle")
-
-__all__ = ["ALGORITHMS", "MBRL_VARIANTS", "PRESETS", "ConfigError", "TrainConfig", "parse_dims",
-           "preset_config"]
+__all__ = ["PRESETS", "ConfigError", "TrainConfig", "parse_dims", "preset_config"]
 
 
 @dataclass
@@ -218,21 +215,11 @@ class TrainConfig:
             if getattr(self, name) not in ("float32", "bfloat16"):
                 flag = "--" + name.replace("_", "-")
                 raise ConfigError(f"{flag} must be 'float32' or 'bfloat16', got {getattr(self, name)!r}")
-        if self.algorithm not in ALGORITHMS:
-            raise ConfigError(f"--algorithm must be one of {', '.join(ALGORITHMS)}, got {self.algorithm!r}")
-        if self.algorithm == "hierarchical":
-            self._validate_hierarchical()
-        elif self.algorithm == "mbrl":
-            self._validate_mbrl()
-        elif self.skills_run or self.goal:
-            raise ConfigError("--skills-run and --goal are for meta-controller runs (dads hierarchical)")
+        method_for(self).validate(self)  # the method's own checks (dads.methods)
         if self.goal_reward not in ("dense", "sparse"):
             raise ConfigError(f"--goal-reward must be 'dense' or 'sparse', got {self.goal_reward!r}")
         if not self.goal_range > 0:
             raise ConfigError(f"--goal-range must be > 0, got {self.goal_range}")
-        if self.algorithm == "diayn" and self.alt_sharing != "per-transition":
-            raise ConfigError("--alt-sharing applies to the DADS reward only (DIAYN's reward has no "
-                              "alternative skills)")  # fmt: skip
         if self.alt_sharing not in ("per-transition", "batch"):
             raise ConfigError(
                 f"--alt-sharing must be 'per-transition' or 'batch', got {self.alt_sharing!r}"
@@ -250,45 +237,10 @@ class TrainConfig:
             raise ConfigError("--run-dir must not be empty")
         return self
 
-    def _validate_hierarchical(self) -> None:
-        if not self.skills_run:
-            raise ConfigError("a hierarchical run needs --skills-run (a DADS or DIAYN run directory)")
-        if self.hold_steps < 1:
-            raise ConfigError(f"--hold-steps must be >= 1, got {self.hold_steps}")
-        if self.episode_length % self.hold_steps:
-            raise ConfigError(f"--episode-length ({self.episode_length}) must be a multiple of "
-                              f"--hold-steps ({self.hold_steps})")  # fmt: skip
-        from dads.tasks import parse_goal
-
-        try:
-            parse_goal(self.goal)
-        except ValueError as e:
-            raise ConfigError(str(e)) from None
-
-    def _validate_mbrl(self) -> None:
-        if self.mbrl_variant not in MBRL_VARIANTS:
-            raise ConfigError(f"--variant must be one of {', '.join(MBRL_VARIANTS)}, "
-                              f"got {self.mbrl_variant!r}")  # fmt: skip
-        if self.skills_run:
-            raise ConfigError("--skills-run is for meta-controller runs (dads hierarchical)")
-        if (self.mbrl_variant == "strong-oracle") != bool(self.goal):
-            raise ConfigError("--goal X,Y is required by --variant strong-oracle and only by it "
-                              "(the others train without a fixed goal)")  # fmt: skip
-        if self.goal:
-            from dads.tasks import parse_goal
-
-            try:
-                parse_goal(self.goal)
-            except ValueError as e:
-                raise ConfigError(str(e)) from None
-        for name in ("ensemble_size", "plan_horizon", "plan_candidates", "plan_refinements"):
-            if getattr(self, name) < 1:
-                raise ConfigError(f"--{_flag(name)} must be >= 1, got {getattr(self, name)}")
-
     @property
     def steps_per_transition(self) -> int:
-        """Environment steps behind one stored transition: H_Z for a meta-controller, else 1."""
-        return self.hold_steps if self.algorithm == "hierarchical" else 1
+        """Environment steps behind one stored transition (H_Z for a meta-controller, else 1)."""
+        return method_for(self).steps_per_transition(self)
 
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), indent=2, sort_keys=True)

@@ -142,9 +142,11 @@ ENVS: dict[str, tuple[Factory, tuple[int, ...], tuple[int, ...]]] = {
 }
 
 
-def _factory(
+def env_factory(
     cfg: TrainConfig, render_mode: str | None = None
 ) -> tuple[Callable[[], gym.Env], tuple[int, ...], tuple[int, ...]]:
+    """(make() -> one env of ``cfg.env``, its global dims, its x-y dims): the config's dims, else
+    the environment's declared ones."""
     gdims = parse_dims(cfg.global_dims, "global_dims")
     xdims = parse_dims(cfg.xy_dims, "xy_dims")
     if cfg.env in ENVS:
@@ -164,18 +166,9 @@ def _factory(
 def make_env(
     cfg: TrainConfig, num_envs: int | None = None, render_mode: str | None = None
 ) -> tuple[SyncVectorEnv, EnvSpec]:
-    """A lockstep vector env with same-step autoreset, and its EnvSpec (for ``--algorithm
-    hierarchical``: of meta-environments, see ``dads.baselines.hierarchical``; for ``gcrl``: of
-    goal-conditioned envs, see ``dads.baselines.gcrl``)."""
-    if cfg.algorithm == "hierarchical":
-        from dads.baselines.hierarchical import make_meta_env
-
-        return make_meta_env(cfg, num_envs, render_mode)
-    if cfg.algorithm == "gcrl":
-        from dads.baselines.gcrl import make_gcrl_env
-
-        return make_gcrl_env(cfg, num_envs, render_mode)
-    factory, gdims, xdims = _factory(cfg, render_mode)
+    """A lockstep vector env of ``cfg.env`` with same-step autoreset, and its EnvSpec (a method
+    acting on another environment, e.g. a meta-environment, makes its own: ``Method.make_env``)."""
+    factory, gdims, xdims = env_factory(cfg, render_mode)
     n = cfg.num_envs if num_envs is None else num_envs
     venv = SyncVectorEnv([factory for _ in range(n)], autoreset_mode=AutoresetMode.SAME_STEP)
     obs_space, act_space = venv.single_observation_space, venv.single_action_space

@@ -70,19 +70,6 @@ def skill_quality(dyn, dyn_state, prior, traj, alive, skills, num_alt: int, key,
     }
 
 
-def discriminator_quality(disc, disc_state, traj, alive, skills, xy_dims) -> dict:
-    """DIAYN runs: ``eval_reward`` (mean DIAYN reward log q(z | s') - log p(z) of the evaluation
-    transitions) and ``eval_distinctness``; there is no skill dynamics to predict with."""
-    nxt = traj[1:]
-    mask = alive[1:].reshape(-1)
-    n = jnp.asarray(nxt.reshape(-1, nxt.shape[-1])[mask])
-    z_all = np.broadcast_to(skills, nxt.shape[:2] + skills.shape[-1:])
-    z = jnp.asarray(z_all.reshape(-1, skills.shape[-1])[mask])
-    reward, _ = disc.rewards(disc_state, n, z)
-    return {"eval_reward": float(jnp.mean(reward)),
-            "eval_distinctness": distinctness(traj[-1][:, list(xy_dims)])}  # fmt: skip
-
-
 def distinctness(points: np.ndarray) -> float:
     """Mean pairwise Euclidean distance between points (n, d)."""
     d = np.linalg.norm(points[:, None] - points[None], axis=-1)

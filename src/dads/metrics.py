@@ -20,7 +20,7 @@ DIAYN runs (``--algorithm diayn``) have ``discriminator_loss`` (-mean w log q(z 
 Hierarchical runs (``--algorithm hierarchical``, a meta-controller) have ``task_reward`` (mean
 stored reward of the SAC batches: the dense reward summed over H_Z steps), the SAC columns, and
 on evaluation iterations ``eval_delta``, ``eval_success``, ``eval_final_distance`` (the
-meta-controller's episodes to its goal, see ``dads.baselines.hierarchical``); ``env_steps``
+meta-controller's episodes to its goal, see ``dads.methods.hierarchical``); ``env_steps``
 counts low-level environment steps.
 """
 

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from dads.errors import ConfigError
+from dads.method import method_for
 from dads.plots import plot_curves, plot_navigation
 from dads.runs import LoadedRun
 from dads.tasks import REACH_RADIUS
@@ -68,12 +69,13 @@ def evaluate_protocol(run: LoadedRun, protocol: str, out_dir: Path,
     out_dir.mkdir(parents=True, exist_ok=True)
     goals = goal_set(protocol, num_random=num_random, min_distance=min_distance) * scale
     cfg = run.models.cfg
-    if cfg.algorithm == "gcrl":  # a policy trained for one reward: evaluated with it
-        rewards = (cfg.goal_reward,)
-    if random_baseline and cfg.algorithm in ("mbrl", "gcrl"):
+    method = method_for(cfg)
+    if method.own_reward is not None:  # a policy trained for one reward: evaluated with it
+        rewards = (method.own_reward(cfg),)
+    if random_baseline and method.no_skills and not isinstance(method.navigator, str):
         raise ConfigError(f"--random-baseline (random skills) needs a skills run; this is a "
                           f"{cfg.algorithm} run")  # fmt: skip
-    modes = ["policy" if cfg.algorithm == "gcrl" else "planner"]
+    modes = [method.acts_by]
     modes += ["random-skills"] if random_baseline else []
     rows: list[dict] = []
     for reward in rewards:

@@ -41,6 +41,9 @@ from typing import Any
 import numpy as np
 
 from dads.config import ConfigError, TrainConfig, preset_config
+from dads.methods.gcrl import gcrl_config
+from dads.methods.hierarchical import hierarchical_config
+from dads.methods.mbrl import mbrl_config
 from dads.statistics import mean_ci
 
 FIGURES = ("fig5-skill-space", "fig6-variance", "fig7-mbrl", "fig8-hierarchical", "fig8-gcrl")
@@ -177,8 +180,6 @@ class Reproduction:
         return self._finish(TrainConfig.from_dict(values))
 
     def mbrl(self, variant: str, seed: int, goal: str = "") -> Path:
-        from dads.baselines.mbrl import mbrl_config
-
         s = self.scale
         tag = f"-g{goal.replace(',', '_')}" if goal else ""
         run_dir = self.out / "runs" / f"mbrl-{variant}{tag}-s{seed}"
@@ -193,8 +194,6 @@ class Reproduction:
         return self._finish(TrainConfig.from_dict(values))
 
     def gcrl(self, reward: str, seed: int) -> Path:
-        from dads.baselines.gcrl import gcrl_config
-
         s = self.scale
         values = {**gcrl_config(s.env, reward).__dict__, **s.overrides.get("gcrl", {}), "seed": seed,
                   "total_env_steps": self._budget(s.gcrl_steps), "progress": False,
@@ -202,8 +201,6 @@ class Reproduction:
         return self._finish(TrainConfig.from_dict(self._cap(values)))
 
     def meta(self, skills_run: Path, goal: np.ndarray, name: str) -> Path:
-        from dads.baselines.hierarchical import hierarchical_config
-
         g = f"{goal[0]:g},{goal[1]:g}"
         cfg = hierarchical_config(skills_run, g, total_env_steps=self._budget(self.scale.meta_steps),
                                   run_dir=str(self.out / "runs" / name), progress=False)  # fmt: skip
@@ -372,7 +369,7 @@ def fig7(r: Reproduction) -> dict:
 
 
 def fig8_hierarchical(r: Reproduction) -> dict:
-    from dads.analysis import _eval_curve
+    from dads.analysis import eval_curve
     from dads.plots import plot_bands
     from dads.protocols import PAPER_GOALS
     from dads.runs import load_run
@@ -388,7 +385,7 @@ def fig8_hierarchical(r: Reproduction) -> dict:
             skills_run = r.skills(method, seed)
             ys = []
             for g in goals:
-                cx, cy = _eval_curve(r.meta(skills_run, g, f"meta-{method}-s{seed}-g{g[0]:g}_{g[1]:g}"))
+                cx, cy = eval_curve(r.meta(skills_run, g, f"meta-{method}-s{seed}-g{g[0]:g}_{g[1]:g}"))
                 x = cx if x is None else x
                 ys.append(np.interp(x, cx, cy))
             per_seed.append(np.mean(ys, 0))

@@ -17,20 +17,20 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 import warnings
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import jax
 
 from dads import checkpoint
-from dads.baselines.diayn import DiscriminatorState, SkillDiscriminator, discriminator_for
-from dads.baselines.ensemble import Ensemble, EnsembleState, ensemble_for
 from dads.config import ConfigError, TrainConfig
 from dads.envs import EnvSpec
-from dads.sac import SAC, SACState, sac_for
-from dads.skill_dynamics import DynamicsState, SkillDynamics, dynamics_for
+from dads.method import method_for
+from dads.sac import SAC, SACState
+from dads.skill_dynamics import SkillDynamics
 from dads.skills import SkillPrior
 
 CKPT_RE = re.compile(r"ckpt_(\d+)\.npz$")
@@ -65,55 +65,38 @@ def list_checkpoints(run_dir: Path) -> list[Path]:
 
 @dataclass
 class Models:
-    """The learned objects of a run, rebuilt from its config. ``skill_model`` is what the trainer
-    fits before the agent and what the intrinsic reward comes from: the skill dynamics (DADS),
-    the skill discriminator (``--algorithm diayn``), or None for a task-reward method (the
-    meta-controller of ``--algorithm hierarchical``: SAC on the environment's reward, with no
-    skill input, so ``prior`` is then 0-dimensional)."""
+    """The learned objects of a run, rebuilt from its config by its method
+    (``Method.build_models``). ``skill_model`` is what the trainer fits before the agent and what
+    the intrinsic reward comes from (the skill dynamics of DADS, the discriminator of DIAYN), the
+    model a planner acts on (MBRL's ensemble), or None for a task-reward method (SAC on the
+    environment's reward; a 0-dimensional ``prior`` when the policy takes no skill)."""
 
     cfg: TrainConfig
     spec: EnvSpec
     prior: SkillPrior
     sac: SAC | None
-    """None for MBRL (no policy: its planner acts on the model)."""
-    skill_model: SkillDynamics | SkillDiscriminator | Ensemble | None
+    """None for a method with no policy (MBRL: its planner acts on the model)."""
+    skill_model: Any
+    skill_key: str | None = "dynamics"
+    """The skill model's name in checkpoints (None: no skill model)."""
+    why_no_dynamics: str = ""
+    """What the run is instead, when it has no skill dynamics (the refusal of ``dynamics``)."""
 
     @classmethod
     def build(cls, cfg: TrainConfig, spec: EnvSpec) -> Models:
-        prior = SkillPrior(cfg.skill_type, cfg.skill_dim)
-        if cfg.algorithm == "mbrl":  # the ensemble p(s' | s, a) in the skill model's place, no SAC
-            return cls(cfg, spec, SkillPrior("continuous", 0), None, ensemble_for(cfg, spec))
-        if cfg.algorithm in ("hierarchical", "gcrl"):  # the policy's input: the observation only
-            return cls(cfg, spec, SkillPrior("continuous", 0), replace(sac_for(cfg, spec), skill_dim=0), None)
-        if cfg.algorithm == "diayn":
-            return cls(cfg, spec, prior, sac_for(cfg, spec), discriminator_for(cfg, spec))
-        dynamics = dynamics_for(cfg, spec)
-        if cfg.alt_sharing == "batch" and not dynamics.state_free:
-            raise ConfigError(f"--alt-sharing batch needs state-free skill dynamics; here the x-y "
-                              f"dims {spec.xy_dims} include non-global dims the network sees")  # fmt: skip
-        return cls(cfg, spec, prior, sac_for(cfg, spec), dynamics)
+        """The models of ``cfg``'s method (``Method.build_models``)."""
+        return method_for(cfg).build_models(cfg, spec)
 
     @property
-    def skill_key(self) -> str | None:
-        """The skill model's name in checkpoints: 'dynamics' (DADS), 'discriminator' (DIAYN),
-        None (hierarchical: no skill model)."""
-        return {"diayn": "discriminator", "hierarchical": None, "gcrl": None,
-                "mbrl": "model"}.get(self.cfg.algorithm, "dynamics")  # fmt: skip
+    def has_dynamics(self) -> bool:
+        """Whether the run learned skill dynamics (to plan and predict with)."""
+        return isinstance(self.skill_model, SkillDynamics)
 
     @property
     def dynamics(self) -> SkillDynamics:
         """The skill dynamics; other methods have none (ConfigError, one line)."""
-        why = {
-            "hierarchical": "a hierarchical run: a meta-controller for one goal, with no skill dynamics "
-                            "to plan with (see its metrics.csv eval_delta, or dads analyze --figure "
-                            "hierarchical)",
-            "diayn": "a DIAYN run: it learns a skill discriminator, not skill dynamics, so it cannot "
-                     "plan zero-shot (plan with a DADS run)",
-            "gcrl": "a goal-conditioned RL run: a policy told the goal, with no skill dynamics",
-            "mbrl": "a model-based RL run: an action model p(s' | s, a), with no skills",
-        }.get(self.cfg.algorithm)  # fmt: skip
-        if why is not None or not isinstance(self.skill_model, SkillDynamics):
-            raise ConfigError(f"this is {why}")
+        if not isinstance(self.skill_model, SkillDynamics):
+            raise ConfigError(f"this is {self.why_no_dynamics or 'a run with no skill dynamics'}")
         return self.skill_model
 
     def init(self, key: jax.Array) -> dict[str, Any]:
@@ -155,11 +138,16 @@ class LoadedRun:
 
     models: Models
     sac_state: SACState | None
-    """None for MBRL (no policy)."""
-    dynamics_state: DynamicsState | DiscriminatorState | EnsembleState | None
-    """The skill model's state: skill dynamics (DADS), discriminator (DIAYN), the ensemble (MBRL),
-    None (hierarchical, GCRL)."""
+    """None for a method with no policy (MBRL)."""
+    skill_state: Any
+    """The skill model's state (``Models.skill_model``): skill dynamics (DADS), discriminator
+    (DIAYN), ensemble (MBRL), None (hierarchical, GCRL)."""
     meta: dict[str, Any]
+
+    @property
+    def dynamics_state(self) -> Any:
+        """The former name of ``skill_state`` (kept for readers of earlier code)."""
+        return self.skill_state
 
 
 MODEL_FILE = "model.npz"
@@ -179,15 +167,13 @@ def _inference_tree(models: Models, sac_state: SACState, skill_state: Any) -> di
 def export_run(run_dir: str | Path, out_dir: str | Path) -> Path:
     """Write the newest good checkpoint of ``run_dir`` as an exported run in ``out_dir`` (see the
     module docstring): a few MB instead of a training checkpoint's optimiser and replay state."""
-    import shutil
-
     run_dir, out_dir = Path(run_dir), Path(out_dir)
     run = load_run(run_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     for name in ("config.json", "env_spec.json", "metrics.csv", "summary.json"):
         if (run_dir / name).is_file():
             shutil.copyfile(run_dir / name, out_dir / name)
-    tree = _inference_tree(run.models, run.sac_state, run.dynamics_state)
+    tree = _inference_tree(run.models, run.sac_state, run.skill_state)
     meta = {k: run.meta[k] for k in ("iteration", "env_steps", "episodes") if k in run.meta}
     meta.update(config=run.meta.get("config"), env_spec=run.meta.get("env_spec"), exported_from=str(run_dir))
     checkpoint.save(out_dir / MODEL_FILE, tree, meta)

@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from dads.config import PRESETS, ConfigError, TrainConfig, preset_config
+from dads.method import get_method
 from dads.statistics import iqm, mean_ci
 
 SWEEP_FILE = "sweep.json"
@@ -113,24 +114,9 @@ def trial_config(preset: str, values: dict[str, Any]) -> TrainConfig:
     if preset not in PRESETS:
         raise ConfigError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
     values = dict(values)
-    algorithm = values.get("algorithm", PRESETS[preset].get("algorithm", "dads"))
+    method = get_method(values.get("algorithm", PRESETS[preset].get("algorithm", "dads")))
     env = values.pop("env", PRESETS[preset]["env"])
-    if algorithm == "gcrl":
-        from dads.baselines.gcrl import gcrl_config
-
-        cfg = gcrl_config(env, values.pop("goal_reward", "dense"), **values)
-    elif algorithm == "mbrl":
-        from dads.baselines.mbrl import mbrl_config
-
-        cfg = mbrl_config(env, values.pop("mbrl_variant", "random"), values.pop("goal", ""), **values)
-    elif algorithm == "hierarchical":
-        from dads.baselines.hierarchical import hierarchical_config
-
-        if not values.get("skills_run") or not values.get("goal"):
-            raise ConfigError("--set algorithm=hierarchical needs --set skills_run=RUN and --set goal=X,Y")
-        cfg = hierarchical_config(values.pop("skills_run"), values.pop("goal"), **values)
-    else:
-        cfg = preset_config(preset, env=env, **values)
+    cfg = method.defaults(env, values) if method.defaults else preset_config(preset, env=env, **values)
     return cfg.validate()
 
 

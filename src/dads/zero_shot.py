@@ -17,6 +17,7 @@ import numpy as np
 from dads.config import ConfigError
 from dads.envs import make_env, true_next_obs
 from dads.evaluation import env_policy
+from dads.method import method_for
 from dads.planning import DENSE, SPARSE, MPPIConfig, enumerate_plan, mppi, shift_plan
 from dads.runs import LoadedRun
 from dads.tasks import REACH_RADIUS, goal_task, navigation_metrics
@@ -30,7 +31,7 @@ def planner_defaults(sparse: bool) -> MPPIConfig:
 def dynamics_predictor(run: LoadedRun) -> Callable[[jax.Array, jax.Array], jax.Array]:
     """predict(obs, z) -> next obs: the deterministic skill-dynamics step on the dynamics target
     dims; other dims are held (under the faithful x-y prior nothing else is needed)."""
-    dyn, state = run.models.dynamics, run.dynamics_state
+    dyn, state = run.models.dynamics, run.skill_state
     target = jnp.asarray(dyn.target_dims, int)
 
     def predict(obs, z):
@@ -50,7 +51,61 @@ class NavigationResult:
     frames: list[np.ndarray] | None = None
 
 
-def navigate(
+def record_episodes(venv, obs: np.ndarray, start: np.ndarray, act: Callable[[int, np.ndarray], np.ndarray],
+                    steps: int, positions_of: Callable[..., np.ndarray], render: bool = False,
+                    ) -> tuple[np.ndarray, list[np.ndarray]]:  # fmt: skip
+    """Step ``venv`` from ``obs`` for ``steps`` steps and record where each env is: the stepping
+    and recording loop of every way of acting towards goals (skill planners, action planners,
+    goal-conditioned policies). ``act(t, obs)`` gives the env actions of step t;
+    ``positions_of(next_obs, done, info)`` the (n, 2) positions reached (an episode's true last
+    one, not the reset of same-step autoreset). An episode that terminated holds its last
+    position. Returns (positions (steps+1, n, 2) with ``start`` first, the first env's RGB frames
+    when ``render``)."""
+    positions, frames = [start], []
+    live = np.ones(len(start), bool)
+    for t in range(steps):
+        nxt, _, term, trunc, info = venv.step(act(t, obs))
+        pos = positions_of(nxt, term | trunc, info)
+        pos[~live] = positions[-1][~live]
+        positions.append(pos)
+        live &= ~term
+        obs = nxt
+        if render:
+            frames.append(venv.envs[0].render())
+    return np.stack(positions), frames
+
+
+def xy_reached(xy_dims) -> Callable[..., np.ndarray]:
+    """``positions_of`` for ``record_episodes`` on plain envs: the x-y of the observation reached."""
+    xy = list(xy_dims[:2])
+    return lambda nxt, done, info: true_next_obs(nxt, done, info)[:, xy]
+
+
+def navigate(run: LoadedRun, goals: np.ndarray, sparse: bool = False, planner: MPPIConfig | None = None,
+             steps: int = 200, seed: int = 0, deterministic: bool = False,
+             make_task: Callable[[jax.Array], Callable] | None = None, render: bool = False,
+             random_skills: bool = False, sparse_reward: str = "released") -> NavigationResult:  # fmt: skip
+    """One episode of ``steps`` environment steps towards each goal (n, 2), as the run's method
+    acts (``Method.navigator``): for skills, ``navigate_skills``; an MBRL run plans with its
+    action planner, a GCRL run acts with its goal-conditioned policy (``sparse`` is then moot: the
+    policy was trained for its own reward). A method that cannot act towards goals is refused in
+    one line. The options are ``navigate_skills``'s."""
+    nav = method_for(run.models.cfg).navigator
+    if isinstance(nav, str):
+        raise ConfigError(f"this is {nav}")
+    return nav(run, goals, sparse=sparse, planner=planner, steps=steps, seed=seed,
+               deterministic=deterministic, make_task=make_task, render=render,
+               random_skills=random_skills, sparse_reward=sparse_reward)
+
+
+def no_random_skills(run: LoadedRun, random_skills: bool) -> None:
+    """The refusal of the random-skills baseline for a run with no skills."""
+    if random_skills:
+        raise ConfigError(f"random skills are the baseline of a skills run; this is a "
+                          f"{run.models.cfg.algorithm} run")  # fmt: skip
+
+
+def navigate_skills(
     run: LoadedRun,
     goals: np.ndarray,
     sparse: bool = False,
@@ -63,31 +118,16 @@ def navigate(
     random_skills: bool = False,
     sparse_reward: str = "released",
 ) -> NavigationResult:
-    """Plan and execute towards each goal (n, 2) for ``steps`` environment steps.
+    """Plan in skill space with the skill dynamics and execute with the skill policy, towards each
+    goal (n, 2) for ``steps`` environment steps.
 
     ``make_task(goal) -> reward`` plugs in another task (default: GoalNavigation, dense or
     sparse; ``sparse_reward`` names the sparse planning reward: 'released' 5 * 1[d < 2] or
     'unit' 1[d <= 1.5]). ``render`` records RGB frames of the first goal's episode.
     ``random_skills`` replaces the planner by skills drawn from the prior at each decision (the
-    baseline that planning must beat).
-
-    The baselines told the task navigate here too, so every method is measured by the same
-    protocols: an MBRL run plans with its action planner (``dads.baselines.mbrl.navigate``, dense
-    or sparse), a GCRL run acts with its goal-conditioned policy (``dads.baselines.gcrl.navigate``;
-    ``sparse`` is then moot: the policy was trained for its own reward)."""
+    baseline that planning must beat)."""
     cfg, spec, prior = run.models.cfg, run.models.spec, run.models.prior
-    if cfg.algorithm in ("mbrl", "gcrl"):
-        if random_skills:
-            raise ConfigError(f"random skills are the baseline of a skills run; this is a "
-                              f"{cfg.algorithm} run")  # fmt: skip
-        if cfg.algorithm == "mbrl":
-            from dads.baselines import mbrl
-
-            return mbrl.navigate(run, goals, sparse, steps, seed, sparse_reward, render)
-        from dads.baselines import gcrl
-
-        return gcrl.navigate(run, goals, steps, seed, render)
-    run.models.dynamics  # noqa: B018 - a DIAYN or meta-controller run fails here, in one line
+    run.models.dynamics  # noqa: B018 - a run with no skill dynamics fails here, in one line
     if len(spec.xy_dims) < 2:
         raise ConfigError(f"goal navigation needs x-y coordinates; {spec.name} declares {spec.xy_dims}")
     planner = (planner or planner_defaults(sparse)).validate()
@@ -119,28 +159,23 @@ def navigate(
     mean = jax.random.uniform(k0, (n, planner.horizon_slots, prior.dim), minval=-1, maxval=1)
     obs, _ = venv.reset(seed=seed)
     xy = list(spec.xy_dims[:2])
-    positions, chosen, frames = [obs[:, xy].copy()], [], []
-    live = np.ones(n, bool)
-    t = 0
-    try:
-        while t < steps:
+    chosen: list[np.ndarray] = []
+    step_keys: list[jax.Array] = []
+
+    def act(t, obs):
+        nonlocal key, mean
+        if t % planner.skill_steps == 0:  # a decision: plan for every goal, hold the skill
             key, k_plan, k_shift, k_act = jax.random.split(key, 4)
             plan = decide_all(jax.random.split(k_plan, n), mean, jnp.asarray(obs), jnp.asarray(goals))
-            skill = np.asarray(plan[:, 0])
-            chosen.append(skill)
+            chosen.append(np.asarray(plan[:, 0]))
             mean = jax.vmap(shift_plan)(plan, jax.random.split(k_shift, n))
-            for k in jax.random.split(k_act, min(planner.skill_steps, steps - t)):
-                nxt, _, term, trunc, info = venv.step(policy(obs, skill, k))
-                pos = true_next_obs(nxt, term | trunc, info)[:, xy]
-                pos[~live] = positions[-1][~live]
-                positions.append(pos)
-                live &= ~term
-                obs = nxt
-                t += 1
-                if render:
-                    frames.append(venv.envs[0].render())
+            step_keys[:] = list(jax.random.split(k_act, min(planner.skill_steps, steps - t)))
+        return policy(obs, chosen[-1], step_keys[t % planner.skill_steps])
+
+    try:
+        positions_arr, frames = record_episodes(venv, obs, obs[:, xy].copy(), act, steps,
+                                                xy_reached(spec.xy_dims), render)  # fmt: skip
     finally:
         venv.close()
-    positions_arr = np.stack(positions)
     metrics = [navigation_metrics(positions_arr[1:, i], goals[i], REACH_RADIUS) for i in range(n)]
     return NavigationResult(goals, positions_arr, np.stack(chosen), metrics, frames or None)

@@ -12,7 +12,7 @@ policy of a DADS or DIAYN run executes next.
   H_Z steps, sum_t -||g - u_t||. A meta-episode is one low-level episode (``episode_length``
   environment steps, ``episode_length / H_Z`` decisions); it terminates when the low-level
   environment does.
-- Training (``dads.trainer``, ``--algorithm hierarchical``): a task-reward method, so no skill
+- Training (``dads.trainer``, ``--algorithm hierarchical``, ``METHOD``): a task-reward method, so no skill
   model is fitted and SAC learns from the stored environment rewards; the run's ``env_steps``
   count low-level environment steps (H_Z per stored transition). ``hierarchical_config`` holds
   the paper's settings: hidden (128, 128), learning rates 3e-4.
@@ -37,7 +37,13 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from dads.config import ConfigError, TrainConfig
-from dads.envs import EnvSpec, _factory, to_env_action
+from dads.envs import EnvSpec, env_factory, to_env_action
+from dads.method import Method
+from dads.metrics import HIERARCHICAL_COLUMNS
+from dads.plots import plot_navigation
+from dads.runs import Models, load_run
+from dads.sac import sac_for
+from dads.skills import SkillPrior
 from dads.tasks import REACH_RADIUS, eval_navigation, navigation_metrics, parse_goal
 
 EVAL_EPISODES = 3
@@ -87,8 +93,6 @@ def _skills_config(skills_run: str) -> TrainConfig:
 def _frozen_policy(skills_run: str, mtime: float):
     """(jitted act(obs, z, seed, count) -> action in [-1, 1], the skills run) for one observation;
     the sampling key is fold_in(PRNGKey(seed), count), so an episode is reproducible."""
-    from dads.runs import load_run
-
     run = load_run(skills_run)
     sac, actor = run.models.sac, run.sac_state.actor
     local = jnp.asarray(run.models.spec.local_dims, int)
@@ -185,7 +189,7 @@ def make_meta_env(cfg: TrainConfig, num_envs: int | None = None,
     spec = run.models.spec
     if len(spec.xy_dims) < 2:
         raise ConfigError(f"goal navigation needs x-y coordinates; {spec.name} declares {spec.xy_dims}")
-    factory, _, _ = _factory(replace(low_cfg, episode_length=cfg.episode_length), render_mode)
+    factory, _, _ = env_factory(replace(low_cfg, episode_length=cfg.episode_length), render_mode)
     goal = parse_goal(cfg.goal)
 
     def make():
@@ -233,3 +237,68 @@ def evaluate_controller(sac, actor, venv: SyncVectorEnv, cfg: TrainConfig, key: 
     traj = np.concatenate(positions)
     metrics = [navigation_metrics(traj[1:, i], goal, REACH_RADIUS) for i in range(n)]
     return eval_navigation(metrics), traj
+
+
+def validate(cfg: TrainConfig) -> None:
+    if not cfg.skills_run:
+        raise ConfigError("a hierarchical run needs --skills-run (a DADS or DIAYN run directory)")
+    if cfg.hold_steps < 1:
+        raise ConfigError(f"--hold-steps must be >= 1, got {cfg.hold_steps}")
+    if cfg.episode_length % cfg.hold_steps:
+        raise ConfigError(f"--episode-length ({cfg.episode_length}) must be a multiple of "
+                          f"--hold-steps ({cfg.hold_steps})")  # fmt: skip
+    try:
+        parse_goal(cfg.goal)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+
+
+def build_models(cfg: TrainConfig, spec: EnvSpec) -> Models:
+    """SAC on the meta-observation (no skill input), no skill model."""
+    return Models(cfg, spec, SkillPrior("continuous", 0), replace(sac_for(cfg, spec), skill_dim=0), None,
+                  None, WHY_NOT)  # fmt: skip
+
+
+def make_evaluator(models: Models, run_dir: Path, stack):
+    """``EVAL_EPISODES`` episodes to the goal with the meta-controller's mean action."""
+    cfg, sac = models.cfg, models.sac
+    venv, _ = make_meta_env(cfg, num_envs=EVAL_EPISODES)
+    stack.callback(venv.close)
+    goals = np.repeat([parse_goal(cfg.goal)], EVAL_EPISODES, 0)
+
+    def evaluate(name: str, sac_state, skill_state, key: jax.Array, env_steps: int) -> dict[str, float]:
+        q, positions = evaluate_controller(sac, sac_state.actor, venv, cfg, key, cfg.seed + 12345)
+        plot_navigation(positions, goals, run_dir / "plots" / f"navigation_{name}.png",
+                        f"meta-controller, {env_steps} steps, Delta={q['eval_delta']:.2f}", REACH_RADIUS)
+        return q
+
+    return evaluate
+
+
+WHY_NOT = ("a hierarchical run: a meta-controller for one goal, with no skill dynamics to plan with (see "
+           "its metrics.csv eval_delta, or dads analyze --figure hierarchical)")  # fmt: skip
+
+def defaults(env: str, values: dict[str, Any]) -> TrainConfig:
+    """``hierarchical_config`` from field values (the env is the skills run's)."""
+    del env
+    if not values.get("skills_run") or not values.get("goal"):
+        raise ConfigError("a meta-controller run needs skills_run=RUN and goal=X,Y (dads sweep: --set "
+                          "skills_run=RUN --set goal=X,Y)")  # fmt: skip
+    return hierarchical_config(values.pop("skills_run"), values.pop("goal"), **values)
+
+
+METHOD = Method(
+    name="hierarchical",
+    defaults=defaults,
+    build_models=build_models,
+    make_env=make_meta_env,
+    make_evaluator=make_evaluator,
+    columns=tuple(HIERARCHICAL_COLUMNS),
+    navigator=WHY_NOT,
+    validate=validate,
+    steps_per_transition=lambda cfg: cfg.hold_steps,
+    progress=lambda row: {"r": f"{row['task_reward']:.1f}", "alpha": f"{row['alpha']:.3f}"},
+    summary=lambda cfg, models, row: {"goal": list(parse_goal(cfg.goal)), "skills_run": cfg.skills_run},
+    trained_by="a meta-controller is trained with `dads hierarchical --run SKILLS_RUN --goal X,Y`",
+    no_skills="a meta-controller run; analyze it with --figure hierarchical --compare RUN ...",
+)

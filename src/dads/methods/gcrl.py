@@ -27,8 +27,17 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from dads.config import ConfigError, TrainConfig
-from dads.envs import EnvSpec, _factory, make_env, to_env_action
+from dads.envs import EnvSpec, env_factory, make_env, to_env_action
+from dads.method import Method
+from dads.methods.dads import no_goal_fields
+from dads.metrics import HIERARCHICAL_COLUMNS
+from dads.plots import plot_navigation
+from dads.protocols import PAPER_GOALS
+from dads.runs import LoadedRun, Models
+from dads.sac import sac_for
+from dads.skills import SkillPrior
 from dads.tasks import REACH_RADIUS, eval_navigation, navigation_metrics
+from dads.zero_shot import NavigationResult, no_random_skills, record_episodes
 
 DEFAULTS: dict[str, Any] = dict(
     algorithm="gcrl", actor_lr=3e-4, critic_lr=3e-4, alpha_lr=3e-4, gamma=0.99, tau=0.005,
@@ -103,11 +112,11 @@ def make_gcrl_env(cfg: TrainConfig, num_envs: int | None = None, render_mode: st
     """``make_env`` for ``--algorithm gcrl``: a lockstep vector env of goal-conditioned envs and
     its EnvSpec (no global dims: u - g takes their place). ``goals`` (n, 2): one fixed goal per
     env (evaluation); None: drawn per episode."""
-    low_venv, low_spec = make_env(replace(cfg, algorithm="dads", num_envs=1))  # the low env's dims, checked
+    low_venv, low_spec = make_env(replace(cfg, num_envs=1))  # the low env's dims, checked
     low_venv.close()
     if len(low_spec.xy_dims) < 2:
         raise ConfigError(f"goal navigation needs x-y coordinates; {cfg.env} declares {low_spec.xy_dims}")
-    factory, _, _ = _factory(cfg, render_mode)
+    factory, _, _ = env_factory(cfg, render_mode)
     n = len(goals) if goals is not None else cfg.num_envs if num_envs is None else num_envs
     sparse = cfg.goal_reward == "sparse"
 
@@ -123,8 +132,6 @@ def make_gcrl_env(cfg: TrainConfig, num_envs: int | None = None, render_mode: st
 
 def eval_goals(cfg: TrainConfig) -> np.ndarray:
     """The training-time evaluation goals: the paper's six, scaled into the training box."""
-    from dads.protocols import PAPER_GOALS
-
     return (PAPER_GOALS * cfg.goal_range / 10.0).astype(np.float32)
 
 
@@ -137,33 +144,36 @@ def navigate_policy(sac, actor, cfg: TrainConfig, goals: np.ndarray, steps: int,
     render = "rgb_array" if frames is not None else None
     venv, _ = make_gcrl_env(replace(cfg, episode_length=steps), render_mode=render, goals=goals)
     act = jax.jit(sac.act, static_argnames="deterministic")
-    key = jax.random.PRNGKey(seed)
     n = len(goals)
+    keys = jax.random.split(jax.random.PRNGKey(seed), steps)
+
+    def step_action(t, obs):
+        a, _ = act(actor, jnp.asarray(obs), jnp.zeros((n, 0)), keys[t], deterministic=deterministic)
+        return to_env_action(np.asarray(a), venv.single_action_space)
+
+    def positions_of(nxt, done, info):
+        pos = info["xy"].copy()
+        if done.any():
+            pos[done] = info["final_info"]["xy"][done]
+        return pos
+
     try:
         obs, info = venv.reset(seed=seed)
-        positions, live = [np.asarray(info["xy"], np.float32)], np.ones(n, bool)
-        for k in jax.random.split(key, steps):
-            a, _ = act(actor, jnp.asarray(obs), jnp.zeros((n, 0)), k, deterministic=deterministic)
-            obs, _, term, trunc, info = venv.step(to_env_action(np.asarray(a), venv.single_action_space))
-            done = term | trunc
-            nxt = info["xy"].copy()
-            if done.any():
-                nxt[done] = info["final_info"]["xy"][done]
-            nxt[~live] = positions[-1][~live]
-            positions.append(nxt)
-            live &= ~term
-            if frames is not None:
-                frames.append(venv.envs[0].render())
+        traj, recorded = record_episodes(venv, obs, np.asarray(info["xy"], np.float32), step_action, steps,
+                                         positions_of, frames is not None)  # fmt: skip
+        if frames is not None:
+            frames.extend(recorded)
     finally:
         venv.close()
-    traj = np.stack(positions)
     return traj, [navigation_metrics(traj[1:, i], goals[i], REACH_RADIUS) for i in range(n)]
 
 
-def navigate(run, goals: np.ndarray, steps: int = 200, seed: int = 0, render: bool = False):
-    """``zero_shot.navigate`` for a GCRL run: its policy (mean action), told each goal."""
-    from dads.zero_shot import NavigationResult
-
+def navigate(run: LoadedRun, goals: np.ndarray, steps: int = 200, seed: int = 0, render: bool = False,
+             random_skills: bool = False, **ignored) -> NavigationResult:  # fmt: skip
+    """``Method.navigator`` of GCRL: its policy (mean action), told each goal; the planner's
+    options (``sparse``, ``planner``, ...) do not apply to a policy trained for its own reward."""
+    del ignored
+    no_random_skills(run, random_skills)
     frames: list | None = [] if render else None
     goals = np.asarray(goals, np.float32).reshape(-1, 2)
     traj, metrics = navigate_policy(run.models.sac, run.sac_state.actor, run.models.cfg, goals, steps, seed,
@@ -178,3 +188,47 @@ def evaluate_policy(sac, actor, cfg: TrainConfig, seed: int) -> tuple[dict, np.n
     traj, metrics = navigate_policy(sac, actor, cfg, goals, cfg.episode_length, seed)
     return eval_navigation(metrics), traj, goals
 
+
+
+def validate(cfg: TrainConfig) -> None:
+    no_goal_fields(cfg)
+
+
+def build_models(cfg: TrainConfig, spec: EnvSpec) -> Models:
+    """SAC on the goal-conditioned observation (no skill input), no skill model."""
+    why = "a goal-conditioned RL run: a policy told the goal, with no skill dynamics"
+    return Models(cfg, spec, SkillPrior("continuous", 0), replace(sac_for(cfg, spec), skill_dim=0), None,
+                  None, why)  # fmt: skip
+
+
+def make_evaluator(models: Models, run_dir, stack):
+    """One episode to each of ``eval_goals`` with the policy's mean action (envs made per call)."""
+    del stack
+    cfg, sac = models.cfg, models.sac
+
+    def evaluate(name: str, sac_state, skill_state, key, env_steps: int) -> dict[str, float]:
+        q, positions, goals = evaluate_policy(sac, sac_state.actor, cfg, cfg.seed + 12345)
+        plot_navigation(positions, goals, run_dir / "plots" / f"navigation_{name}.png",
+                        f"GCRL {cfg.goal_reward}, {env_steps} steps, Delta={q['eval_delta']:.2f}",
+                        REACH_RADIUS)  # fmt: skip
+        return q
+
+    return evaluate
+
+
+METHOD = Method(
+    name="gcrl",
+    defaults=lambda env, values: gcrl_config(env, values.pop("goal_reward", "dense"), **values),
+    build_models=build_models,
+    make_env=make_gcrl_env,
+    make_evaluator=make_evaluator,
+    columns=tuple(HIERARCHICAL_COLUMNS),
+    navigator=navigate,
+    validate=validate,
+    progress=lambda row: {"r": f"{row['task_reward']:.1f}", "alpha": f"{row['alpha']:.3f}"},
+    summary=lambda cfg, models, row: {"goal_reward": cfg.goal_reward, "goal_range": cfg.goal_range},
+    trained_by="goal-conditioned RL is trained with `dads gcrl --reward dense|sparse`",
+    no_skills="a GCRL run, with no skills to analyze; measure it with dads evaluate",
+    acts_by="policy",
+    own_reward=lambda cfg: cfg.goal_reward,
+)

@@ -10,7 +10,9 @@ log q(z | s') - log p(z) replaces the DADS reward in the same trainer loop.
 - discrete skills (one-hot of D): a categorical over the D skills, log p(z) = -log D;
 - trained (before the agent in each iteration, like the skill dynamics) by Adam on
   -mean(w * log q(z | s')), w the importance weights when the run uses them;
-- the reward is recomputed with the current discriminator for every SAC batch.
+- the reward is recomputed with the current discriminator for every SAC batch;
+- evaluation as DADS's (a grid of skills), with ``eval_reward`` the DIAYN reward and no
+  prediction error; its runs cannot plan zero-shot (no skill dynamics).
 """
 
 from __future__ import annotations
@@ -21,10 +23,20 @@ from dataclasses import dataclass
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 from flax import struct
 
+from dads.config import ConfigError, TrainConfig
+from dads.envs import EnvSpec
+from dads.evaluation import distinctness
+from dads.method import Method
+from dads.methods.dads import no_goal_fields, skill_grid_evaluator, skills_summary
+from dads.metrics import DIAYN_COLUMNS
 from dads.networks import MLP
+from dads.runs import Models
+from dads.sac import sac_for
+from dads.skills import SkillPrior
 
 STD_MIN, STD_MAX = 0.3, 10.0
 Z_EPS = 1e-3
@@ -133,3 +145,67 @@ def discriminator_for(cfg, spec) -> SkillDiscriminator:
     inputs = spec.xy_dims if cfg.xy_prior else spec.local_dims
     return SkillDiscriminator(tuple(inputs), cfg.skill_dim, cfg.hidden, cfg.skill_type == "discrete",
                               cfg.dynamics_lr)  # fmt: skip
+
+
+def discriminator_quality(disc, disc_state, traj, alive, skills, xy_dims) -> dict:
+    """DIAYN runs: ``eval_reward`` (mean DIAYN reward log q(z | s') - log p(z) of the evaluation
+    transitions) and ``eval_distinctness``; there is no skill dynamics to predict with."""
+    nxt = traj[1:]
+    mask = alive[1:].reshape(-1)
+    n = jnp.asarray(nxt.reshape(-1, nxt.shape[-1])[mask])
+    z_all = np.broadcast_to(skills, nxt.shape[:2] + skills.shape[-1:])
+    z = jnp.asarray(z_all.reshape(-1, skills.shape[-1])[mask])
+    reward, _ = disc.rewards(disc_state, n, z)
+    return {"eval_reward": float(jnp.mean(reward)),
+            "eval_distinctness": distinctness(traj[-1][:, list(xy_dims)])}  # fmt: skip
+
+
+def validate(cfg: TrainConfig) -> None:
+    no_goal_fields(cfg)
+    if cfg.alt_sharing != "per-transition":
+        raise ConfigError("--alt-sharing applies to the DADS reward only (DIAYN's reward has no "
+                          "alternative skills)")  # fmt: skip
+
+
+def build_models(cfg: TrainConfig, spec: EnvSpec) -> Models:
+    """SAC on (s, z) and the skill discriminator, under the checkpoint key 'discriminator'."""
+    return Models(cfg, spec, SkillPrior(cfg.skill_type, cfg.skill_dim), sac_for(cfg, spec),
+                  discriminator_for(cfg, spec), "discriminator", WHY_NOT)  # fmt: skip
+
+
+def make_rewards(models: Models, block_rows: int | None):
+    """log q(z | s') - log p(z) with the current discriminator (no alternatives)."""
+    del block_rows
+    disc = models.skill_model
+
+    def rewards(disc_state, b, key):
+        return disc.rewards(disc_state, b["next_obs"], b["skill"])
+
+    return rewards
+
+
+def _quality(models: Models, disc_state, traj, alive, skills, key) -> dict[str, float]:
+    del key
+    return discriminator_quality(models.skill_model, disc_state, traj, alive, skills, models.spec.xy_dims)
+
+
+def _summary(cfg: TrainConfig, models: Models, row: dict) -> dict:
+    return skills_summary(cfg, models, row, float(np.log(cfg.skill_dim)) if models.prior.discrete else None)
+
+
+WHY_NOT = ("a DIAYN run: it learns a skill discriminator, not skill dynamics, so it cannot plan zero-shot "
+           "(plan with a DADS run)")  # fmt: skip
+
+METHOD = Method(
+    name="diayn",
+    build_models=build_models,
+    make_rewards=make_rewards,
+    make_evaluator=skill_grid_evaluator(_quality),
+    columns=tuple(DIAYN_COLUMNS),
+    navigator=WHY_NOT,
+    validate=validate,
+    progress=lambda row: {"r": f"{row['intrinsic_reward']:.2f}", "nll": f"{row['discriminator_loss']:.2f}",
+                          "alpha": f"{row['alpha']:.3f}"},
+    summary=_summary,
+    skill_model_name="discriminator",
+)

@@ -1,5 +1,5 @@
 """Model-based RL baselines (paper section 6.2, fig. 7): a PETS-style ensemble p(s' | s, a)
-(``dads.baselines.ensemble``) planned with MPPI over action sequences.
+(``dads.methods.ensemble``) planned with MPPI over action sequences.
 
 - The planner (``ActionPlanner``): one decision per environment step; MPPI (``planning.
   mppi_refine``, the refinement the skill planner uses) over action sequences of
@@ -45,15 +45,21 @@ import jax.numpy as jnp
 import numpy as np
 
 from dads import checkpoint
-from dads.baselines.ensemble import Ensemble, EnsembleState, action_returns
 from dads.collect import Collector
 from dads.config import ConfigError, TrainConfig
-from dads.envs import make_env, to_env_action, true_next_obs
+from dads.envs import EnvSpec, make_env, to_env_action
+from dads.method import Method
+from dads.methods.ensemble import Ensemble, EnsembleState, action_returns, ensemble_for
 from dads.metrics import MetricsLogger
 from dads.planning import MPPIConfig, mppi_refine
+from dads.plots import plot_navigation
+from dads.protocols import goal_set
 from dads.replay import ReplayBuffer
+from dads.run_dir import check_finite, prepare_run_dir, resume_at, save_rotating
 from dads.runs import LoadedRun, Models, load_latest, spec_to_json
+from dads.skills import SkillPrior
 from dads.tasks import REACH_RADIUS, eval_navigation, goal_task, navigation_metrics, parse_goal
+from dads.zero_shot import NavigationResult, no_random_skills, record_episodes, xy_reached
 
 ACTION_SIGMA = 0.25
 """Fixed MPPI sampling variance of the actions (std 0.5): PETS's initial CEM variance for [-1, 1]."""
@@ -77,6 +83,8 @@ PER_ENV = {
                 dynamics_steps=200, buffer_size=1_000_000, goal_range=15.0, eval_every=10),
 }  # fmt: skip
 """Point-mass goals are 0.4 x the Ant ones (its random-goals test set at ``--scale 0.4``)."""
+
+MBRL_VARIANTS = ("random", "weak-oracle", "strong-oracle")
 
 MBRL_COLUMNS = [
     "iteration", "env_steps", "episodes", "model_nll", "model_error", "plan_ms", "env_steps_per_s",
@@ -174,8 +182,6 @@ def eval_goals(cfg: TrainConfig) -> np.ndarray:
     """Training-time evaluation goals: strong-oracle's goal; else the first ``EVAL_GOALS`` seeded
     random-goals draws at least 5 m from the start (as fig. 7's), scaled from [-15, 15]^2 to
     [-goal_range, goal_range]^2 (the test distribution)."""
-    from dads.protocols import goal_set
-
     if cfg.mbrl_variant == "strong-oracle":
         return np.asarray([parse_goal(cfg.goal)], np.float32)
     goals = goal_set("random-goals", num_random=EVAL_GOALS, min_distance=5.0) * cfg.goal_range / 15.0
@@ -205,40 +211,37 @@ def run_episodes(ens: Ensemble, state: EnsembleState, cfg: TrainConfig, xy_dims,
     """One planner episode of ``steps`` steps to each goal (n, 2), all in lockstep. Returns
     (positions (steps+1, n, 2) u_0 first, actions (steps, n, A), metrics per goal, frames)."""
     goals = np.asarray(goals, np.float32).reshape(-1, 2)
-    n, xy = len(goals), list(xy_dims[:2])
+    n = len(goals)
     venv, _ = make_env(replace(cfg, episode_length=steps), num_envs=n,
                        render_mode="rgb_array" if render else None)  # fmt: skip
     planner = ActionPlanner(ens, cfg, xy_dims, n, sparse, sparse_reward)
-    key = jax.random.PRNGKey(seed)
-    frames: list[np.ndarray] = []
+    keys = jax.random.split(jax.random.PRNGKey(seed), steps)
+    actions: list[np.ndarray] = []
+
+    def step_action(t, obs):
+        a, _ = planner(state, obs, goals, keys[t])
+        actions.append(a)
+        return to_env_action(a, venv.single_action_space)
+
     try:
         obs, _ = venv.reset(seed=seed)
-        positions, actions, live = [obs[:, xy].copy()], [], np.ones(n, bool)
-        for k in jax.random.split(key, steps):
-            a, _ = planner(state, obs, goals, k)
-            actions.append(a)
-            nxt, _, term, trunc, info = venv.step(to_env_action(a, venv.single_action_space))
-            pos = true_next_obs(nxt, term | trunc, info)[:, xy]
-            pos[~live] = positions[-1][~live]
-            positions.append(pos)
-            live &= ~term
-            obs = nxt
-            if render:
-                frames.append(venv.envs[0].render())
+        traj, frames = record_episodes(venv, obs, obs[:, list(xy_dims[:2])].copy(), step_action, steps,
+                                       xy_reached(xy_dims), render)  # fmt: skip
     finally:
         venv.close()
-    traj = np.stack(positions)
     metrics = [navigation_metrics(traj[1:, i], goals[i], REACH_RADIUS) for i in range(n)]
     return traj, np.stack(actions), metrics, frames
 
 
 def navigate(run: LoadedRun, goals: np.ndarray, sparse: bool = False, steps: int = 200, seed: int = 0,
-             sparse_reward: str = "released", render: bool = False):  # fmt: skip
-    """``zero_shot.navigate`` for an MBRL run: the action planner on its model."""
-    from dads.zero_shot import NavigationResult
-
+             sparse_reward: str = "released", render: bool = False, random_skills: bool = False,
+             **ignored) -> NavigationResult:  # fmt: skip
+    """``Method.navigator`` of MBRL: the action planner on its model (the skill planner's
+    ``planner``, ``make_task`` and ``deterministic`` do not apply)."""
+    del ignored
+    no_random_skills(run, random_skills)
     spec = run.models.spec
-    traj, actions, metrics, frames = run_episodes(run.models.skill_model, run.dynamics_state, run.models.cfg,
+    traj, actions, metrics, frames = run_episodes(run.models.skill_model, run.skill_state, run.models.cfg,
                                                   spec.xy_dims, goals, steps, seed, sparse, sparse_reward,
                                                   render)  # fmt: skip
     goals = np.asarray(goals, np.float32).reshape(-1, 2)
@@ -250,17 +253,15 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], 
     """Train an MBRL baseline as ``cfg`` says (module docstring); returns the summary also written
     to summary.json. ``resume=True`` continues the run in ``cfg.run_dir``; ``on_row`` as
     ``dads.trainer.train``'s."""
-    from dads.trainer import _check_finite, _prepare_run_dir, resume_at, save_rotating
-
     cfg.validate()
     with contextlib.ExitStack() as stack:
         venv, spec = make_env(cfg)
         stack.callback(venv.close)
         if len(spec.xy_dims) < 2:
             raise ConfigError(f"goal navigation needs x-y coordinates; {cfg.env} declares {spec.xy_dims}")
-        run_dir, lock = _prepare_run_dir(cfg, resume)
+        run_dir, lock = prepare_run_dir(cfg, resume)
         stack.callback(lock.close)
-        models = Models.build(cfg, spec)
+        models = build_models(cfg, spec)
         ens: Ensemble = models.skill_model
         xy = list(spec.xy_dims[:2])
         n = cfg.num_envs
@@ -324,7 +325,7 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], 
             idx = sample_rng.integers(0, len(buffer), (cfg.dynamics_steps, ens.members, cfg.batch_size))
             new_state, info = fit(state, data["obs"][idx], data["action"][idx], data["next_obs"][idx])
             infos = {k: float(v) for k, v in info.items()}
-            _check_finite(iteration, {}, {"model parameters": new_state.params})
+            check_finite(iteration, {}, {"model parameters": new_state.params})
             state = new_state
             train_s = time.time() - t0
             row = {"iteration": iteration, "env_steps": env_steps, "episodes": episodes, **infos,
@@ -350,11 +351,51 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], 
 
 
 def _evaluate(ens, state, cfg, spec, goals, run_dir, name, env_steps) -> dict[str, float]:
-    from dads.plots import plot_navigation
-
     traj, _, metrics, _ = run_episodes(ens, state, cfg, spec.xy_dims, goals, cfg.episode_length,
                                        cfg.seed + 12345)  # fmt: skip
     out = eval_navigation(metrics)
     title = f"MBRL {cfg.mbrl_variant}, {env_steps} steps, Delta={out['eval_delta']:.2f}"
     plot_navigation(traj, goals, run_dir / "plots" / f"navigation_{name}.png", title, REACH_RADIUS)
     return out
+
+
+def validate(cfg: TrainConfig) -> None:
+    if cfg.mbrl_variant not in MBRL_VARIANTS:
+        raise ConfigError(f"--variant must be one of {', '.join(MBRL_VARIANTS)}, "
+                          f"got {cfg.mbrl_variant!r}")  # fmt: skip
+    if cfg.skills_run:
+        raise ConfigError("--skills-run is for meta-controller runs (dads hierarchical)")
+    if (cfg.mbrl_variant == "strong-oracle") != bool(cfg.goal):
+        raise ConfigError("--goal X,Y is required by --variant strong-oracle and only by it "
+                          "(the others train without a fixed goal)")  # fmt: skip
+    if cfg.goal:
+        try:
+            parse_goal(cfg.goal)
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
+    for name in ("ensemble_size", "plan_horizon", "plan_candidates", "plan_refinements"):
+        if getattr(cfg, name) < 1:
+            raise ConfigError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(cfg, name)}")
+
+
+def build_models(cfg: TrainConfig, spec: EnvSpec) -> Models:
+    """The ensemble p(s' | s, a) in the skill model's place (checkpoint key 'model'), no SAC."""
+    return Models(cfg, spec, SkillPrior("continuous", 0), None, ensemble_for(cfg, spec), "model",
+                  "a model-based RL run: an action model p(s' | s, a), with no skills")  # fmt: skip
+
+
+METHOD = Method(
+    name="mbrl",
+    defaults=lambda env, values: mbrl_config(env, values.pop("mbrl_variant", "random"),
+                                             values.pop("goal", ""), **values),
+    build_models=build_models,
+    make_evaluator=lambda models, run_dir, stack: None,  # its own loop evaluates (``_evaluate``)
+    columns=tuple(MBRL_COLUMNS),
+    navigator=navigate,
+    validate=validate,
+    train=train_mbrl,
+    trained_by="model-based RL is trained with `dads mbrl --variant VARIANT`",
+    no_skills="a MBRL run, with no skills to analyze; measure it with dads evaluate",
+    no_export="dads export writes a policy and its skill model; an MBRL run has no policy (its checkpoint "
+              "holds the model: plan or evaluate the run directory)",
+)

@@ -1,0 +1,124 @@
+"""The code's shape (docs/architecture.md): the import layers hold and can fail, the core names no
+method, no module imports another's private names, and a method registered from this file alone
+trains through `dads train --algorithm NAME`."""
+
+import ast
+import csv
+import re
+import shutil
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "src" / "dads"
+LINT = Path(sys.executable).with_name("lint-imports")
+
+
+def _lint(tmp_path: Path, edit=None) -> subprocess.CompletedProcess:
+    """lint-imports with the project's contracts on a copy of src/dads (``edit(copy)`` first)."""
+    copy = tmp_path / "src"
+    shutil.copytree(SRC, copy / "dads", ignore=shutil.ignore_patterns("__pycache__"))
+    if edit:
+        edit(copy / "dads")
+    shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
+    return subprocess.run([str(LINT), "--config", str(tmp_path / "pyproject.toml"), "--no-cache"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                          env={"PYTHONPATH": str(copy), "PATH": "/usr/bin:/bin"})  # fmt: skip
+
+
+def test_import_layers_hold(tmp_path):
+    r = _lint(tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "2 kept, 0 broken" in r.stdout
+
+
+def test_an_upward_import_breaks_the_layers(tmp_path):
+    def bad(pkg: Path):  # a leaf importing the trainer
+        (pkg / "tasks.py").write_text((pkg / "tasks.py").read_text() + "\nfrom dads import trainer  # noqa\n")
+
+    r = _lint(tmp_path, bad)
+    assert r.returncode == 1 and "dads.tasks is not allowed to import dads.trainer" in r.stdout, r.stdout
+
+
+def test_the_core_importing_a_method_module_breaks_a_contract(tmp_path):
+    def bad(pkg: Path):  # the CLI (above the methods in the layers) naming one directly
+        (pkg / "cli.py").write_text((pkg / "cli.py").read_text() + "\nfrom dads.methods import gcrl  # noqa\n")
+
+    r = _lint(tmp_path, bad)
+    assert r.returncode == 1 and "the core never imports a method module BROKEN" in r.stdout, r.stdout
+
+
+def test_the_core_names_no_method():
+    pattern = re.compile(r"algorithm (==|!=|in|not in)\b")
+    found = [f"{p.relative_to(SRC)}:{i}" for p in SRC.rglob("*.py") if "methods" not in p.parts
+             for i, line in enumerate(p.read_text().splitlines(), 1) if pattern.search(line)]  # fmt: skip
+    assert not found, found
+
+
+def test_no_module_imports_private_names_of_another():
+    found = []
+    for p in SRC.rglob("*.py"):
+        for node in ast.walk(ast.parse(p.read_text())):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("dads"):
+                found += [f"{p.name}: {node.module}.{a.name}" for a in node.names
+                          if a.name.startswith("_") and a.name != "__version__"]  # fmt: skip
+    assert not found, found
+
+
+# ---- a method registered from this file alone ------------------------------------------------
+
+
+def _random_skills_method():
+    """'random-skills': DADS's models and evaluation, but the policy is never trained (its SAC
+    phase gets a zero reward and no updates are kept), the planner's baseline."""
+    from dads.method import Method, get_method
+
+    dads_method = get_method("dads")
+
+    def make_rewards(models, block_rows):
+        import jax.numpy as jnp
+
+        def rewards(skill_state, b, key):
+            zero = jnp.zeros(b["obs"].shape[0])
+            return zero, {"intrinsic_reward": jnp.mean(zero)}
+
+        return rewards
+
+    return replace(dads_method, name="random-skills", make_rewards=make_rewards,
+                   progress=lambda row: {"r": "0"})  # fmt: skip
+
+
+def test_a_method_registered_in_a_test_trains_through_the_cli(tmp_path, capsys):
+    from dads.cli import main
+    from dads.method import method_names, register, unregister
+
+    register(_random_skills_method())
+    try:
+        assert "random-skills" in method_names()
+        run = tmp_path / "rs"
+        code = main(["train", "--algorithm", "random-skills", "--total-env-steps", "400", "--collect-steps",
+                     "100", "--initial-collect-steps", "100", "--dynamics-steps", "2", "--agent-steps", "2",
+                     "--batch-size", "32", "--num-alt-skills", "8", "--eval-skills", "4", "--no-progress",
+                     "--run-dir", str(run)])  # fmt: skip
+    finally:
+        unregister("random-skills")
+    assert code == 0, capsys.readouterr().err
+    rows = list(csv.DictReader(open(run / "metrics.csv")))
+    assert [int(r["env_steps"]) for r in rows] == [208, 312, 416]  # 8 envs: 13 steps each per 100
+    assert all(float(r["intrinsic_reward"]) == 0.0 for r in rows)
+    assert np.isfinite(float(rows[-1]["eval_distinctness"]))
+    assert (run / "checkpoints").is_dir() and (run / "summary.json").is_file()
+    # once unregistered, the name is refused in one line
+    assert main(["train", "--algorithm", "random-skills", "--run-dir", str(tmp_path / "x")]) == 2
+
+
+def test_unknown_algorithm_is_refused_with_the_registered_names():
+    from dads.config import ConfigError, preset_config
+
+    with pytest.raises(ConfigError, match="dads, diayn, hierarchical, gcrl, mbrl"):
+        preset_config("point-mass", algorithm="lsd").validate()

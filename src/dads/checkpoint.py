@@ -3,18 +3,21 @@ version, the config and a checksum; written atomically (temporary file, fsync, r
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
+import re
 from pathlib import Path
 from typing import Any
 
 import jax
 import numpy as np
 
-from dads.errors import CheckpointError, CheckpointMismatch
+from dads.errors import DISK_FULL_ERRNOS, CheckpointError, CheckpointMismatch, DiskFullError, disk_full
 
-__all__ = ["CheckpointError", "CheckpointMismatch", "atomic_write_bytes", "load", "save"]
+__all__ = ["CheckpointError", "CheckpointMismatch", "DiskFullError", "atomic_write_bytes", "load",
+           "open_nofollow", "save"]  # fmt: skip
 
 FORMAT_VERSION = 1
 META_KEY = "__meta__"
@@ -33,20 +36,75 @@ def _digest(arrays: dict[str, np.ndarray]) -> str:
     return h.hexdigest()
 
 
+_NOFOLLOW_FLAGS = {"r": os.O_RDONLY, "w": os.O_WRONLY | os.O_CREAT | os.O_TRUNC,
+                   "a": os.O_WRONLY | os.O_CREAT | os.O_APPEND,
+                   "x": os.O_WRONLY | os.O_CREAT | os.O_EXCL}  # fmt: skip
+
+
+def open_nofollow(path: Path, mode: str = "w", **kwargs):
+    """``open(path, mode)`` that never follows a symbolic link at ``path`` (OSError ELOOP): a link
+    planted in a run directory does not get its target overwritten. For files written in place
+    (the lock file, an appended log); ``kwargs`` go to ``open`` (``newline``, ``encoding``)."""
+    base = mode.replace("b", "").replace("t", "")
+    flags = _NOFOLLOW_FLAGS[base.rstrip("+")]
+    if base.endswith("+"):
+        flags = (flags & ~os.O_WRONLY) | os.O_RDWR
+    fd = os.open(path, flags | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0), 0o666)
+    try:
+        return os.fdopen(fd, mode, **kwargs)
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def _create_exclusive(tmp: Path) -> int:
+    """A new file at ``tmp`` (O_CREAT | O_EXCL | O_NOFOLLOW). A stale one left by a crashed writer,
+    or a symlink planted there, is unlinked first (the link itself, never its target)."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
+    for attempt in range(3):
+        try:
+            return os.open(tmp, flags, 0o666)
+        except FileExistsError:
+            if attempt == 2:
+                raise
+            try:
+                os.unlink(tmp)  # a directory there is an OSError: not ours to remove
+            except FileNotFoundError:
+                pass
+    raise AssertionError("unreachable")
+
+
 def atomic_write_bytes(path: Path, write) -> None:
-    """Call ``write(fileobj)`` on a temporary file, fsync it, and rename it to ``path``."""
+    """Call ``write(fileobj)`` on a temporary file, fsync it, and rename it to ``path``.
+
+    The temporary file (``.NAME.tmp`` beside ``path``) is created exclusively and never through a
+    symlink; the rename replaces whatever is at ``path`` (a symlink there is replaced, its target
+    left alone). On any failure the temporary file is removed and ``path`` is unchanged; running
+    out of space (ENOSPC, EDQUOT) raises ``DiskFullError`` with one line naming ``path`` and the
+    run's last good checkpoint."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as f:
-        write(f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    dir_fd = os.open(path.parent, os.O_RDONLY)
     try:
-        os.fsync(dir_fd)
-    finally:
-        os.close(dir_fd)
+        fd = _create_exclusive(tmp)
+        try:
+            with os.fdopen(fd, "wb") as f:
+                write(f)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+            raise
+        dir_fd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(dir_fd)
+        finally:
+            os.close(dir_fd)
+    except OSError as e:
+        if e.errno in DISK_FULL_ERRNOS and not isinstance(e, DiskFullError):
+            raise disk_full(path) from None
+        raise
 
 
 def save(path: Path, tree: Any, meta: dict[str, Any], extra: dict[str, np.ndarray] | None = None):
@@ -59,12 +117,72 @@ def save(path: Path, tree: Any, meta: dict[str, Any], extra: dict[str, np.ndarra
     atomic_write_bytes(Path(path), lambda f: np.savez(f, **arrays, **{META_KEY: blob}))
 
 
-def load(path: Path, template: Any) -> tuple[Any, dict[str, Any], dict[str, np.ndarray]]:
+TRAINING_META = ("iteration", "env_steps", "episodes", "rng")
+"""What a rotating or kept training checkpoint (``ckpt_<N>.npz``) must hold to be resumed from."""
+_CKPT_NAME = re.compile(r"ckpt_\d+\.npz")
+
+
+def _meta_error(path: Path, why: str) -> CheckpointError:
+    return CheckpointError(f"{path} has unreadable metadata: {why}")
+
+
+def _read_meta(path: Path, raw: np.ndarray) -> dict[str, Any]:
+    """The metadata dict of a checkpoint; CheckpointError for anything that is not a JSON object
+    in UTF-8 (a file from elsewhere, or bytes changed on disk)."""
+    if raw.dtype != np.uint8 or raw.ndim != 1:
+        raise _meta_error(path, f"an array of {raw.dtype} with shape {raw.shape}, not bytes")
+    try:
+        meta = json.loads(raw.tobytes().decode("utf-8"))
+    except UnicodeDecodeError:
+        raise _meta_error(path, "not UTF-8") from None
+    except RecursionError:
+        raise _meta_error(path, "JSON nested too deeply") from None
+    except ValueError as e:  # JSONDecodeError, or an int too long to convert
+        raise _meta_error(path, f"not valid JSON ({str(e).splitlines()[0][:80]})") from None
+    if not isinstance(meta, dict):
+        raise _meta_error(path, f"a JSON {type(meta).__name__}, not an object")
+    return meta
+
+
+def _check_meta(path: Path, meta: dict[str, Any], require: tuple[str, ...]) -> None:
+    """The fields a resume reads, each of the right type when present; those in ``require``
+    present."""
+    for key in require:
+        if key not in meta:
+            raise _meta_error(path, f"no {key!r}")
+    for key in ("iteration", "env_steps", "episodes"):
+        v = meta.get(key, 0)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise _meta_error(path, f"{key!r} must be a non-negative integer, got {v!r:.40}")
+    for key in ("config", "env_spec"):
+        if key in meta and not isinstance(meta[key], dict):
+            raise _meta_error(path, f"{key!r} must be an object")
+    if "rng" in meta:
+        rng = meta["rng"]
+        if not isinstance(rng, dict):
+            raise _meta_error(path, "'rng' must be an object")
+        for name in ("collector", "sample") if "rng" in require else ():
+            if name not in rng:
+                raise _meta_error(path, f"'rng' has no {name!r}")
+        for name, state in rng.items():
+            try:  # what the trainer does with it on resume, on a throwaway generator
+                np.random.default_rng(0).bit_generator.state = state
+            except Exception:
+                raise _meta_error(path, f"'rng' {name!r} is not a generator state") from None
+
+
+def load(path: Path, template: Any, require: tuple[str, ...] | None = None
+         ) -> tuple[Any, dict[str, Any], dict[str, np.ndarray]]:  # fmt: skip
     """Read a checkpoint into the structure of ``template``; returns (tree, meta, extra).
 
-    Raises CheckpointError if the file is unreadable, fails its checksum, or was written for a
-    different architecture (a missing, extra or differently shaped array)."""
+    Raises CheckpointError if the file is unreadable, its metadata is not a JSON object with the
+    fields a resume reads (``require``; by default ``TRAINING_META`` for a training checkpoint
+    ``ckpt_<N>.npz`` and none for other files, e.g. an exported ``model.npz``), it fails its
+    checksum, or was written for a different architecture (a missing, extra or differently shaped
+    array: CheckpointMismatch)."""
     path = Path(path)
+    if require is None:
+        require = TRAINING_META if _CKPT_NAME.fullmatch(path.name) else ()
     try:
         with np.load(path, allow_pickle=False) as f:
             arrays = {k: f[k] for k in f.files}
@@ -72,13 +190,14 @@ def load(path: Path, template: Any) -> tuple[Any, dict[str, Any], dict[str, np.n
         raise CheckpointError(f"cannot read checkpoint {path}: {type(e).__name__}: {e}") from None
     if META_KEY not in arrays:
         raise CheckpointError(f"{path} is not a dads checkpoint (no metadata)")
-    meta = json.loads(arrays.pop(META_KEY).tobytes().decode())
+    meta = _read_meta(path, arrays.pop(META_KEY))
     if meta.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(
-            f"{path} has format version {meta.get('format_version')}, expected {FORMAT_VERSION}"
+            f"{path} has format version {meta.get('format_version')!r:.40}, expected {FORMAT_VERSION}"
         )
     if meta.get("sha256") != _digest(arrays):
         raise CheckpointError(f"{path} is corrupt (checksum mismatch)")
+    _check_meta(path, meta, require)
     extra = {k[len("extra/"):]: v for k, v in arrays.items() if k.startswith("extra/")}
     leaves, treedef = jax.tree_util.tree_flatten_with_path(template)
     restored = []

@@ -15,10 +15,20 @@ import sys
 from pathlib import Path
 
 from dads.config import ALGORITHMS, PRESETS, TrainConfig, field_docs, preset_config
-from dads.errors import CheckpointError, ConfigError, NumericsError
+from dads.errors import (
+    DISK_FULL_ERRNOS,
+    CheckpointError,
+    ConfigError,
+    DiskFullError,
+    NumericsError,
+    disk_full,
+)
 
 EXIT_USAGE = 2
 EXIT_NUMERICS = 3
+EXIT_DISK_FULL = 4
+"""No space left on the device (or quota) writing a run file: the last good checkpoint stays, no
+temporary file is left; free space and ``--resume``."""
 
 
 def _one_line(message: str) -> str:
@@ -532,6 +542,15 @@ def main(argv: list[str] | None = None) -> int:
     except NumericsError as e:  # a diverged run; its last good checkpoint is kept
         print(f"dads: error: {_one_line(e)}", file=sys.stderr)
         return EXIT_NUMERICS
+    except DiskFullError as e:
+        print(f"dads: error: {_one_line(e)}", file=sys.stderr)
+        return EXIT_DISK_FULL
+    except OSError as e:  # a write that ran out of space outside the atomic writers (a plot, a log)
+        if e.errno not in DISK_FULL_ERRNOS:
+            raise
+        run_dir = getattr(ns, "resume", None) or getattr(ns, "run_dir", None)
+        print(f"dads: error: {_one_line(disk_full(e.filename, run_dir))}", file=sys.stderr)
+        return EXIT_DISK_FULL
     except KeyboardInterrupt:
         print("dads: interrupted", file=sys.stderr)
         return 130

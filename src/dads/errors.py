@@ -1,5 +1,10 @@
 """The errors the command line turns into one line on stderr and a non-zero exit status."""
 
+from __future__ import annotations
+
+import errno
+from pathlib import Path
+
 
 class ConfigError(ValueError):
     """A configuration or command-line value is not allowed. One line naming the value (exit 2)."""
@@ -16,3 +21,44 @@ class NumericsError(RuntimeError):
 
 class CheckpointMismatch(CheckpointError):
     """A readable checkpoint written for a different architecture (never skipped silently)."""
+
+
+class DiskFullError(OSError):
+    """No space left on the device (or the quota is spent) while writing a run file. The write
+    left no temporary file behind and the last complete checkpoint stays (exit 4). Its message is
+    one line: what was being written, the last good checkpoint, and what to do."""
+
+    def __init__(self, message: str):
+        super().__init__(message)
+        self.errno = errno.ENOSPC
+
+
+DISK_FULL_ERRNOS = (errno.ENOSPC, errno.EDQUOT)
+
+
+def _last_checkpoint(path: Path) -> Path | None:
+    """The newest complete rotating checkpoint of the run that ``path`` belongs to (a run's files
+    are RUN/x, RUN/checkpoints/x or RUN/checkpoints/kept/x), or None."""
+    import re
+
+    for d in list(Path(path).parents)[:3]:
+        ckpts = d / "checkpoints"
+        if ckpts.is_dir():
+            found = [(int(m.group(1)), p) for p in ckpts.iterdir()
+                     if (m := re.fullmatch(r"ckpt_(\d+)\.npz", p.name)) and p.is_file()]  # fmt: skip
+            return max(found)[1] if found else None
+    return None
+
+
+def disk_full(path: str | Path | None, run_dir: str | Path | None = None) -> DiskFullError:
+    """The DiskFullError for a write of ``path`` that ran out of space (None: a file of ``run_dir``
+    not known here): "no space left on device writing PATH: the last good checkpoint is CKPT; free
+    space and --resume"."""
+    what = str(path) if path is not None else f"a file in {run_dir}" if run_dir else "a file"
+    where = Path(run_dir) / "x" if run_dir else Path(path) if path is not None else None
+    last = _last_checkpoint(where) if where is not None else None
+    if last is None:
+        return DiskFullError(f"no space left on device writing {what}: the run has no checkpoint yet; "
+                             "free space and start it again")  # fmt: skip
+    return DiskFullError(f"no space left on device writing {what}: the last good checkpoint is {last}; "
+                         "free space and --resume")  # fmt: skip

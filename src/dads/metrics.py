@@ -26,12 +26,19 @@ counts low-level environment steps.
 
 from __future__ import annotations
 
+import bisect
+import contextlib
 import csv
+import io
 import math
+import os
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
 from tensorboardX import SummaryWriter
+
+from dads.errors import DISK_FULL_ERRNOS, DiskFullError, disk_full
 
 COLUMNS = [
     "iteration", "env_steps", "episodes", "intrinsic_reward", "log_q_true", "log_q_alt",
@@ -55,23 +62,50 @@ HIERARCHICAL_COLUMNS = [
 
 class MetricsLogger:
     """Appends rows to ``metrics.csv`` and scalars to TensorBoard events in ``run_dir/tb``; then
-    hands each row to ``on_row`` when given (e.g. ``dads sweep`` reporting to Ray Tune)."""
+    hands each row to ``on_row`` when given (e.g. ``dads sweep`` reporting to Ray Tune).
+
+    A new (or empty) file gets the header of ``columns`` at once, flushed and fsynced, so a kill
+    before the first row leaves the run's column names on disk. Every row is flushed; ``sync()``
+    also fsyncs them (the trainer calls it before writing a checkpoint, so the rows on disk are
+    never older than the checkpoint). The file is never opened through a symlink. A full disk
+    raises ``DiskFullError`` (one line)."""
 
     def __init__(self, run_dir: Path, tensorboard: bool = True, columns: list[str] = COLUMNS,
                  on_row: Callable[[dict], None] | None = None):  # fmt: skip
+        from dads.checkpoint import open_nofollow
+
         self.on_row = on_row
         self.path = Path(run_dir) / "metrics.csv"
-        new = not self.path.exists()
-        self._file = open(self.path, "a", newline="")
-        self._csv = csv.DictWriter(self._file, fieldnames=columns, extrasaction="ignore")
-        if new:
-            self._csv.writeheader()
-        self._tb = SummaryWriter(str(Path(run_dir) / "tb")) if tensorboard else None
+        self._full = False  # a write found the disk full (reported then, not again on close)
+        self._file = open_nofollow(self.path, "a", newline="")
+        self._tb = None
+        try:
+            self._csv = csv.DictWriter(self._file, fieldnames=columns, extrasaction="ignore")
+            if os.fstat(self._file.fileno()).st_size == 0:
+                with self._disk_full_is_one_line():
+                    self._csv.writeheader()
+                    self.sync()
+            self._tb = SummaryWriter(str(Path(run_dir) / "tb")) if tensorboard else None
+        except BaseException:
+            self._file.close()
+            raise
+
+    @contextlib.contextmanager
+    def _disk_full_is_one_line(self):
+        try:
+            yield
+        except OSError as e:
+            if e.errno in DISK_FULL_ERRNOS:
+                self._full = True
+                if not isinstance(e, DiskFullError):
+                    raise disk_full(self.path) from None
+            raise
 
     def log(self, row: dict[str, float]) -> None:
         clean = {k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()}
-        self._csv.writerow(clean)
-        self._file.flush()
+        with self._disk_full_is_one_line():
+            self._csv.writerow(clean)
+            self._file.flush()
         if self._tb is not None:
             step = int(row["env_steps"])
             for k, v in row.items():
@@ -81,10 +115,42 @@ class MetricsLogger:
         if self.on_row is not None:
             self.on_row(dict(row))
 
+    def sync(self) -> None:
+        """Flush the rows written so far and fsync them to disk."""
+        with self._disk_full_is_one_line():
+            self._file.flush()
+            os.fsync(self._file.fileno())
+
     def close(self) -> None:
-        self._file.close()
-        if self._tb is not None:
-            self._tb.close()
+        """Close the CSV and the TensorBoard writer. After a write found the disk full (already
+        raised as DiskFullError), closing does not raise it again; failing TensorBoard writes are
+        dropped: the events are a view of metrics.csv, and the error that stopped the run is the
+        one to report."""
+        reported = self._full
+        try:
+            with self._disk_full_is_one_line():
+                self._file.close()
+        except OSError as e:
+            if not (reported and e.errno in DISK_FULL_ERRNOS):
+                raise
+        finally:
+            if self._tb is not None:
+                tb, self._tb = self._tb, None
+                with contextlib.suppress(OSError):
+                    tb.close()
+
+
+def fsync_metrics(run_dir: Path) -> None:
+    """fsync ``run_dir/metrics.csv`` (rows another handle has flushed), if it exists."""
+    path = Path(run_dir) / "metrics.csv"
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW)
+    except FileNotFoundError:
+        return
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def read_metrics(run_dir: Path) -> list[dict[str, float]]:
@@ -93,18 +159,99 @@ def read_metrics(run_dir: Path) -> list[dict[str, float]]:
         return [{k: float(v) if v != "" else math.nan for k, v in r.items()} for r in csv.DictReader(f)]
 
 
-def truncate_metrics(run_dir: Path, iteration: int) -> None:
-    """Keep the file's header (the run's own columns: DADS, DIAYN or meta-controller) and the rows
-    up to ``iteration`` (a resumed run continues after it); a row torn by a kill is dropped.
-    Rewritten atomically."""
+def _ranges(numbers: list[int]) -> str:
+    """[3, 4, 5, 9] -> '3-5, 9' (sorted input)."""
+    runs: list[list[int]] = []
+    for n in numbers:
+        if runs and n == runs[-1][1] + 1:
+            runs[-1][1] = n
+        else:
+            runs.append([n, n])
+    return ", ".join(str(a) if a == b else f"{a}-{b}" for a, b in runs)
+
+
+def _longest_increasing(values: list[int]) -> list[int]:
+    """Indices of a longest strictly increasing subsequence of ``values`` (a repeated value keeps
+    its first occurrence)."""
+    tails: list[int] = []  # tails[k]: index of the smallest last value of an increasing run of k + 1
+    tail_values: list[int] = []
+    prev = [-1] * len(values)
+    for i, v in enumerate(values):
+        k = bisect.bisect_left(tail_values, v)
+        if k < len(tails) and tail_values[k] == v:
+            continue  # a duplicate: the earlier row stays
+        if k == len(tails):
+            tails.append(i)
+            tail_values.append(v)
+        else:
+            tails[k], tail_values[k] = i, v
+        prev[i] = tails[k - 1] if k else -1
+    out, i = [], tails[-1] if tails else -1
+    while i >= 0:
+        out.append(i)
+        i = prev[i]
+    return out[::-1]
+
+
+def truncate_metrics(run_dir: Path, iteration: int, columns: list[str] | None = None) -> None:
+    """Repair ``metrics.csv`` for a resume from the checkpoint of ``iteration`` N: keep the file's
+    header (the run's own columns: DADS, DIAYN, meta-controller, MBRL) and exactly the rows of
+    iterations 1..N in order: a torn last line (no line end), malformed rows, duplicated or
+    out-of-order iterations and rows past N are dropped. One warning names what was dropped and
+    the iterations that have no row. A file without a header (0 bytes: killed before it reached
+    the disk) gets the header of ``columns``; without ``columns`` it is left empty, for the
+    resumed ``MetricsLogger`` to write its header. Rewritten atomically, and only if it changes;
+    a full disk raises ``DiskFullError``."""
     from dads.checkpoint import atomic_write_bytes
 
     path = Path(run_dir) / "metrics.csv"
-    if not path.exists():
+    data = path.read_bytes() if path.exists() else None
+    lines = (data or b"").splitlines(keepends=True)
+    header = next(csv.reader([lines[0].decode("utf-8", "replace")]), []) if lines else []
+    if not (lines and lines[0].endswith((b"\n", b"\r")) and header[:1] == ["iteration"] and all(header)):
+        header, body = (list(columns) if columns else []), lines[1:] if lines else []
+    else:
+        body = lines[1:]
+    bad, past, torn = 0, 0, False  # rows past the checkpoint are redone by the resume: no warning
+    rows: list[list[str]] = []
+    for n, line in enumerate(body):
+        text = line.decode("utf-8", "replace")
+        if not text.strip():
+            continue
+        if n == len(body) - 1 and not line.endswith((b"\n", b"\r")):
+            torn = True
+            continue
+        r = next(csv.reader([text]), [])
+        if not (header and len(r) == len(header) and r[0].isascii() and r[0].isdigit()):
+            bad += 1
+        elif int(r[0]) > iteration:
+            past += 1
+        elif int(r[0]) >= 1:
+            rows.append(r)
+        else:
+            bad += 1
+    keep = [rows[i] for i in _longest_increasing([int(r[0]) for r in rows])]
+    bad += len(rows) - len(keep)
+    have = {int(r[0]) for r in keep}
+    missing = [i for i in range(1, iteration + 1) if i not in have]
+    if bad or missing:
+        what = []
+        if bad:
+            what.append(f"dropped {bad} row{'s' * (bad != 1)} (malformed, duplicated or out of order)")
+        if torn:
+            what.append("dropped a torn last line")
+        if missing:
+            what.append(f"no row{'s' * (len(missing) != 1)} for iteration{'s' * (len(missing) != 1)} "
+                        f"{_ranges(missing)}")  # fmt: skip
+        warnings.warn(f"{path}: " + "; ".join(what) + f" (kept {len(keep)} of iterations 1..{iteration})",
+                      stacklevel=2)  # fmt: skip
+    out = io.StringIO()
+    if header:
+        writer = csv.writer(out)  # the excel dialect, as csv.DictWriter in MetricsLogger
+        writer.writerow(header)
+        writer.writerows(keep)
+    new = out.getvalue().encode()
+    if data is None and not new:
         return
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
-    header = rows[0] if rows else COLUMNS
-    keep = [r for r in rows[1:] if len(r) == len(header) and r[0].isdigit() and int(r[0]) <= iteration]
-    lines = [",".join(header)] + [",".join(r) for r in keep]
-    atomic_write_bytes(path, lambda f: f.write(("\n".join(lines) + "\n").encode()))
+    if new != data:
+        atomic_write_bytes(path, lambda f: f.write(new))

@@ -1,0 +1,201 @@
+"""Reading and keeping the files of a run directory safely: ``config.json`` and ``env_spec.json``
+checked field by field (one ConfigError line for anything damaged or hand-edited wrongly, never a
+traceback), and ``*.corrupt`` checkpoints set aside with only the newest few kept.
+
+A leaf module: it imports only ``dads.config`` and ``dads.errors``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import time
+import typing
+from pathlib import Path
+from typing import Any
+
+from dads.config import TrainConfig
+from dads.errors import ConfigError
+
+__all__ = ["ENV_SPEC_KEYS", "MAX_FILE_BYTES", "load_config_file", "load_env_spec_file", "set_aside_corrupt"]
+
+MAX_FILE_BYTES = 1 << 20
+"""A run's JSON files are a few KB; anything over 1 MiB is not one of them."""
+MAX_INT = 2**53
+"""No integer setting comes near this (exact in float64, far inside int64): beyond it is damage."""
+MAX_FLOAT = 1e15
+"""No real-valued setting (rates, scales, the arena) comes near this; 1e308 would overflow float32."""
+ENV_SPEC_KEYS = ("name", "obs_dim", "act_dim", "global_dims", "xy_dims")
+MAX_DIM = 1 << 20
+
+
+class _OutOfRange:
+    """A JSON number too large to be a setting (kept as text: a 5000-digit int is never converted)."""
+
+    def __init__(self, text: str):
+        self.text = text
+
+    def __repr__(self) -> str:
+        return self.text if len(self.text) <= 24 else f"{self.text[:12]}...({len(self.text)} characters)"
+
+
+def _parse_int(text: str) -> int | _OutOfRange:
+    return int(text) if len(text.lstrip("-")) <= 18 and abs(int(text)) <= MAX_INT else _OutOfRange(text)
+
+
+def _parse_float(text: str) -> float | _OutOfRange:
+    if len(text) > 64:
+        return _OutOfRange(text)
+    v = float(text)
+    return v if abs(v) <= MAX_FLOAT else _OutOfRange(text)  # 1e309 is inf here: out of range too
+
+
+def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in pairs:
+        if k in out:
+            raise ConfigError(f"field {k!r:.60} appears twice")
+        out[k] = v
+    return out
+
+
+def _read_json_object(path: Path, what: str) -> dict[str, Any]:
+    """The JSON object in ``path``; ConfigError "PATH: ..." (one line) for anything else."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            data = f.read(MAX_FILE_BYTES + 1)
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file (a run directory has its {what})") from None
+    except OSError as e:
+        raise ConfigError(f"{path}: cannot read the {what}: {e.strerror}") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise ConfigError(f"{path}: over {MAX_FILE_BYTES} bytes, not a {what}")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {e.start})") from None
+    try:
+        value = json.loads(text, parse_int=_parse_int, parse_float=_parse_float,
+                           object_pairs_hook=_no_duplicates)  # fmt: skip
+    except ConfigError as e:
+        raise ConfigError(f"{path}: {e}") from None
+    except RecursionError:
+        raise ConfigError(f"{path}: JSON nested too deeply") from None
+    except ValueError as e:
+        raise ConfigError(f"{path}: not valid JSON ({str(e).splitlines()[0][:100]})") from None
+    if not isinstance(value, dict):
+        raise ConfigError(f"{path}: a JSON {type(value).__name__}, not a JSON object (the {what})")
+    return value
+
+
+def _describe(v: Any) -> str:
+    return f"{v!r:.60}"
+
+
+def _check_field(name: str, kind: type, v: Any) -> Any:
+    """``v`` as a value of ``kind`` (an int for a float is widened), or ConfigError."""
+    if isinstance(v, _OutOfRange):
+        raise ConfigError(f"field {name!r} is out of range, got {v!r}")
+    if kind is bool:
+        if not isinstance(v, bool):
+            raise ConfigError(f"field {name!r} must be true or false, got {_describe(v)}")
+        return v
+    if kind is int:
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ConfigError(f"field {name!r} must be an integer, got {_describe(v)}")
+        return v
+    if kind is float:
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise ConfigError(f"field {name!r} must be a number, got {_describe(v)}")
+        if not math.isfinite(v):
+            raise ConfigError(f"field {name!r} must be a finite number, got {v}")
+        return float(v)
+    if kind is str:
+        if not isinstance(v, str):
+            raise ConfigError(f"field {name!r} must be a string, got {_describe(v)}")
+        return v
+    raise ConfigError(f"field {name!r} has a type this reader does not know ({kind})")
+
+
+def load_config_file(path: str | Path) -> TrainConfig:
+    """The TrainConfig of a run's ``config.json``, checked: valid UTF-8 JSON holding one object,
+    known fields only, each of its field's type (no "128" for an int, no true for 1, a float
+    field takes an int), numbers in range (no 5000-digit int, no 1e308), then
+    ``TrainConfig.validate``. Fields missing from an older run's file take their defaults.
+    Raises ConfigError "PATH: ..." (one line) otherwise."""
+    path = Path(path)
+    data = _read_json_object(path, "config.json")
+    try:
+        hints = typing.get_type_hints(TrainConfig)
+        fields = {f.name: hints[f.name] for f in dataclasses.fields(TrainConfig) if f.init}
+        unknown = sorted(set(data) - set(fields))
+        if unknown:
+            shown = [f"{k:.40}" for k in unknown[:5]]
+            raise ConfigError(f"unknown config field(s) {shown}" + (" ..." if len(unknown) > 5 else ""))
+        values = {k: _check_field(k, fields[k], v) for k, v in data.items()}
+        return TrainConfig.from_dict(values).validate()
+    except ConfigError as e:
+        raise ConfigError(f"{path}: {e}") from None
+
+
+def load_env_spec_file(path: str | Path) -> dict[str, Any]:
+    """The dict of a run's ``env_spec.json`` (``dads.runs.spec_to_json``), checked: exactly the keys
+    name (non-empty string), obs_dim and act_dim (integers >= 1), global_dims and xy_dims (lists
+    of distinct integers in [0, obs_dim)). Raises ConfigError "PATH: ..." (one line) otherwise."""
+    path = Path(path)
+    data = _read_json_object(path, "env_spec.json")
+    try:
+        unknown = sorted(set(data) - set(ENV_SPEC_KEYS))
+        if unknown:
+            raise ConfigError(f"unknown field(s) {[f'{k:.40}' for k in unknown[:5]]}")
+        for key in ENV_SPEC_KEYS:
+            if key not in data:
+                raise ConfigError(f"no {key!r} (an env_spec.json has {', '.join(ENV_SPEC_KEYS)})")
+        for v in data.values():
+            if any(isinstance(x, _OutOfRange) for x in (v if isinstance(v, list) else [v])):
+                raise ConfigError(f"a number is out of range, got {v!r:.60}")
+        if not isinstance(data["name"], str) or not data["name"]:
+            raise ConfigError(f"'name' must be a non-empty string, got {_describe(data['name'])}")
+        for key in ("obs_dim", "act_dim"):
+            v = data[key]
+            if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= MAX_DIM:
+                raise ConfigError(f"{key!r} must be an integer >= 1, got {_describe(v)}")
+        for key in ("global_dims", "xy_dims"):
+            v = data[key]
+            ok = isinstance(v, list) and all(
+                isinstance(d, int) and not isinstance(d, bool) and 0 <= d < data["obs_dim"] for d in v
+            )
+            if not ok or len(set(v)) != len(v):
+                raise ConfigError(f"{key!r} must be a list of distinct integers in [0, obs_dim = "
+                                  f"{data['obs_dim']}), got {_describe(v)}")  # fmt: skip
+    except ConfigError as e:
+        raise ConfigError(f"{path}: {e}") from None
+    return data
+
+
+def set_aside_corrupt(path: str | Path, keep: int = 3) -> Path:
+    """Rename an unreadable checkpoint ``path`` to ``path.corrupt`` (kept for a post-mortem, never
+    loaded), then remove all but the ``keep`` newest ``*.corrupt`` files of its directory, newest
+    meaning most recently set aside. Symlinks among them are removed as links (their targets are
+    left alone). Returns the new path."""
+    path = Path(path)
+    if keep < 1:
+        raise ValueError(f"keep must be >= 1, got {keep}")
+    aside = path.with_name(path.name + ".corrupt")
+    os.replace(path, aside)
+
+    def stamp(p: Path) -> int:
+        return p.lstat().st_mtime_ns
+
+    others = [p for p in path.parent.glob("*.corrupt") if p != aside and (p.is_symlink() or p.is_file())]
+    # set-aside order is the mtime order: this one gets the newest, strictly after the others
+    # (a coarse clock could give two set-asides the same time)
+    newest = max((stamp(p) for p in others), default=0)
+    now = max(time.time_ns(), newest + 1)
+    os.utime(aside, ns=(now, now), follow_symlinks=False)
+    for old in sorted(others, key=stamp, reverse=True)[keep - 1 :]:
+        old.unlink(missing_ok=True)
+    return aside

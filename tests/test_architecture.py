@@ -39,7 +39,8 @@ def test_import_layers_hold(tmp_path):
 
 def test_an_upward_import_breaks_the_layers(tmp_path):
     def bad(pkg: Path):  # a leaf importing the trainer
-        (pkg / "tasks.py").write_text((pkg / "tasks.py").read_text() + "\nfrom dads import trainer  # noqa\n")
+        tasks = pkg / "tasks.py"
+        tasks.write_text(tasks.read_text() + "\nfrom dads import trainer  # noqa\n")
 
     r = _lint(tmp_path, bad)
     assert r.returncode == 1 and "dads.tasks is not allowed to import dads.trainer" in r.stdout, r.stdout
@@ -47,7 +48,8 @@ def test_an_upward_import_breaks_the_layers(tmp_path):
 
 def test_the_core_importing_a_method_module_breaks_a_contract(tmp_path):
     def bad(pkg: Path):  # the CLI (above the methods in the layers) naming one directly
-        (pkg / "cli.py").write_text((pkg / "cli.py").read_text() + "\nfrom dads.methods import gcrl  # noqa\n")
+        cli = pkg / "cli.py"
+        cli.write_text(cli.read_text() + "\nfrom dads.methods import gcrl  # noqa\n")
 
     r = _lint(tmp_path, bad)
     assert r.returncode == 1 and "the core never imports a method module BROKEN" in r.stdout, r.stdout
@@ -76,7 +78,7 @@ def test_no_module_imports_private_names_of_another():
 def _random_skills_method():
     """'random-skills': DADS's models and evaluation, but the policy is never trained (its SAC
     phase gets a zero reward and no updates are kept), the planner's baseline."""
-    from dads.method import Method, get_method
+    from dads.method import get_method
 
     dads_method = get_method("dads")
 

@@ -5,6 +5,7 @@ import csv
 import errno
 import io
 import json
+import math
 import os
 import zipfile
 from pathlib import Path
@@ -12,9 +13,9 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
+from dads.methods.mbrl import MBRL_COLUMNS
 
 from dads import checkpoint
-from dads.baselines.mbrl import MBRL_COLUMNS
 from dads.checkpoint import CheckpointError, atomic_write_bytes, open_nofollow
 from dads.config import ConfigError, TrainConfig
 from dads.errors import DiskFullError
@@ -529,3 +530,27 @@ def test_set_aside_corrupt_leaves_other_files_and_symlink_targets(outside):
     set_aside_corrupt(run / "ckpt_000002.npz", keep=1)
     assert sorted(p.name for p in run.iterdir()) == ["ckpt_000002.npz.corrupt", "ckpt_000003.npz"]
     assert target.read_text() == "precious\n"
+
+
+def test_a_run_from_before_new_columns_gets_them_appended_and_keeps_its_rows(tmp_path):
+    from dads.metrics import MetricsLogger, read_metrics
+
+    old = ["iteration", "env_steps", "a"]
+    (tmp_path / "metrics.csv").write_text("iteration,env_steps,a\r\n1,10,0.5\r\n")
+    logger = MetricsLogger(tmp_path, tensorboard=False, columns=old + ["b"])
+    logger.log({"iteration": 2, "env_steps": 20, "a": 0.25, "b": 7.0})
+    logger.close()
+    rows = read_metrics(tmp_path)
+    assert [r["iteration"] for r in rows] == [1, 2] and rows[0]["a"] == 0.5
+    assert math.isnan(rows[0]["b"]) and rows[1]["b"] == 7.0
+
+
+def test_a_file_with_other_columns_is_appended_to_under_its_own_header(tmp_path):
+    from dads.metrics import MetricsLogger
+
+    (tmp_path / "metrics.csv").write_text("iteration,env_steps,x\r\n1,10,3\r\n")
+    logger = MetricsLogger(tmp_path, tensorboard=False, columns=["iteration", "env_steps", "y"])
+    logger.log({"iteration": 2, "env_steps": 20, "x": 4, "y": 5})
+    logger.close()
+    lines = (tmp_path / "metrics.csv").read_text().splitlines()
+    assert lines == ["iteration,env_steps,x", "1,10,3", "2,20,4"]

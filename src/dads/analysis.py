@@ -35,6 +35,7 @@ from dads.envs import make_env
 from dads.evaluation import env_policy, rollout
 from dads.method import method_for
 from dads.plots import plot_curves, plot_heatmap, plot_learning_curves, plot_traces, plot_traces_side_by_side
+from dads.run_files import load_config_file
 from dads.runs import LoadedRun, load_run
 from dads.tasks import parse_goal
 from dads.zero_shot import dynamics_predictor, navigate
@@ -251,7 +252,7 @@ def hierarchical_figure(run_dirs: list[Path], out_dir: Path, labels: list[str] |
         path = Path(d) / "config.json"
         if not path.is_file():
             raise ConfigError(f"{d} is not a dads run directory (no config.json)")
-        return TrainConfig.from_dict(json.loads(path.read_text()))
+        return load_config_file(path)
 
     cfgs = [config(d) for d in run_dirs]
     bad = [d for d, c in zip(run_dirs, cfgs, strict=True) if not c.skills_run]  # a meta-controller's

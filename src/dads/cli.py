@@ -15,7 +15,14 @@ import sys
 from pathlib import Path
 
 from dads.config import PRESETS, TrainConfig, field_docs, preset_config
-from dads.errors import DISK_FULL_ERRNOS, CheckpointError, ConfigError, DiskFullError, NumericsError, disk_full
+from dads.errors import (
+    DISK_FULL_ERRNOS,
+    CheckpointError,
+    ConfigError,
+    DiskFullError,
+    NumericsError,
+    disk_full,
+)
 from dads.method import get_method, method_for, method_names
 
 EXIT_USAGE = 2
@@ -221,13 +228,12 @@ def _resume_config(resume: str, overrides: dict) -> TrainConfig:
     cfg_path = Path(resume) / "config.json"
     if not cfg_path.is_file():
         raise ConfigError(f"--resume {resume}: not a dads run directory (no config.json)")
-    try:
-        saved = json.loads(cfg_path.read_text())
-    except (OSError, ValueError):
-        raise ConfigError(f"--resume {resume}: config.json is unreadable") from None
+    from dads.run_files import load_config_file
+
+    saved = load_config_file(cfg_path)  # damaged or hand-edited: one line
     if "run_dir" in overrides and Path(overrides["run_dir"]) != Path(resume):
         raise ConfigError("--run-dir cannot differ from --resume RUN")
-    return TrainConfig.from_dict({**saved, **overrides, "run_dir": resume}).validate()
+    return dataclasses.replace(saved, **{**overrides, "run_dir": resume}).validate()
 
 
 def _run_training(cfg: TrainConfig, ns: argparse.Namespace) -> int:

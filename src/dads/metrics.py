@@ -77,6 +77,7 @@ class MetricsLogger:
         self.on_row = on_row
         self.path = Path(run_dir) / "metrics.csv"
         self._full = False  # a write found the disk full (reported then, not again on close)
+        columns = _file_columns(self.path, list(columns))
         self._file = open_nofollow(self.path, "a", newline="")
         self._tb = None
         try:
@@ -138,6 +139,29 @@ class MetricsLogger:
                 tb, self._tb = self._tb, None
                 with contextlib.suppress(OSError):
                     tb.close()
+
+
+def _file_columns(path: Path, columns: list[str]) -> list[str]:
+    """The columns to append with to an existing metrics.csv: its own header, so rows never land
+    under other names; a header that is a prefix of ``columns`` (a run from before columns were
+    added at the end) is first extended to ``columns``, its rows left blank there."""
+    if not path.is_file() or path.stat().st_size == 0:
+        return columns
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    header = rows[0] if rows else []
+    if header == columns or not header or header[:1] != ["iteration"]:
+        return columns if not header else header
+    if len(header) < len(columns) and columns[: len(header)] == header:
+        from dads.checkpoint import atomic_write_bytes
+
+        out = io.StringIO()
+        writer = csv.writer(out)
+        writer.writerow(columns)
+        writer.writerows(r + [""] * (len(columns) - len(r)) if len(r) == len(header) else r for r in rows[1:])
+        atomic_write_bytes(path, lambda f: f.write(out.getvalue().encode()))
+        return columns
+    return header
 
 
 def fsync_metrics(run_dir: Path) -> None:

@@ -5,6 +5,7 @@ cannot use, and the finite checks that stop a diverged run."""
 from __future__ import annotations
 
 import fcntl
+import json
 import os
 from pathlib import Path
 from typing import IO
@@ -17,6 +18,7 @@ from dads import checkpoint
 from dads.config import ConfigError, TrainConfig
 from dads.errors import NumericsError
 from dads.metrics import truncate_metrics
+from dads.run_files import set_aside_corrupt
 from dads.runs import CKPT_RE, checkpoint_path, list_checkpoints
 
 KEEP_CHECKPOINTS = 3
@@ -38,7 +40,7 @@ def prepare_run_dir(cfg: TrainConfig, resume: bool) -> tuple[Path, IO]:
     try:
         for sub in ("checkpoints", "plots"):
             (run_dir / sub).mkdir(parents=True, exist_ok=True)
-        lock = open(run_dir / ".lock", "a+")  # noqa: SIM115 - held for the whole run
+        lock = checkpoint.open_nofollow(run_dir / ".lock", "a+")  # held for the whole run; no symlink
     except OSError as e:
         raise ConfigError(f"cannot write run directory {run_dir}: {e.strerror}") from None
     try:  # released by the OS when the process ends, however it ends
@@ -56,13 +58,19 @@ def prepare_run_dir(cfg: TrainConfig, resume: bool) -> tuple[Path, IO]:
     return run_dir, lock
 
 
-def resume_at(run_dir: Path, iteration: int) -> None:
-    """After loading the checkpoint of ``iteration``: metrics truncated to it, and the unreadable
-    checkpoints newer than it set aside (``.corrupt``)."""
-    truncate_metrics(run_dir, iteration)
+def resume_at(run_dir: Path, iteration: int, columns: list[str] | None = None) -> None:
+    """After loading the checkpoint of ``iteration``: metrics cut back to its rows 1..iteration
+    (with the run's ``columns`` if the file lost its header), and the unreadable checkpoints newer
+    than it set aside (``.corrupt``, the newest few kept)."""
+    truncate_metrics(run_dir, iteration, columns=columns)
     for newer in list_checkpoints(run_dir):
         if int(CKPT_RE.search(newer.name).group(1)) > iteration:
-            newer.rename(newer.with_name(newer.name + ".corrupt"))
+            set_aside_corrupt(newer)
+
+
+def write_json(path: Path, data: dict) -> None:
+    """A run file (env_spec.json, summary.json) written atomically and never through a symlink."""
+    checkpoint.atomic_write_bytes(Path(path), lambda f: f.write(json.dumps(data, indent=2).encode()))
 
 
 def save_rotating(run_dir: Path, iteration: int, tree, meta: dict, extra: dict) -> None:

@@ -15,7 +15,6 @@ resume training.
 
 from __future__ import annotations
 
-import json
 import re
 import shutil
 import warnings
@@ -29,6 +28,7 @@ from dads import checkpoint
 from dads.config import ConfigError, TrainConfig
 from dads.envs import EnvSpec
 from dads.method import method_for
+from dads.run_files import load_config_file, load_env_spec_file
 from dads.sac import SAC, SACState
 from dads.skill_dynamics import SkillDynamics
 from dads.skills import SkillPrior
@@ -195,8 +195,8 @@ def load_run(run_dir: str | Path) -> LoadedRun:
     cfg_path = run_dir / "config.json"
     if not cfg_path.is_file():
         raise ConfigError(f"{run_dir} is not a dads run directory (no config.json)")
-    cfg = TrainConfig.from_dict(json.loads(cfg_path.read_text()))
-    meta_spec = json.loads((run_dir / "env_spec.json").read_text())
+    cfg = load_config_file(cfg_path)  # every field checked as the CLI checks it (one line)
+    meta_spec = load_env_spec_file(run_dir / "env_spec.json")
     spec = EnvSpec(meta_spec["name"], meta_spec["obs_dim"], meta_spec["act_dim"],
                    tuple(meta_spec["global_dims"]), tuple(meta_spec["xy_dims"]))  # fmt: skip
     models = Models.build(cfg, spec)

@@ -30,7 +30,7 @@ import os
 import shutil
 import time
 from collections.abc import Callable
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -48,7 +48,8 @@ from dads.method import Method, method_for
 from dads.metrics import MetricsLogger
 from dads.networks import tanh_gaussian_log_prob_of_action
 from dads.replay import ReplayBuffer
-from dads.run_dir import check_finite, prepare_run_dir, resume_at, save_rotating
+from dads.run_dir import check_finite, prepare_run_dir, resume_at, save_rotating, write_json
+from dads.run_files import load_config_file
 from dads.runs import Models, checkpoint_path, kept_dir, list_checkpoints, load_latest, spec_to_json
 from dads.sac import SACBatch
 from dads.skill_dynamics import importance_weights
@@ -180,9 +181,9 @@ def train_to_budget(cfg: TrainConfig, on_row: Callable[[dict], None] | None = No
     if state == "finished":
         return state, json.loads((run_dir / "summary.json").read_text())
     if state == "resumable":
-        saved = json.loads((run_dir / "config.json").read_text())
-        resumed = TrainConfig.from_dict({**saved, "total_env_steps": cfg.total_env_steps,
-                                         "run_dir": cfg.run_dir})  # where it is now (it may have moved)
+        saved = load_config_file(run_dir / "config.json")
+        resumed = replace(saved, total_env_steps=cfg.total_env_steps,
+                          run_dir=cfg.run_dir)  # where it is now (it may have moved)
         return state, train(resumed, resume=True, on_row=on_row)
     if run_dir.exists():
         shutil.rmtree(run_dir)
@@ -216,15 +217,16 @@ def _train(cfg: TrainConfig, method: Method, resume: bool, stack: contextlib.Exi
         sample_rng.bit_generator.state = meta["rng"]["sample"]
         if extra:
             buffer.load_state_dict({k[len("replay/"):]: v for k, v in extra.items()})
-        resume_at(run_dir, iteration)
+        resume_at(run_dir, iteration, list(method.columns))
     else:
         state = models.init(jax.random.PRNGKey(cfg.seed))
         sac_state, skill_state, key = state["sac"], state.get(models.skill_key), state["key"]
         iteration = env_steps = episodes = 0
     checkpoint.atomic_write_bytes(run_dir / "config.json", lambda f: f.write(cfg.to_json().encode()))
-    (run_dir / "env_spec.json").write_text(json.dumps(spec_to_json(spec), indent=2))
+    write_json(run_dir / "env_spec.json", spec_to_json(spec))
 
     def save_checkpoint(iteration: int, kept: bool = False) -> None:
+        logger.sync()  # the rows on disk are never older than a checkpoint
         tree = {"sac": sac_state, "key": key}
         if models.skill_key:
             tree[models.skill_key] = skill_state
@@ -317,5 +319,5 @@ def _train(cfg: TrainConfig, method: Method, resume: bool, stack: contextlib.Exi
     summary = {"env": cfg.env, "env_steps": env_steps, "iterations": iteration, "episodes": episodes,
                "seconds": round(time.time() - start, 1), **method.summary(cfg, models, row),
                **{k: row[k] for k in EVAL_SUMMARY if k in row}}
-    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    write_json(run_dir / "summary.json", summary)
     return summary

@@ -24,7 +24,6 @@ policy of a DADS or DIAYN run executes next.
 
 from __future__ import annotations
 
-import json
 from dataclasses import replace
 from functools import lru_cache
 from pathlib import Path
@@ -41,6 +40,7 @@ from dads.envs import EnvSpec, env_factory, to_env_action
 from dads.method import Method
 from dads.metrics import HIERARCHICAL_COLUMNS
 from dads.plots import plot_navigation
+from dads.run_files import load_config_file
 from dads.runs import Models, load_run
 from dads.sac import sac_for
 from dads.skills import SkillPrior
@@ -83,7 +83,7 @@ def _skills_config(skills_run: str) -> TrainConfig:
     path = Path(skills_run) / "config.json"
     if not path.is_file():
         raise ConfigError(f"--skills-run {skills_run}: not a dads run directory (no config.json)")
-    low = TrainConfig.from_dict(json.loads(path.read_text()))
+    low = load_config_file(path)
     if low.algorithm == "hierarchical":
         raise ConfigError(f"--skills-run {skills_run} is a meta-controller run; give a DADS or DIAYN run")
     return low

@@ -55,7 +55,7 @@ from dads.planning import MPPIConfig, mppi_refine
 from dads.plots import plot_navigation
 from dads.protocols import goal_set
 from dads.replay import ReplayBuffer
-from dads.run_dir import check_finite, prepare_run_dir, resume_at, save_rotating
+from dads.run_dir import check_finite, prepare_run_dir, resume_at, save_rotating, write_json
 from dads.runs import LoadedRun, Models, load_latest, spec_to_json
 from dads.skills import SkillPrior
 from dads.tasks import REACH_RADIUS, eval_navigation, goal_task, navigation_metrics, parse_goal
@@ -282,15 +282,16 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], 
             collector.rng.bit_generator.state = meta["rng"]["collector"]
             sample_rng.bit_generator.state = meta["rng"]["sample"]
             buffer.load_state_dict({k[len("replay/"):]: v for k, v in extra.items()})
-            resume_at(run_dir, iteration)
+            resume_at(run_dir, iteration, MBRL_COLUMNS)
         else:
             init = models.init(jax.random.PRNGKey(cfg.seed))
             state, key = init["model"], init["key"]
             iteration = env_steps = episodes = 0
         checkpoint.atomic_write_bytes(run_dir / "config.json", lambda f: f.write(cfg.to_json().encode()))
-        (run_dir / "env_spec.json").write_text(json.dumps(spec_to_json(spec), indent=2))
+        write_json(run_dir / "env_spec.json", spec_to_json(spec))
 
         def save_checkpoint(it: int) -> None:
+            logger.sync()  # the rows on disk are never older than a checkpoint
             rng = {"collector": collector.rng.bit_generator.state, "sample": sample_rng.bit_generator.state}
             meta = {"config": asdict(cfg), "iteration": it, "env_steps": env_steps, "episodes": episodes,
                     "env_spec": spec_to_json(spec), "rng": rng}
@@ -346,7 +347,7 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], 
                    "iterations": iteration, "episodes": episodes, "seconds": round(time.time() - start, 1),
                    **{k: row[k] for k in ("model_nll", "model_error", "eval_delta", "eval_success",
                                           "eval_final_distance") if k in row}}  # fmt: skip
-        (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+        write_json(run_dir / "summary.json", summary)
         return summary
 
 

@@ -5,11 +5,17 @@ its data in a CSV of the same name, in ``RUN/analysis/``:
 - ``orientation``: for 2-D continuous skills, the heading of the final displacement as a
   function of z (fig. 5 right);
 - ``skill_variance``: std of the x-y position over repeated rollouts of the same skill against
-  time, normalised by the position norm, averaged over skills (fig. 6);
+  time, normalised by the position norm (fig. 6): the median over skills with its interquartile
+  band (a skill whose mean position is still near the origin makes the ratio spike), on the
+  protocol of ``compare`` (``VARIANCE_SKILLS`` skills x ``VARIANCE_REPEATS`` rollouts), so that
+  ``final_normalised_std`` (the mean over skills at the last step) is the same number in both;
 - ``interpolation``: traces of skills on the segment between two skills (appendix);
 - ``prediction_error``: open-loop skill-dynamics rollout against the real trajectory, error
-  normalised by the norm of the actual position, against the horizon (appendix);
-- ``coverage``: distinct 1x1 x-y cells visited by 48 skills drawn from the prior.
+  normalised by the norm of the actual position, against the horizon (appendix): the median over
+  16 skills with its interquartile band (near the start the true displacement is near zero and
+  the ratio of norms spikes; the CSV keeps the mean and std too);
+- ``coverage``: distinct 1x1 x-y cells visited by 48 rollouts of skills drawn from the prior
+  (48 skills when continuous; D discrete skills, each several times).
 
 ``compare`` (``dads analyze --compare RUN ...``) puts several runs side by side (paper fig. 6:
 DADS against DIAYN): the skill variance of each, on the same skills, and their x-y traces.
@@ -33,7 +39,15 @@ import numpy as np
 from dads.config import ConfigError, TrainConfig
 from dads.envs import make_env
 from dads.evaluation import env_policy, rollout
-from dads.plots import plot_curves, plot_heatmap, plot_learning_curves, plot_traces, plot_traces_side_by_side
+from dads.jsonio import dumps
+from dads.plots import (
+    plot_bands,
+    plot_curves,
+    plot_heatmap,
+    plot_learning_curves,
+    plot_traces,
+    plot_traces_side_by_side,
+)
 from dads.runs import LoadedRun
 from dads.zero_shot import dynamics_predictor
 
@@ -52,9 +66,20 @@ def rollout_skills(run: LoadedRun, skills: np.ndarray, steps: int, seed: int = 0
         venv.close()
 
 
+VARIANCE_SKILLS = 20
+VARIANCE_REPEATS = 10
+"""The skill-variance protocol of ``analyze`` and ``compare`` (the paper's fig. 6): skills from
+``variance_skills``, each rolled out this many times."""
+
+
+def variance_skills(prior, seed: int, n: int = VARIANCE_SKILLS) -> np.ndarray:
+    """The skills whose variance is measured: every discrete skill, or ``n`` seeded draws."""
+    return prior.grid(n) if prior.discrete else prior.sample_np(np.random.default_rng(seed), n)
+
+
 def _write_csv(path: Path, header: list[str], rows) -> None:
     with open(path, "w", newline="") as f:
-        w = csv.writer(f)
+        w = csv.writer(f, lineterminator="\n")
         w.writerow(header)
         w.writerows(rows)
 
@@ -65,7 +90,7 @@ def _trace_rows(traj, skills, xy):
 
 
 def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int = 0,
-            grid: int = 25, heatmap_side: int = 15, repeats: int = 8,
+            grid: int = 25, heatmap_side: int = 15, repeats: int = VARIANCE_REPEATS,
             coverage_skills: int = 48) -> dict:  # fmt: skip
     """Write every figure of the module docstring; returns a dict of the scalar results."""
     out = Path(out_dir)
@@ -96,21 +121,19 @@ def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int =
         _write_csv(out / "orientation.csv", ["z0", "z1", "angle_deg", "distance"],
                    [[*zz[i], angle[i], np.linalg.norm(disp[i])] for i in range(len(zz))])  # fmt: skip
 
-    # skill variance over time (repeated stochastic rollouts of the same skills)
-    base = prior.sample_np(np.random.default_rng(seed), 8)
-    rep = np.repeat(base, repeats, 0)
-    tr, _ = rollout_skills(run, rep, steps, seed + 1)
-    pos = tr[:, :, xy].reshape(steps + 1, len(base), repeats, len(xy))
-    spread = np.linalg.norm(pos.std(2), axis=-1)  # (T+1, skills)
-    norm = np.linalg.norm(pos.mean(2), axis=-1)
-    normalised = np.where(norm > 1e-6, spread / np.maximum(norm, 1e-6), 0.0).mean(1)
+    # skill variance over time (repeated stochastic rollouts of the same skills), compare's protocol
+    base = variance_skills(prior, seed)
+    per_skill, spread = _skill_variance(run, base, repeats, steps, seed + 1)  # (T+1, skills) each
+    normalised = per_skill.mean(1)
+    med, q25, q75 = np.percentile(per_skill, [50, 25, 75], axis=1)
     t = np.arange(steps + 1)
-    plot_curves(t[1:], {"std / ||position||": (normalised[1:], np.zeros(steps))},
-                out / "skill_variance.png", "time step", "normalised std of x-y",
-                "skill variance over time")  # fmt: skip
-    _write_csv(out / "skill_variance.csv", ["t", "normalised_std", "raw_std"],
-               zip(t, normalised, spread.mean(1), strict=True))  # fmt: skip
+    plot_bands(t[1:], {f"median over {len(base)} skills (band: interquartile)": (med[1:], q25[1:], q75[1:])},
+               out / "skill_variance.png", "time step", "std of x-y / ||mean x-y||",
+               f"skill variance: {len(base)} skills x {repeats} rollouts")  # fmt: skip
+    _write_csv(out / "skill_variance.csv", ["t", "normalised_std", "raw_std", "median", "q25", "q75"],
+               zip(t, normalised, spread.mean(1), med, q25, q75, strict=True))  # fmt: skip
     results["final_normalised_std"] = float(normalised[-1])
+    results["skill_variance_protocol"] = f"{len(base)} skills x {repeats} rollouts"
 
     # interpolation between two skills
     if prior.discrete:  # mixtures of the one-hot vectors of skills 0 and 1
@@ -134,12 +157,19 @@ def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int =
     zc = prior.sample_np(np.random.default_rng(seed + 3), coverage_skills)
     tr, al = rollout_skills(run, zc, steps, seed + 3)
     cells = np.unique(np.floor(tr[:, :, xy][al]).astype(int), axis=0)
+    distinct = len(np.unique(zc, axis=0))
     results["coverage_cells"] = int(len(cells))
-    plot_traces(tr, al, xy, zc, out / "coverage.png",
-                f"coverage: {len(cells)} distinct 1x1 cells, {coverage_skills} skills")  # fmt: skip
+    results["coverage_skills"], results["coverage_rollouts"] = int(distinct), int(coverage_skills)
+    title = f"coverage: {len(cells)} distinct 1x1 cells, {coverage_title(distinct, coverage_skills)}"
+    plot_traces(tr, al, xy, zc, out / "coverage.png", title)
     _write_csv(out / "coverage.csv", [f"cell_{c}" for c in pos_cols], cells.tolist())
-    (out / "analysis.json").write_text(json.dumps(results, indent=2))
+    (out / "analysis.json").write_text(dumps(results, indent=2))
     return results
+
+
+def coverage_title(skills: int, rollouts: int) -> str:
+    """'48 skills', or for repeated (discrete) skills '8 skills x 48 rollouts'."""
+    return f"{skills} skills" if skills == rollouts else f"{skills} skills, {rollouts} rollouts"
 
 
 def _prediction_error(run: LoadedRun, out: Path, steps: int, seed: int, xy: list[int]) -> dict:
@@ -158,27 +188,37 @@ def _prediction_error(run: LoadedRun, out: Path, steps: int, seed: int, xy: list
     actual = tr[1:, :, xy]
     err = np.linalg.norm(pred - actual, axis=-1) / np.maximum(np.linalg.norm(actual, axis=-1), 1e-6)
     err_mean, err_std = err.mean(1), err.std(1)
-    plot_curves(t[1:], {"open-loop error": (err_mean, err_std)}, out / "prediction_error.png",
-                "horizon (steps)", "||pred - actual|| / ||actual||",
-                "skill-dynamics prediction error")  # fmt: skip
-    _write_csv(out / "prediction_error.csv", ["horizon", "error_mean", "error_std"],
-               zip(t[1:], err_mean, err_std, strict=True))  # fmt: skip
-    return {"prediction_error_at_horizon": float(err_mean[-1])}
+    med, q25, q75 = np.percentile(err, [50, 25, 75], axis=1)
+    plot_bands(t[1:], {f"median over {len(zp)} skills (band: interquartile)": (med, q25, q75)},
+               out / "prediction_error.png", "horizon (steps)", "||pred - actual|| / ||actual||",
+               "skill-dynamics open-loop prediction error")  # fmt: skip
+    _write_csv(out / "prediction_error.csv", ["horizon", "error_mean", "error_std", "error_median",
+                                              "error_q25", "error_q75"],
+               zip(t[1:], err_mean, err_std, med, q25, q75, strict=True))  # fmt: skip
+    return {"prediction_error_at_horizon": float(err_mean[-1]),
+            "prediction_error_median_at_horizon": float(med[-1])}  # fmt: skip
 
 
-def skill_variance(run: LoadedRun, skills: np.ndarray, repeats: int, steps: int, seed: int) -> np.ndarray:
-    """(steps + 1,) std of the x-y position over ``repeats`` stochastic rollouts of each skill,
-    as a norm over x-y, divided by the norm of the mean position, averaged over the skills."""
+def _skill_variance(run: LoadedRun, skills: np.ndarray, repeats: int, steps: int,
+                    seed: int) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """Per skill, (steps + 1, n) each: the normalised std (below) and the raw std of x-y."""
     xy = list(run.models.spec.xy_dims)
     tr, _ = rollout_skills(run, np.repeat(skills, repeats, 0), steps, seed)
     pos = tr[:, :, xy].reshape(steps + 1, len(skills), repeats, len(xy))
     spread = np.linalg.norm(pos.std(2), axis=-1)
     norm = np.linalg.norm(pos.mean(2), axis=-1)
-    return np.where(norm > 1e-6, spread / np.maximum(norm, 1e-6), 0.0).mean(1)
+    return np.where(norm > 1e-6, spread / np.maximum(norm, 1e-6), 0.0), spread
+
+
+def skill_variance(run: LoadedRun, skills: np.ndarray, repeats: int, steps: int, seed: int) -> np.ndarray:
+    """(steps + 1,) std of the x-y position over ``repeats`` stochastic rollouts of each skill,
+    as a norm over x-y, divided by the norm of the mean position, averaged over the skills."""
+    return _skill_variance(run, skills, repeats, steps, seed)[0].mean(1)
 
 
 def compare(runs: list[LoadedRun], labels: list[str], out_dir: Path, steps: int | None = None,
-            seed: int = 0, skills: int = 20, repeats: int = 10) -> dict:  # fmt: skip
+            seed: int = 0, skills: int = VARIANCE_SKILLS,
+            repeats: int = VARIANCE_REPEATS) -> dict:  # fmt: skip
     """Skill variance (paper fig. 6) and x-y traces of several runs on the same skills. Runs with
     the same label (e.g. seeds of one method) are one curve: mean and std over them.
 
@@ -192,7 +232,7 @@ def compare(runs: list[LoadedRun], labels: list[str], out_dir: Path, steps: int 
     if any(r.models.spec.xy_dims != runs[0].models.spec.xy_dims for r in runs):
         raise ConfigError("--compare needs runs with the same x-y dims")
     steps = steps or runs[0].models.cfg.episode_length
-    base = prior.grid(skills) if prior.discrete else prior.sample_np(np.random.default_rng(seed), skills)
+    base = variance_skills(prior, seed, skills)
     curves = [skill_variance(r, base, repeats, steps, seed + 1) for r in runs]
     t = np.arange(steps + 1)
     grouped: dict[str, tuple[np.ndarray, np.ndarray]] = {}
@@ -214,9 +254,10 @@ def compare(runs: list[LoadedRun], labels: list[str], out_dir: Path, steps: int 
     plot_traces_side_by_side(panels, list(runs[0].models.spec.xy_dims), grid, out / "traces.png")
     result = {lab: float(np.mean([v[-1] for v, x in zip(curves, labels, strict=True) if x == lab]))
               for lab in dict.fromkeys(labels)}  # fmt: skip
-    summary = {"final_normalised_std": result, "labels": labels}
-    (out / "compare.json").write_text(json.dumps(summary, indent=2))
-    return {"final_normalised_std": result}
+    protocol = f"{len(base)} skills x {repeats} rollouts"
+    summary = {"final_normalised_std": result, "skill_variance_protocol": protocol, "labels": labels}
+    (out / "compare.json").write_text(dumps(summary, indent=2))
+    return {"final_normalised_std": result, "skill_variance_protocol": protocol}
 
 
 def _eval_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -299,5 +340,5 @@ def hierarchical_figure(run_dirs: list[Path], out_dir: Path, labels: list[str] |
                ["label", "env_steps", "delta_mean", "delta_std", "skills_runs", "runs"], table)  # fmt: skip
     summary = {"final_delta": final, "references": references, "runs": [str(d) for d in run_dirs],
                "labels": labels, "seeds": list(seeds)}  # fmt: skip
-    (out / "hierarchical.json").write_text(json.dumps(summary, indent=2))
+    (out / "hierarchical.json").write_text(dumps(summary, indent=2))
     return {"final_delta": final, "references": references}

@@ -11,11 +11,13 @@ import argparse
 import dataclasses
 import json
 import os
+import re
 import sys
 from pathlib import Path
 
 from dads.config import ALGORITHMS, PRESETS, TrainConfig, field_docs, preset_config
 from dads.errors import CheckpointError, ConfigError, NumericsError
+from dads.jsonio import dumps
 
 EXIT_USAGE = 2
 EXIT_NUMERICS = 3
@@ -26,8 +28,22 @@ def _one_line(message: str) -> str:
     return "".join(c if c.isprintable() else ascii(c)[1:-1] for c in str(message))
 
 
+_RST = re.compile(r"``(.+?)``")
+
+
+def _plain(text: str) -> str:
+    """Help text as the terminal shows it: docstrings' ``literal`` markup dropped, and argparse's
+    %-formatting escaped."""
+    return _RST.sub(r"\1", text).replace("%", "%%")
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, exit 2, no usage dump
+        m = re.match(r"argument (--[\w-]+)(?:/--[\w-]+)?: expected one argument", message)
+        if m:  # e.g. --goal -5,3: argparse reads a value starting with '-' as a flag
+            flag = m.group(1)
+            example = "--goal=-5,3" if flag == "--goal" else f"{flag}=-VALUE"
+            message += f" (a value starting with '-' must be attached with '=': write {example})"
         self.exit(EXIT_USAGE, f"dads: error: {_one_line(message)}\n")
 
 
@@ -49,13 +65,25 @@ MBRL_FLAGS = _COMMON_FLAGS + ("goal_range", "ensemble_size", "dynamics_lr", "dyn
 """The TrainConfig fields ``dads mbrl`` takes as flags (the rest: ``dads.baselines.mbrl``)."""
 
 
+def _shown_default(value) -> str:
+    if isinstance(value, bool):
+        return "on" if value else "off"
+    if value == "":
+        return "''"
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
 def _add_config_flags(p: argparse.ArgumentParser, only: tuple[str, ...] | None = None) -> None:
+    """One flag per TrainConfig field, its docstring as help with the field's default appended
+    (parsing keeps ``argparse.SUPPRESS``: an absent flag leaves the preset's value)."""
     docs = field_docs()
     for f in dataclasses.fields(TrainConfig):
         if only is not None and f.name not in only:
             continue
         flag = "--" + f.name.replace("_", "-")
-        kw = {"help": docs.get(f.name, ""), "default": argparse.SUPPRESS, "dest": f.name}
+        doc = docs.get(f.name, "")
+        help_text = _plain(f"{doc}{' ' if doc else ''}(default: {_shown_default(f.default)})")
+        kw = {"help": help_text, "default": argparse.SUPPRESS, "dest": f.name}
         if f.type in (bool, "bool"):
             p.add_argument(flag, action=argparse.BooleanOptionalAction, **kw)
         else:
@@ -66,7 +94,11 @@ def _add_config_flags(p: argparse.ArgumentParser, only: tuple[str, ...] | None =
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="dads", description="DADS skill discovery and zero-shot planning.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    t = sub.add_parser("train", help="learn skills and their skill dynamics")
+    t = sub.add_parser("train", help="learn skills and their skill dynamics",
+                       description="Learn skills and their skill dynamics. The defaults shown are "
+                       "TrainConfig's; --preset (default point-mass) sets some fields to its own "
+                       "values first (dads train --preset P --print-config shows them all), and any "
+                       "flag given overrides both.")  # fmt: skip
     t.add_argument("--preset", default="point-mass", choices=list(PRESETS),
                    help="named configuration of the released code (default: point-mass)")
     _add_config_flags(t)
@@ -233,7 +265,7 @@ def _run_training(cfg: TrainConfig, ns: argparse.Namespace) -> int:
     from dads.trainer import train
 
     summary = train(cfg, resume=ns.resume is not None)
-    print(json.dumps(summary, indent=2))
+    print(dumps(summary, indent=2))
     return 0
 
 
@@ -322,6 +354,40 @@ def _load(run: str):
     return load_run(run)
 
 
+def _peek(run: str) -> dict:
+    """A run's config.json alone, read before anything is loaded (so that what it settles is
+    refused at once): the same one-line errors as loading for a missing directory or config."""
+    path = Path(run)
+    if not path.is_dir():
+        raise ConfigError(f"--run {run}: no such run directory")
+    if not (path / "config.json").is_file():
+        raise ConfigError(f"{run} is not a dads run directory (no config.json)")
+    try:
+        cfg = json.loads((path / "config.json").read_text())
+    except (OSError, ValueError):
+        cfg = None
+    if not isinstance(cfg, dict):
+        raise ConfigError(f"{run}: config.json is unreadable")
+    return cfg
+
+
+def _can_plan(run: str, cfg: dict) -> None:
+    """plan and evaluate need skill dynamics (DADS), a goal-conditioned policy or an action model."""
+    from dads.errors import NO_SKILL_DYNAMICS
+
+    algorithm = cfg.get("algorithm", "dads")
+    if algorithm in ("diayn", "hierarchical"):
+        raise ConfigError(f"{run}: this is {NO_SKILL_DYNAMICS[algorithm]}")
+
+
+def _reachable(cfg: dict, goals, what: str) -> None:
+    from dads.tasks import arena_refusal
+
+    why = arena_refusal(goals, cfg.get("env", ""), float(cfg.get("arena_size", 10.0)))
+    if why is not None:
+        raise ConfigError(f"{what}: {why}")
+
+
 def cmd_plan(ns: argparse.Namespace) -> int:
     from dads.tasks import parse_goal
 
@@ -330,9 +396,12 @@ def cmd_plan(ns: argparse.Namespace) -> int:
     except ValueError as e:
         raise ConfigError(str(e)) from None
     _positive("steps", ns.steps)
-    run = _load(ns.run)
+    saved = _peek(ns.run)
+    _can_plan(ns.run, saved)
+    _reachable(saved, [goal], f"--goal {ns.goal}")
     out = Path(ns.out or Path(ns.run) / "plans")
     _writable(out)
+    run = _load(ns.run)
     from dads.plots import plot_navigation
     from dads.tasks import REACH_RADIUS
     from dads.zero_shot import navigate
@@ -344,25 +413,35 @@ def cmd_plan(ns: argparse.Namespace) -> int:
     if run.models.cfg.algorithm == "gcrl":  # its policy was trained for one reward
         reward = run.models.cfg.goal_reward
     stem = f"plan_{goal[0]:g}_{goal[1]:g}_{reward}"
+    arena = run.models.cfg.arena_size if run.models.cfg.env == "point-mass" else None
     plot_navigation(res.positions, res.goals, out / f"{stem}.png",
                     f"goal {goal}, {reward} reward, Delta={res.metrics[0]['delta']:.3f}",
-                    REACH_RADIUS)  # fmt: skip
+                    REACH_RADIUS, arena=arena)  # fmt: skip
     report = {"goal": list(goal), "reward": reward, **res.metrics[0], "figure": str(out / f"{stem}.png")}
     if ns.video:
         from dads.video import write_mp4
 
         report["video"] = str(write_mp4(res.frames, out / f"{stem}.mp4"))
-    (out / f"{stem}.json").write_text(json.dumps(report, indent=2))
-    print(json.dumps(report, indent=2))
+    (out / f"{stem}.json").write_text(dumps(report, indent=2))
+    print(dumps(report, indent=2))
     return 0
 
 
 def cmd_evaluate(ns: argparse.Namespace) -> int:
     for name in ("seeds", "steps", "scale", "num_random"):
         _positive(name.replace("_", "-"), getattr(ns, name))
-    run = _load(ns.run)
+    saved = _peek(ns.run)
+    _can_plan(ns.run, saved)
+    from dads.protocols import goal_set
+
+    goals = goal_set(ns.protocol, num_random=ns.num_random) * ns.scale
+    arena = float(saved.get("arena_size", 10.0))
+    far = float(abs(goals).max()) if len(goals) else 0.0
+    hint = f" (--scale {arena / (far / ns.scale):.2g} fits them in)" if far else ""
+    _reachable(saved, goals, f"--protocol {ns.protocol} --scale {ns.scale:g}{hint}")
     out = Path(ns.out or Path(ns.run) / "eval" / ns.protocol)
     _writable(out)
+    run = _load(ns.run)
     from dads.protocols import evaluate_protocol
 
     rewards = ("dense", "sparse") if ns.reward == "both" else (ns.reward,)
@@ -370,7 +449,7 @@ def cmd_evaluate(ns: argparse.Namespace) -> int:
     rewards = tuple(x for r in rewards for x in (sparse[ns.sparse_reward] if r == "sparse" else (r,)))
     summary = evaluate_protocol(run, ns.protocol, out, rewards, tuple(range(ns.seeds)), ns.steps,
                                 ns.scale, ns.random_baseline, ns.num_random)  # fmt: skip
-    print(json.dumps({"out": str(out), **summary["results"]}, indent=2))
+    print(dumps({"out": str(out), **summary["results"]}, indent=2))
     return 0
 
 
@@ -383,13 +462,13 @@ def cmd_analyze(ns: argparse.Namespace) -> int:
         raise ConfigError("--figure needs --compare RUN [RUN ...]")
     if ns.compare is not None:
         return _compare(ns)
-    run = _load(ns.run)
-    _skills_run_only(ns.run, run.models.cfg.algorithm)
+    _skills_run_only(ns.run, _peek(ns.run).get("algorithm", "dads"))
     out = Path(ns.out or Path(ns.run) / "analysis")
     _writable(out)
+    run = _load(ns.run)
     from dads.analysis import analyze
 
-    print(json.dumps({"out": str(out), **analyze(run, out, ns.steps, ns.seed)}, indent=2))
+    print(dumps({"out": str(out), **analyze(run, out, ns.steps, ns.seed)}, indent=2))
     return 0
 
 
@@ -404,37 +483,38 @@ def _skills_run_only(path: str, algorithm: str) -> None:
 
 
 def cmd_export(ns: argparse.Namespace) -> int:
-    run = _load(ns.run)  # the same checks and errors as plan/evaluate
-    if run.models.cfg.algorithm == "mbrl":
+    if _peek(ns.run).get("algorithm", "dads") == "mbrl":  # the same checks and errors as plan/evaluate
         raise ConfigError("dads export writes a policy and its skill model; an MBRL run has no policy "
                           "(its checkpoint holds the model: plan or evaluate the run directory)")  # fmt: skip
     out = Path(ns.out)
     if out.resolve() == Path(ns.run).resolve():
         raise ConfigError("--out must differ from --run")
     _writable(out)
+    _load(ns.run)  # a run with no loadable checkpoint is refused here, in one line
     from dads.runs import export_run
 
     path = export_run(ns.run, out)
-    print(json.dumps({"out": str(out), "model": str(path), "bytes": path.stat().st_size}, indent=2))
+    print(dumps({"out": str(out), "model": str(path), "bytes": path.stat().st_size}, indent=2))
     return 0
 
 
 def _compare(ns: argparse.Namespace) -> int:
     if ns.figure == "hierarchical":
         return _hierarchical_figure(ns)
-    runs = [_load(r) for r in ns.compare]
-    for path, r in zip(ns.compare, runs, strict=True):
-        _skills_run_only(path, r.models.cfg.algorithm)
-    labels = ns.labels.split(",") if ns.labels else [r.models.cfg.algorithm for r in runs]
-    if len(labels) != len(runs) or not all(labels):
-        raise ConfigError(f"--labels must give one non-empty label per run ({len(runs)}), got {ns.labels!r}")
+    saved = [_peek(r) for r in ns.compare]  # everything below is settled before a model loads
+    for path, cfg in zip(ns.compare, saved, strict=True):
+        _skills_run_only(path, cfg.get("algorithm", "dads"))
+    labels = ns.labels.split(",") if ns.labels else [cfg.get("algorithm", "dads") for cfg in saved]
+    if len(labels) != len(saved) or not all(labels):
+        raise ConfigError(f"--labels must give one non-empty label per run ({len(saved)}), got {ns.labels!r}")
     if ns.out is None:
         raise ConfigError("--compare needs --out DIR")
     out = Path(ns.out)
     _writable(out)
+    runs = [_load(r) for r in ns.compare]
     from dads.analysis import compare
 
-    print(json.dumps({"out": str(out), **compare(runs, labels, out, ns.steps, ns.seed)}, indent=2))
+    print(dumps({"out": str(out), **compare(runs, labels, out, ns.steps, ns.seed)}, indent=2))
     return 0
 
 
@@ -454,13 +534,18 @@ def _hierarchical_figure(ns: argparse.Namespace) -> int:
     from dads.analysis import hierarchical_figure
 
     result = hierarchical_figure([Path(r) for r in ns.compare], out, labels, seeds=tuple(range(ns.seeds)))
-    print(json.dumps({"out": str(out), **result}, indent=2))
+    print(dumps({"out": str(out), **result}, indent=2))
     return 0
 
 
 def _writable(path: Path) -> None:
+    """Create the output directory and check that a file can be written in it (before any work)."""
+    import tempfile
+
     try:
         path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
     except OSError as e:
         raise ConfigError(f"cannot write output directory {path}: {e.strerror}") from None
 
@@ -479,7 +564,7 @@ def cmd_reproduce(ns: argparse.Namespace) -> int:
     _writable(out)
     result = reproduce(ns.figure, ns.scale, ns.seeds, out, ns.budget_factor,
                        log=lambda m: print(m, file=sys.stderr), goals=ns.goals, use=use)  # fmt: skip
-    print(json.dumps({"out": str(out), **{k: v for k, v in result.items() if k != "runs"}}, indent=2,
+    print(dumps({"out": str(out), **{k: v for k, v in result.items() if k != "runs"}}, indent=2,
                      default=float))  # fmt: skip
     return 0
 
@@ -490,7 +575,7 @@ def cmd_sweep(ns: argparse.Namespace) -> int:
     if ns.report is not None:
         if ns.run_dir is not None or ns.grid or ns.set:
             raise ConfigError("--report DIR reads a finished sweep; drop --run-dir, --grid and --set")
-        print(json.dumps(report(Path(ns.report), ns.metric, ns.by, ns.out and Path(ns.out)), indent=2))
+        print(dumps(report(Path(ns.report), ns.metric, ns.by, ns.out and Path(ns.out)), indent=2))
         return 0
     if ns.run_dir is None:
         raise ConfigError("dads sweep needs --run-dir DIR (or --report DIR)")
@@ -504,7 +589,7 @@ def cmd_sweep(ns: argparse.Namespace) -> int:
             result["report"] = report(sweep.run_dir, ns.metric, ns.by, ns.out and Path(ns.out))["out"]
         except ConfigError as e:
             log(f"no report: {e}")
-    print(json.dumps(result, indent=2))
+    print(dumps(result, indent=2))
     for name, why in result["failed"].items():
         print(f"dads: error: trial {name} failed: {_one_line(why)}", file=sys.stderr)
     return 1 if result["failed"] else 0

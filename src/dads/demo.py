@@ -7,13 +7,13 @@ run leaves."""
 
 from __future__ import annotations
 
-import json
 import shutil
 from pathlib import Path
 
 import numpy as np
 
 from dads.config import ConfigError, preset_config
+from dads.jsonio import dumps
 
 MARKER = ".dads-demo"
 QUADRANT_GOALS = np.array([[6.0, 6.0], [-6.0, 6.0], [-6.0, -6.0], [6.0, -6.0]])
@@ -74,5 +74,5 @@ def _plan_quadrants(run_dir: Path, seed: int) -> dict:
         "random_delta": float(np.mean([m["delta"] for m in rnd.metrics])),
         "reached": int(sum(m["success"] for m in res.metrics)),
     }
-    (run_dir / "planning.json").write_text(json.dumps(out, indent=2))
+    (run_dir / "planning.json").write_text(dumps(out, indent=2))
     return out

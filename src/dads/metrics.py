@@ -54,8 +54,10 @@ HIERARCHICAL_COLUMNS = [
 
 
 class MetricsLogger:
-    """Appends rows to ``metrics.csv`` and scalars to TensorBoard events in ``run_dir/tb``; then
-    hands each row to ``on_row`` when given (e.g. ``dads sweep`` reporting to Ray Tune)."""
+    """Appends rows to ``metrics.csv`` (LF line ends) and the same columns as scalars to
+    TensorBoard events in ``run_dir/tb`` (a row's keys that are not columns, e.g. the trainer's
+    ``dynamics_loss``, go to neither); then hands each whole row to ``on_row`` when given (e.g.
+    ``dads sweep`` reporting to Ray Tune)."""
 
     def __init__(self, run_dir: Path, tensorboard: bool = True, columns: list[str] = COLUMNS,
                  on_row: Callable[[dict], None] | None = None):  # fmt: skip
@@ -63,7 +65,9 @@ class MetricsLogger:
         self.path = Path(run_dir) / "metrics.csv"
         new = not self.path.exists()
         self._file = open(self.path, "a", newline="")
-        self._csv = csv.DictWriter(self._file, fieldnames=columns, extrasaction="ignore")
+        # LF line ends, as truncate_metrics writes them (csv's default is CRLF: a resumed run would mix)
+        self._csv = csv.DictWriter(self._file, fieldnames=columns, extrasaction="ignore", lineterminator="\n")
+        self.columns = list(columns)
         if new:
             self._csv.writeheader()
         self._tb = SummaryWriter(str(Path(run_dir) / "tb")) if tensorboard else None
@@ -74,8 +78,8 @@ class MetricsLogger:
         self._file.flush()
         if self._tb is not None:
             step = int(row["env_steps"])
-            for k, v in row.items():
-                if k not in ("iteration", "env_steps") and isinstance(v, int | float):
+            for k, v in row.items():  # the CSV's columns only: the same scalars in both
+                if k in self.columns and k not in ("iteration", "env_steps") and isinstance(v, int | float):
                     if not (isinstance(v, float) and math.isnan(v)):
                         self._tb.add_scalar(k, v, step)
         if self.on_row is not None:

@@ -1,8 +1,13 @@
 """Figures: x-y traces of skills, planned trajectories with their goals, metric curves.
-Every figure function writes one PNG; callers write the data next to it."""
+Every figure function writes one PNG, atomically (``_save``: a killed process leaves the old
+file or none, never a truncated one); callers write the data next to it. Positions are in
+metres ("x (m)"); skills are labelled "z = (0.0, -1.0)" or, one-hot, "skill 3"."""
 
 from __future__ import annotations
 
+import contextlib
+import os
+import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -13,32 +18,66 @@ import numpy as np  # noqa: E402
 
 
 def _save(fig, path: Path) -> None:
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    """Write the figure to ``path`` through a temporary file in the same directory and
+    ``os.replace`` (atomic): never a zero-byte or half-written PNG, whatever kills the process."""
+    path = Path(path)
+    try:
+        fig.tight_layout()
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        try:
+            with os.fdopen(fd, "wb") as f:
+                fig.savefig(f, dpi=110, format=path.suffix.lstrip(".") or "png", bbox_inches="tight")
+            os.replace(tmp, path)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+            raise
+    finally:
+        plt.close(fig)
+
+
+def _number(v: float) -> str:
+    text = f"{float(v) + 0.0:.2f}"  # + 0.0: no "-0.00"
+    return text[:-1] if text.endswith("0") else text
+
+
+def _one_hot(z: np.ndarray) -> bool:
+    z = np.asarray(z, float)
+    return z.shape[-1] > 1 and bool(np.all((z == 0) | (z == 1)) and np.all(z.sum(-1) == 1))
+
+
+def skill_label(z, discrete: bool | None = None) -> str:
+    """A skill as a legend shows it: "skill 3" for a discrete (one-hot) skill, else
+    "z = (0.0, -1.0)" (two decimals at most). ``discrete=None``: one-hot means discrete (pass
+    False for a continuous skill that happens to be one-hot, e.g. (1, 0) on a grid)."""
+    z = np.asarray(z, float).ravel()
+    if _one_hot(z) if discrete is None else discrete:
+        return f"skill {int(z.argmax())}"
+    return "z = (" + ", ".join(_number(v) for v in z) + ")"
 
 
 def _draw_traces(ax, traj: np.ndarray, alive: np.ndarray, xy_dims, skills: np.ndarray, title: str) -> None:
     colors = plt.cm.hsv(np.linspace(0, 1, len(skills), endpoint=False))
+    discrete = _one_hot(skills)  # every skill one-hot: discrete skills (a continuous grid has -1s)
     for i in range(traj.shape[1]):
         steps = int(alive[:, i].sum())
         if len(xy_dims) >= 2:
             x, y = traj[:steps, i, xy_dims[0]], traj[:steps, i, xy_dims[1]]
         else:
             x, y = np.arange(steps), traj[:steps, i, xy_dims[0]]
-        label = np.array2string(skills[i], precision=2, separator=",")
-        ax.plot(x, y, color=colors[i], lw=1.5, label=label if len(skills) <= 16 else None)
+        label = skill_label(skills[i], discrete) if len(skills) <= 16 else None
+        ax.plot(x, y, color=colors[i], lw=1.5, label=label)
         ax.plot(x[-1], y[-1], "o", color=colors[i], ms=4)
     ax.plot([0], [0], "k+", ms=10)
     if len(xy_dims) >= 2:
-        ax.set_xlabel("x")
-        ax.set_ylabel("y")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
         ax.set_aspect("equal", adjustable="datalim")
     else:
         ax.set_xlabel("step")
-        ax.set_ylabel("x")
-    if len(skills) <= 16:
-        ax.legend(fontsize=6, loc="best", title="z", title_fontsize=7)
+        ax.set_ylabel("x (m)")
+    if len(skills) <= 16:  # beside the axes, where it covers no trace
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
     ax.set_title(title)
     ax.grid(alpha=0.3)
 
@@ -62,21 +101,55 @@ def plot_traces_side_by_side(panels: list[tuple], xy_dims, skills: np.ndarray | 
 
 
 def plot_navigation(positions: np.ndarray, goals: np.ndarray, path: Path, title: str = "",
-                    radius: float | None = None) -> None:  # fmt: skip
-    """Executed x-y trajectories (H+1, n, 2) with their goals (n, 2), one colour per goal."""
+                    radius: float | None = None, arena: float | None = None) -> None:  # fmt: skip
+    """Executed x-y trajectories (H+1, n, 2) with their goals (n, 2): one colour per goal (up to
+    10 goals), else coloured by the goal's distance from the start (with a colour bar); ``arena``:
+    the half-width of the point-mass's walls, drawn as a square border."""
     fig, ax = plt.subplots(figsize=(5, 5))
-    colors = plt.cm.tab10(np.arange(len(goals)) % 10)
+    goals = np.asarray(goals, float)
+    dist = np.linalg.norm(goals, axis=-1)
+    if len(goals) > 10:
+        norm = matplotlib.colors.Normalize(dist.min(), max(dist.max(), dist.min() + 1e-9))
+        colors = plt.cm.viridis(norm(dist))
+        fig.colorbar(matplotlib.cm.ScalarMappable(norm, "viridis"), ax=ax, label="goal distance (m)",
+                     shrink=0.8)  # fmt: skip
+    else:
+        colors = plt.cm.tab10(np.arange(len(goals)) % 10)
+    if arena:
+        ax.add_patch(plt.Rectangle((-arena, -arena), 2 * arena, 2 * arena, fill=False, ec="0.3", lw=1.5,
+                                   label=f"arena [-{arena:g}, {arena:g}]^2"))  # fmt: skip
     for i, g in enumerate(goals):
         ax.plot(positions[:, i, 0], positions[:, i, 1], color=colors[i], lw=1.5)
         ax.plot(*g, "*", color=colors[i], ms=14, mec="k")
         if radius:
             ax.add_patch(plt.Circle(g, radius, color=colors[i], alpha=0.15))
     ax.plot([0], [0], "k+", ms=10)
-    ax.set_xlabel("x")
-    ax.set_ylabel("y")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(alpha=0.3)
     ax.set_title(title)
+    if arena:
+        ax.legend(fontsize=7, loc="upper right")
+    _save(fig, path)
+
+
+def plot_points(x: np.ndarray, curves: dict[str, tuple[np.ndarray, np.ndarray]], path: Path,
+                xlabel: str, ylabel: str, title: str = "", joined: bool = False) -> None:  # fmt: skip
+    """Points with error bars: curves = {label: (mean, err)} over x, each series shifted a little
+    sideways so that the bars do not hide each other. ``joined``: also draw lines between the
+    points (for an x that is a continuum, e.g. the distance sweep's goal distances)."""
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    x = np.asarray(x, float)
+    step = np.min(np.diff(x)) if len(x) > 1 else 1.0
+    for i, (label, (mean, err)) in enumerate(curves.items()):
+        shift = (i - (len(curves) - 1) / 2) * 0.06 * step
+        ax.errorbar(x + shift, mean, yerr=err, fmt="o-" if joined else "o", ms=4, capsize=3, label=label)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
     _save(fig, path)
 
 
@@ -133,6 +206,7 @@ def plot_bars_and_curve(bars: dict[str, tuple[float, float, float]],
     labels = list(bars)
     mean = np.array([bars[k][0] for k in labels], float)
     err = np.abs(np.array([[bars[k][1] for k in labels], [bars[k][2] for k in labels]], float) - mean)
+    err = np.where(np.isfinite(err), err, 0.0)  # no interval (too few seeds): no whisker
     a.bar(labels, mean, yerr=err, capsize=4, color=[plt.cm.tab10(i) for i in range(len(labels))])
     a.set_ylabel("Delta (lower is better)")
     a.set_title(title, fontsize=9)

@@ -14,20 +14,23 @@ Each protocol runs with dense and/or sparse rewards over several seeds. Outputs,
 from __future__ import annotations
 
 import csv
-import json
 from pathlib import Path
 
 import numpy as np
 
 from dads.errors import ConfigError
-from dads.plots import plot_curves, plot_navigation
+from dads.jsonio import dumps
+from dads.plots import plot_navigation, plot_points
 from dads.runs import LoadedRun
 from dads.tasks import REACH_RADIUS
 from dads.zero_shot import navigate
 
 PAPER_GOALS = np.array([[10, 10], [-10, 10], [-10, -10], [10, -10], [0, -10], [5, 10]], float)
 PROTOCOLS = ("paper-goals", "random-goals", "distance-sweep")
-METRICS = ("delta", "steps_to_goal", "final_distance", "success")
+METRICS = ("delta", "steps_to_goal", "final_distance", "success", "reached", "final_success")
+"""Summarised per reward and mode (``dads.tasks.navigation_metrics``): ``success`` and ``reached``
+are the same number, 1 when the goal was within 1.5 m at some step; ``final_success`` 1 when the
+episode ended within 1.5 m."""
 
 
 def goal_set(protocol: str, num_random: int = 20, directions: int = 8,
@@ -75,6 +78,7 @@ def evaluate_protocol(run: LoadedRun, protocol: str, out_dir: Path,
                           f"{cfg.algorithm} run")  # fmt: skip
     modes = ["policy" if cfg.algorithm == "gcrl" else "planner"]
     modes += ["random-skills"] if random_baseline else []
+    arena = cfg.arena_size if cfg.env == "point-mass" else None
     rows: list[dict] = []
     for reward in rewards:
         for mode in modes:
@@ -89,9 +93,9 @@ def evaluate_protocol(run: LoadedRun, protocol: str, out_dir: Path,
                 if seed == seeds[0]:
                     plot_navigation(res.positions, goals, out_dir / f"trajectories_{reward}_{mode}.png",
                                     f"{protocol}, {reward} reward, {mode} (seed {seed})",
-                                    REACH_RADIUS)  # fmt: skip
+                                    REACH_RADIUS, arena=arena)  # fmt: skip
     with open(out_dir / "episodes.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w = csv.DictWriter(f, fieldnames=list(rows[0]), lineterminator="\n")
         w.writeheader()
         w.writerows(rows)
     summary = {"protocol": protocol, "steps": steps, "scale": scale, "seeds": list(seeds),
@@ -100,12 +104,14 @@ def evaluate_protocol(run: LoadedRun, protocol: str, out_dir: Path,
         for mode in modes:
             sel = [r for r in rows if r["reward"] == reward and r["mode"] == mode]
             summary["results"][f"{reward}/{mode}"] = aggregate(sel)
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    (out_dir / "summary.json").write_text(dumps(summary, indent=2))
     _delta_vs_distance(rows, out_dir)
     return summary
 
 
 def _delta_vs_distance(rows: list[dict], out_dir: Path) -> None:
+    """Delta's mean and std per goal distance: points with error bars, joined by lines only for
+    the distance sweep (made for it; elsewhere a distance may hold a single goal)."""
     dist = np.array([round(r["goal_distance"], 1) for r in rows])
     xs = np.unique(dist)
     curves, table = {}, []
@@ -115,11 +121,13 @@ def _delta_vs_distance(rows: list[dict], out_dir: Path) -> None:
         mean = np.array([deltas[sel & (dist == x)].mean() for x in xs])
         std = np.array([deltas[sel & (dist == x)].std() for x in xs])
         curves["/".join(key)] = (mean, std)
-        table += [{"reward": key[0], "mode": key[1], "goal_distance": x, "delta_mean": m,
-                   "delta_std": s} for x, m, s in zip(xs, mean, std, strict=True)]  # fmt: skip
-    plot_curves(xs, curves, out_dir / "delta_vs_distance.png", "goal distance", "Delta (lower is better)",
-                "normalised distance to goal")  # fmt: skip
+        n = [len({(r["goal_x"], r["goal_y"]) for r, d in zip(rows, dist, strict=True) if d == x}) for x in xs]
+        table += [{"reward": key[0], "mode": key[1], "goal_distance": x, "delta_mean": m, "delta_std": s,
+                   "goals": k} for x, m, s, k in zip(xs, mean, std, n, strict=True)]  # fmt: skip
+    sweep = rows[0]["protocol"] == "distance-sweep"
+    plot_points(xs, curves, out_dir / "delta_vs_distance.png", "goal distance (m)", "Delta (lower is better)",
+                "Delta per goal distance (mean +- std over goals and seeds)", joined=sweep)  # fmt: skip
     with open(out_dir / "delta_vs_distance.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(table[0]))
+        w = csv.DictWriter(f, fieldnames=list(table[0]), lineterminator="\n")
         w.writeheader()
         w.writerows(table)

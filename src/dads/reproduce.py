@@ -4,8 +4,9 @@ Each figure trains what is missing under ``OUT/runs/`` (a finished run is reused
 one resumed from its checkpoint), evaluates every method with the same protocol, goals, episode
 length and seeds, and writes ``OUT/FIGURE.png``, the CSV behind it, ``OUT/FIGURE.json`` and a
 short ``OUT/summary.md``. Statistics over training seeds: the mean and a 95% bootstrap confidence
-interval (``scipy.stats.bootstrap``, percentile method, 2,000 resamples; with one seed the
-interval is the point itself), drawn as bands or error bars.
+interval (``scipy.stats.bootstrap``, percentile method, 2,000 resamples), drawn as bands or error
+bars; below ``MIN_CI_SEEDS`` (3) seeds no interval (JSON null, no band, none in summary.md, which
+says so): over 1 seed it would be the point itself, over 2 the min-max.
 
 Figures (the paper's numbering):
 
@@ -41,7 +42,9 @@ from typing import Any
 import numpy as np
 
 from dads.config import ConfigError, TrainConfig, preset_config
-from dads.statistics import mean_ci
+from dads.jsonio import dumps, finite
+from dads.statistics import MIN_CI_SEEDS
+from dads.statistics import mean_ci as _mean_ci
 
 FIGURES = ("fig5-skill-space", "fig6-variance", "fig7-mbrl", "fig8-hierarchical", "fig8-gcrl")
 FIG7_MIN_DISTANCE = 5.0
@@ -227,7 +230,7 @@ class Reproduction:
         if not fresh:
             evaluate_protocol(load_run(run_dir), protocol, out, rewards, (0,), self.scale.eval_steps,
                               goals_scale, num_random=num_random, min_distance=min_distance)  # fmt: skip
-            cache.write_text(json.dumps(key))
+            cache.write_text(dumps(key))
         with open(out / "episodes.csv", newline="") as f:
             return [{k: _num(v) for k, v in r.items()} for r in csv.DictReader(f)]
 
@@ -235,7 +238,7 @@ class Reproduction:
     def write(self, result: dict, table: list[dict], markdown_rows: list[str]) -> dict:
         self.out.mkdir(parents=True, exist_ok=True)
         with open(self.out / f"{self.figure}.csv", "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(table[0]))
+            w = csv.DictWriter(f, fieldnames=list(table[0]), lineterminator="\n")
             w.writeheader()
             w.writerows(table)
         steps = {k: v.get("env_steps") for k, v in self.trained.items()}
@@ -244,8 +247,14 @@ class Reproduction:
         full = {"figure": self.figure, "scale": self.scale_name, "env": self.scale.env,
                 "seeds": list(self.seeds), "budget_factor": self.factor, "runs": steps,
                 "training_seconds_this_call": seconds, **result}  # fmt: skip
-        (self.out / f"{self.figure}.json").write_text(json.dumps(full, indent=2, default=float))
+        (self.out / f"{self.figure}.json").write_text(dumps(full, indent=2, default=float))
         title = f"# {self.figure} ({self.scale_name} scale, {self.scale.env}, {len(self.seeds)} seed(s))"
+        if len(self.seeds) >= MIN_CI_SEEDS:
+            stats = "Mean over training seeds [95% bootstrap CI]."
+        else:
+            stats = (f"Mean over training seeds; no confidence interval with {len(self.seeds)} seed(s) "
+                     f"(one is shown from {MIN_CI_SEEDS} seeds: a bootstrap over 1 seed is the point "
+                     "itself, over 2 their min-max).")  # fmt: skip
         runs = ", ".join(f"{Path(k).name} {v}" for k, v in steps.items())
         lines = [title, "",
                  f"Command: `dads reproduce {self.figure} --scale {self.scale_name} --seeds {len(self.seeds)}"
@@ -253,12 +262,17 @@ class Reproduction:
                  + (f" --goals {self.scale.goals}" if self.scale != SCALES[self.scale_name] else "")
                  + "".join(f" --use {k}={v}" for k, v in self.use.items()) + "`", "",
                  f"Figure: `{self.figure}.png`; data: `{self.figure}.csv`, `{self.figure}.json`. "
-                 "Mean over training seeds [95% bootstrap CI].", "", *markdown_rows, "",
+                 + stats, "", *markdown_rows, "",
                  f"Runs ({len(steps)}), env steps each: {runs}", ""]  # fmt: skip
         if given:
             lines += [f"Given with --use (not trained here): {', '.join(given)}", ""]
         (self.out / "summary.md").write_text("\n".join(lines))
-        return full
+        return finite(full)  # what the JSON holds: no interval is null there and here
+
+
+def mean_ci(values) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``dads.statistics.mean_ci`` with no interval (NaN bounds) below ``MIN_CI_SEEDS`` seeds."""
+    return _mean_ci(values, min_seeds=MIN_CI_SEEDS)
 
 
 def _num(v: str):
@@ -268,8 +282,10 @@ def _num(v: str):
         return v
 
 
-def _fmt(m, lo, hi) -> str:
-    return f"{float(m):.3f} [{float(lo):.3f}, {float(hi):.3f}]"
+def _fmt(m, lo, hi, digits: int = 3) -> str:
+    if lo is None or hi is None or not (np.isfinite(float(lo)) and np.isfinite(float(hi))):
+        return f"{float(m):.{digits}f}"  # below MIN_CI_SEEDS seeds: no interval (summary.md says so)
+    return f"{float(m):.{digits}f} [{float(lo):.{digits}f}, {float(hi):.{digits}f}]"
 
 
 def _seed_means(rows: list[dict], **match) -> float:
@@ -301,7 +317,8 @@ def fig5(r: Reproduction) -> dict:
     shutil.copyfile(r.out / "runs" / "dads-s0" / "analysis" / "orientation.png", r.out / "orientation.png")
     result = {k: dict(zip(("mean", "lo", "hi"), map(float, mean_ci(np.array(v))), strict=True))
               for k, v in cells.items()}  # fmt: skip
-    rows = ["| skills | coverage (1x1 cells, 48 skills) |", "|---|---|"]
+    rows = ["| skills | coverage (1x1 cells; 48 rollouts: 48 continuous skills, or each discrete skill "
+            "several times) |", "|---|---|"]  # fmt: skip
     rows += [f"| {k} | {_fmt(*mean_ci(np.array(v)))} |" for k, v in cells.items()]
     return r.write({"coverage_cells": result}, table, rows + ["", "Orientation heatmap: `orientation.png`."])
 
@@ -367,7 +384,8 @@ def fig7(r: Reproduction) -> dict:
     rows += [f"| {k} | {_fmt(*v)} |" for k, v in stats.items()]
     result = {k: {"mean": float(m), "lo": float(lo), "hi": float(hi)} for k, (m, lo, hi) in stats.items()}
     with open(r.out / f"{r.figure}-so-curve.csv", "w", newline="") as f:
-        csv.writer(f).writerows([["env_steps", "delta_mean", "lo", "hi"], *zip(x, *curve, strict=True)])
+        w = csv.writer(f, lineterminator="\n")
+        w.writerows([["env_steps", "delta_mean", "lo", "hi"], *zip(x, *curve, strict=True)])
     return r.write({"delta": result, "goals": goals.tolist()}, table, rows)
 
 
@@ -444,7 +462,7 @@ def fig8_gcrl(r: Reproduction) -> dict:
     head = "| method | " + " | ".join(f"{u:g}" for u in dist) + " |"
     rows = [head, "|---" * (len(dist) + 1) + "|"]
     for k, (mean, lo, hi) in curves.items():
-        cells = [f"{a:.2f} [{b:.2f}, {c:.2f}]" for a, b, c in zip(mean, lo, hi, strict=True)]
+        cells = [_fmt(a, b, c, 2) for a, b, c in zip(mean, lo, hi, strict=True)]
         rows.append(f"| {k} | " + " | ".join(cells) + " |")
     result = {k: {"distance": dist.tolist(), "mean": m.tolist(), "lo": lo.tolist(), "hi": hi.tolist()}
               for k, (m, lo, hi) in curves.items()}  # fmt: skip

@@ -2,9 +2,10 @@
 
     RUN/config.json          resolved TrainConfig
     RUN/metrics.csv          one row per iteration (see dads.metrics for the columns)
-    RUN/tb/                  TensorBoard events (same scalars)
+    RUN/tb/                  TensorBoard events (the same scalars as metrics.csv)
     RUN/checkpoints/         ckpt_<iteration>.npz: SAC + skill dynamics + counters (+ replay)
-    RUN/plots/               traces_<iteration>.png, traces_final.png: x-y traces of eval skills
+    RUN/plots/               traces_final.png, and traces_<iteration>.png every --eval-every
+                             iterations: x-y traces of eval skills
     RUN/summary.json         final skill-quality numbers and timing
 
 An *exported* run (``export_run``; what ``pretrained/`` holds) has config.json, env_spec.json,
@@ -29,6 +30,8 @@ from dads.baselines.diayn import DiscriminatorState, SkillDiscriminator, discrim
 from dads.baselines.ensemble import Ensemble, EnsembleState, ensemble_for
 from dads.config import ConfigError, TrainConfig
 from dads.envs import EnvSpec
+from dads.errors import NO_SKILL_DYNAMICS
+from dads.jsonio import write_json
 from dads.sac import SAC, SACState, sac_for
 from dads.skill_dynamics import DynamicsState, SkillDynamics, dynamics_for
 from dads.skills import SkillPrior
@@ -103,15 +106,7 @@ class Models:
     @property
     def dynamics(self) -> SkillDynamics:
         """The skill dynamics; other methods have none (ConfigError, one line)."""
-        why = {
-            "hierarchical": "a hierarchical run: a meta-controller for one goal, with no skill dynamics "
-                            "to plan with (see its metrics.csv eval_delta, or dads analyze --figure "
-                            "hierarchical)",
-            "diayn": "a DIAYN run: it learns a skill discriminator, not skill dynamics, so it cannot "
-                     "plan zero-shot (plan with a DADS run)",
-            "gcrl": "a goal-conditioned RL run: a policy told the goal, with no skill dynamics",
-            "mbrl": "a model-based RL run: an action model p(s' | s, a), with no skills",
-        }.get(self.cfg.algorithm)  # fmt: skip
+        why = NO_SKILL_DYNAMICS.get(self.cfg.algorithm)
         if why is not None or not isinstance(self.skill_model, SkillDynamics):
             raise ConfigError(f"this is {why}")
         return self.skill_model
@@ -184,12 +179,18 @@ def export_run(run_dir: str | Path, out_dir: str | Path) -> Path:
     run_dir, out_dir = Path(run_dir), Path(out_dir)
     run = load_run(run_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    for name in ("config.json", "env_spec.json", "metrics.csv", "summary.json"):
+    for name in ("env_spec.json", "metrics.csv", "summary.json"):
         if (run_dir / name).is_file():
             shutil.copyfile(run_dir / name, out_dir / name)
+    # its own config.json names its own directory, not the one it was trained in (maybe on another machine)
+    saved = json.loads((run_dir / "config.json").read_text())
+    write_json(out_dir / "config.json", {**saved, "run_dir": str(out_dir)}, sort_keys=True)
     tree = _inference_tree(run.models, run.sac_state, run.dynamics_state)
     meta = {k: run.meta[k] for k in ("iteration", "env_steps", "episodes") if k in run.meta}
-    meta.update(config=run.meta.get("config"), env_spec=run.meta.get("env_spec"), exported_from=str(run_dir))
+    config = run.meta.get("config")
+    if isinstance(config, dict):
+        config = {**config, "run_dir": str(out_dir)}
+    meta.update(config=config, env_spec=run.meta.get("env_spec"), exported_from=str(run_dir))
     checkpoint.save(out_dir / MODEL_FILE, tree, meta)
     return out_dir / MODEL_FILE
 

@@ -1,18 +1,27 @@
 """Statistics over training seeds: mean, interquartile mean and a 95% bootstrap confidence
-interval (``scipy.stats``), as ``dads reproduce`` and ``dads sweep --report`` write them."""
+interval (``scipy.stats``), as ``dads reproduce`` and ``dads sweep --report`` write them (with no
+interval below ``MIN_CI_SEEDS`` seeds)."""
 
 from __future__ import annotations
 
 import numpy as np
 
+MIN_CI_SEEDS = 3
+"""Fewest seeds over which ``dads reproduce`` and ``dads sweep --report`` show a confidence
+interval: a bootstrap over 1 seed is the point itself and over 2 seeds their min-max, not a 95%
+interval."""
 
-def mean_ci(values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+
+def mean_ci(values: np.ndarray, min_seeds: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mean over axis 0 (seeds) and its 95% bootstrap confidence interval (percentile, 2,000
-    resamples, seeded). One seed: the interval is the mean itself."""
+    resamples, seeded). One seed: the interval is the mean itself. Fewer than ``min_seeds``
+    seeds (e.g. ``MIN_CI_SEEDS``): no interval, NaN bounds (JSON null, no band in a figure)."""
     from scipy.stats import bootstrap
 
     v = np.asarray(values, float)
     mean = v.mean(0)
+    if len(v) < min_seeds:
+        return mean, np.full_like(mean, np.nan), np.full_like(mean, np.nan)
     if len(v) < 2:
         return mean, mean.copy(), mean.copy()
     res = bootstrap((v,), np.mean, axis=0, confidence_level=0.95, n_resamples=2000, method="percentile",
@@ -30,4 +39,4 @@ def iqm(values: np.ndarray) -> np.ndarray:
     return np.asarray(trim_mean(np.asarray(values, float), 0.25, axis=0))
 
 
-__all__ = ["iqm", "mean_ci"]
+__all__ = ["MIN_CI_SEEDS", "iqm", "mean_ci"]

@@ -39,7 +39,8 @@ from typing import Any
 import numpy as np
 
 from dads.config import PRESETS, ConfigError, TrainConfig, preset_config
-from dads.statistics import iqm, mean_ci
+from dads.jsonio import dumps
+from dads.statistics import MIN_CI_SEEDS, iqm, mean_ci
 
 SWEEP_FILE = "sweep.json"
 TUNE_DIR = ".tune"
@@ -196,9 +197,8 @@ class Sweep:
         return out
 
     def to_json(self) -> str:
-        return json.dumps({"preset": self.preset, "seeds": list(self.seeds), "grid": self.grid,
-                           "set": self.fixed, "trials": [t.name for t in self.trials()]},
-                          indent=2)  # fmt: skip
+        return dumps({"preset": self.preset, "seeds": list(self.seeds), "grid": self.grid,
+                      "set": self.fixed, "trials": [t.name for t in self.trials()]})  # fmt: skip
 
 
 def check_existing(trials: list[Trial]) -> None:
@@ -367,11 +367,27 @@ def _curve(path: Path, metric: str) -> tuple[np.ndarray, np.ndarray]:
     return np.array([p[0] for p in pts], float), np.array([p[1] for p in pts], float)
 
 
+def _value_order(key: tuple) -> tuple:
+    """Sort key of a grid point: each value by its type, numbers numerically (50 before 100),
+    then text; None (a field a config lacks) first."""
+
+    def one(v):
+        if v is None:
+            return (0, 0.0, "")
+        if isinstance(v, bool | int | float):
+            return (1, float(v), "")
+        return (2, 0.0, str(v))
+
+    return tuple(one(v) for v in key)
+
+
 def report(run_dir: Path, metric: str = "eval_reward", by: list[str] | None = None,
            out: Path | None = None) -> dict[str, Any]:  # fmt: skip
     """One row per grid point (or per value of the ``by`` fields): the final value of ``metric``
     (its last finite entry in each run's metrics.csv) as mean, IQM and 95% bootstrap CI over the
-    runs in it; learning curves with bands. Writes report.csv, report.md, report.json and
+    runs in it (no interval below ``MIN_CI_SEEDS`` seeds: ``ci_valid`` false, none in report.md or
+    curves.png; ``ci_low``/``ci_high`` keep the bootstrap's point or min-max); rows sorted by their
+    values, numbers numerically; learning curves with bands. Writes report.csv, report.md, report.json and
     curves.png under ``out`` (default DIR/report); returns the rows."""
     from dads.plots import plot_bands
 
@@ -394,40 +410,46 @@ def report(run_dir: Path, metric: str = "eval_reward", by: list[str] | None = No
     if not groups:
         raise ConfigError(f"--metric {metric}: no run under {run_dir} has a value of it yet")
     rows, curves = [], {}
-    for key, members in groups.items():
+    for key, members in sorted(groups.items(), key=lambda kv: _value_order(kv[0])):
         finals = np.array([y[-1] for _, _, y in members])
         mean, lo, hi = (float(v) for v in mean_ci(finals))
         label = ", ".join(f"{f}={v}" for f, v in zip(by, key, strict=True)) or "all runs"
         rows.append({**dict(zip(by, key, strict=True)), "seeds": len(members),
                      "env_steps": float(np.mean([x[-1] for _, x, _ in members])),
                      "mean": mean, "iqm": float(iqm(finals)), "ci_low": lo, "ci_high": hi,
+                     "ci_valid": len(members) >= MIN_CI_SEEDS,
                      "runs": [n for n, _, _ in members]})  # fmt: skip
         common = sorted(set.intersection(*(set(x.tolist()) for _, x, _ in members)))
         if common:
             stack = np.stack([y[np.searchsorted(x, common)] for _, x, y in members])
-            curves[label] = (np.array(common), *mean_ci(stack))
+            m, lo, hi = mean_ci(stack)
+            if len(members) < MIN_CI_SEEDS:  # no band
+                lo, hi = m, m
+            curves[label] = (np.array(common), m, lo, hi)
     out = Path(out) if out is not None else run_dir / "report"
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise ConfigError(f"cannot write output directory {out}: {e.strerror}") from None
-    cols = [*by, "seeds", "env_steps", "mean", "iqm", "ci_low", "ci_high"]
+    cols = [*by, "seeds", "env_steps", "mean", "iqm", "ci_low", "ci_high", "ci_valid"]
     with open(out / "report.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
+        w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore", lineterminator="\n")
         w.writeheader()
         w.writerows({k: f"{v:.6g}" if isinstance(v, float) else v for k, v in r.items()} for r in rows)
     md = [f"# Sweep report: {run_dir}", "",
           f"Final `{metric}` (last finite value of each run's metrics.csv): mean, interquartile mean and "
-          "95% bootstrap confidence interval over the runs of each row (scipy.stats).", "",
-          "| " + " | ".join(cols[:-2] + ["95% CI"]) + " |", "|" + "---|" * (len(cols) - 1)]  # fmt: skip
+          "95% bootstrap confidence interval over the runs of each row (scipy.stats); rows of fewer than "
+          f"{MIN_CI_SEEDS} seeds show no interval (over 1 seed it is the point, over 2 their min-max).", "",
+          "| " + " | ".join(cols[:-3] + ["95% CI"]) + " |", "|" + "---|" * (len(cols) - 2)]  # fmt: skip
     for r in rows:
+        ci = f"[{r['ci_low']:.4g}, {r['ci_high']:.4g}]" if r["ci_valid"] else f"none (< {MIN_CI_SEEDS} seeds)"
         cells = [str(r[c]) for c in by] + [str(r["seeds"]), f"{r['env_steps']:.0f}", f"{r['mean']:.4g}",
-                                           f"{r['iqm']:.4g}", f"[{r['ci_low']:.4g}, {r['ci_high']:.4g}]"]
+                                           f"{r['iqm']:.4g}", ci]  # fmt: skip
         md.append("| " + " | ".join(cells) + " |")
     md += ["", "![learning curves](curves.png)", ""]
     (out / "report.md").write_text("\n".join(md))
-    (out / "report.json").write_text(json.dumps({"metric": metric, "by": by, "rows": rows}, indent=2))
-    title = f"{run_dir.name}: mean and 95% CI over seeds"
+    (out / "report.json").write_text(dumps({"metric": metric, "by": by, "rows": rows}, indent=2))
+    title = f"{run_dir.name}: mean and 95% CI over seeds (no band below {MIN_CI_SEEDS} seeds)"
     plot_bands(None, curves, out / "curves.png", "env steps", metric, title)
     return {"metric": metric, "by": by, "rows": rows, "out": str(out)}
 

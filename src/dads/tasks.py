@@ -63,8 +63,15 @@ def goal_task(goal: jax.Array, xy_dims: tuple[int, ...], sparse: bool = False,
     return GoalNavigation(goal, xy_dims=xy_dims, sparse=True, eps=eps, weight=weight, strict=strict)
 
 
+GOAL_LIMIT = 1e6
+"""Largest goal coordinate ``parse_goal`` takes (metres): far beyond any arena or episode, and small
+enough that the goal, its distances and its norm stay finite in float32 (1e308 parses as a
+float64 but is inf in float32, which made Delta NaN)."""
+
+
 def parse_goal(text: str) -> tuple[float, float]:
-    """'10,-5' -> (10.0, -5.0); raises ValueError with a one-line message otherwise."""
+    """'10,-5' -> (10.0, -5.0); raises ValueError with a one-line message otherwise (not two
+    numbers, not finite, or a coordinate beyond ``GOAL_LIMIT``)."""
     parts = text.split(",")
     try:
         values = tuple(float(p) for p in parts)
@@ -72,7 +79,25 @@ def parse_goal(text: str) -> tuple[float, float]:
         values = ()
     if len(values) != 2 or not all(np.isfinite(values)):
         raise ValueError(f"--goal must be two finite numbers 'x,y', got {text!r}")
+    if max(abs(v) for v in values) > GOAL_LIMIT:
+        raise ValueError(f"--goal coordinates must be within +-{GOAL_LIMIT:g} m (finite in float32 "
+                         f"with room for distances), got {text!r}")  # fmt: skip
     return values  # type: ignore[return-value]
+
+
+def arena_refusal(goals, env: str, arena_size: float, radius: float = REACH_RADIUS) -> str | None:
+    """Why goals (n, 2) cannot be reached on the point-mass, whose x and y are clipped to
+    [-arena_size, arena_size]: a coordinate more than ``radius`` beyond the wall (None when every
+    goal is reachable, and for other environments, which have no walls)."""
+    if env != "point-mass":
+        return None
+    g = np.abs(np.asarray(goals, float).reshape(-1, 2))
+    if not len(g) or g.max() <= arena_size + radius:
+        return None
+    far = np.asarray(goals, float).reshape(-1, 2)[g.max(1).argmax()]
+    return (f"goal ({far[0]:g}, {far[1]:g}) lies outside the point-mass arena [-{arena_size:g}, "
+            f"{arena_size:g}]^2 by more than the {radius:g} m that counts as reached: it cannot be "
+            "reached")  # fmt: skip
 
 
 def eval_navigation(metrics: list[dict[str, float]]) -> dict[str, float]:
@@ -90,7 +115,11 @@ def navigation_metrics(positions: np.ndarray, goal: np.ndarray,
       NaN for a goal at the origin);
     - ``steps_to_goal``: first step t (1-based) with ||g - u_t|| <= radius, NaN if never;
     - ``final_distance``: ||g - u_H||;
-    - ``success``: 1.0 if the goal was reached within ``radius`` at some step.
+    - ``success``: 1.0 if the goal was reached within ``radius`` at *some* step, even when the
+      episode ends farther away (the paper's and the released code's measure);
+    - ``reached``: the same number under a name that says so (``success`` is kept for old
+      readers);
+    - ``final_success``: 1.0 if the *last* position is within ``radius`` of the goal.
     """
     positions, goal = np.asarray(positions, float), np.asarray(goal, float)
     d = np.linalg.norm(goal - positions, axis=-1)
@@ -100,4 +129,6 @@ def navigation_metrics(positions: np.ndarray, goal: np.ndarray,
         "steps_to_goal": float(reached[0] + 1) if len(reached) else float("nan"),
         "final_distance": float(d[-1]),
         "success": float(len(reached) > 0),
+        "reached": float(len(reached) > 0),
+        "final_success": float(d[-1] <= radius),
     }

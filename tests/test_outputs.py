@@ -274,6 +274,14 @@ def test_plan_refuses_goals_it_cannot_reach_before_loading(capsys, no_loading, g
     assert refused(capsys, needle, "plan", "--run", PM, f"--goal={goal}", "--out", tmp_path)
 
 
+def test_training_goals_the_point_mass_cannot_reach_are_refused(capsys, tmp_path):
+    assert refused(capsys, "outside the point-mass arena", "hierarchical", "--run", PM, "--goal", "30,0",
+                   "--run-dir", tmp_path / "meta")  # fmt: skip
+    assert refused(capsys, "outside the point-mass arena", "mbrl", "--env", "point-mass", "--variant",
+                   "strong-oracle", "--goal=0,-25", "--run-dir", tmp_path / "so")  # fmt: skip
+    assert not (tmp_path / "meta").exists() and not (tmp_path / "so").exists()
+
+
 @pytest.mark.parametrize("command", ["plan", "hierarchical"])
 def test_a_goal_with_a_minus_says_how_to_write_it(capsys, command):
     from dads.cli import main

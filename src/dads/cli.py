@@ -303,6 +303,7 @@ def cmd_hierarchical(ns: argparse.Namespace) -> int:
 
     overrides.setdefault("run_dir", "runs/hierarchical")
     cfg = hierarchical_config(ns.run, ns.goal, **overrides).validate()
+    _goal_reachable(cfg)
     return _run_training(cfg, ns)
 
 
@@ -338,7 +339,16 @@ def cmd_mbrl(ns: argparse.Namespace) -> int:
     overrides = {k: v for k, v in _overrides(ns).items() if k not in ("goal", "env")}
     overrides.setdefault("run_dir", "runs/mbrl")
     cfg = mbrl_config(ns.env or "ant", ns.variant or "random", ns.goal or "", **overrides).validate()
+    _goal_reachable(cfg)
     return _run_training(cfg, ns)
+
+
+def _goal_reachable(cfg: TrainConfig) -> None:
+    """A training goal (meta-controller, SO-MBRL) the point-mass cannot reach is refused at once."""
+    if cfg.goal:
+        from dads.tasks import parse_goal
+
+        _reachable(dataclasses.asdict(cfg), [parse_goal(cfg.goal)], f"--goal {cfg.goal}")
 
 
 def _positive(name: str, value: float) -> None:

@@ -13,12 +13,12 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
-from dads.methods.mbrl import MBRL_COLUMNS
 
 from dads import checkpoint
 from dads.checkpoint import CheckpointError, atomic_write_bytes, open_nofollow
 from dads.config import ConfigError, TrainConfig
 from dads.errors import DiskFullError
+from dads.methods.mbrl import MBRL_COLUMNS
 from dads.metrics import (
     COLUMNS,
     DIAYN_COLUMNS,

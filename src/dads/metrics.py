@@ -61,8 +61,10 @@ HIERARCHICAL_COLUMNS = [
 
 
 class MetricsLogger:
-    """Appends rows to ``metrics.csv`` and scalars to TensorBoard events in ``run_dir/tb``; then
-    hands each row to ``on_row`` when given (e.g. ``dads sweep`` reporting to Ray Tune).
+    """Appends rows to ``metrics.csv`` (LF line ends) and the same columns as scalars to
+    TensorBoard events in ``run_dir/tb`` (a row's keys that are not columns, e.g. the trainer's
+    ``dynamics_loss``, go to neither); then hands each whole row to ``on_row`` when given (e.g.
+    ``dads sweep`` reporting to Ray Tune).
 
     A new (or empty) file gets the header of ``columns`` at once, flushed and fsynced, so a kill
     before the first row leaves the run's column names on disk. Every row is flushed; ``sync()``
@@ -78,10 +80,13 @@ class MetricsLogger:
         self.path = Path(run_dir) / "metrics.csv"
         self._full = False  # a write found the disk full (reported then, not again on close)
         columns = _file_columns(self.path, list(columns))
+        self.columns = list(columns)
         self._file = open_nofollow(self.path, "a", newline="")
         self._tb = None
         try:
-            self._csv = csv.DictWriter(self._file, fieldnames=columns, extrasaction="ignore")
+            # LF line ends, as truncate_metrics writes them (csv's default is CRLF: a resumed run would mix)
+            self._csv = csv.DictWriter(self._file, fieldnames=columns, extrasaction="ignore",
+                                       lineterminator="\n")
             if os.fstat(self._file.fileno()).st_size == 0:
                 with self._disk_full_is_one_line():
                     self._csv.writeheader()
@@ -109,8 +114,8 @@ class MetricsLogger:
             self._file.flush()
         if self._tb is not None:
             step = int(row["env_steps"])
-            for k, v in row.items():
-                if k not in ("iteration", "env_steps") and isinstance(v, int | float):
+            for k, v in row.items():  # the CSV's columns only: the same scalars in both
+                if k in self.columns and k not in ("iteration", "env_steps") and isinstance(v, int | float):
                     if not (isinstance(v, float) and math.isnan(v)):
                         self._tb.add_scalar(k, v, step)
         if self.on_row is not None:
@@ -156,7 +161,7 @@ def _file_columns(path: Path, columns: list[str]) -> list[str]:
         from dads.checkpoint import atomic_write_bytes
 
         out = io.StringIO()
-        writer = csv.writer(out)
+        writer = csv.writer(out, lineterminator="\n")
         writer.writerow(columns)
         writer.writerows(r + [""] * (len(columns) - len(r)) if len(r) == len(header) else r for r in rows[1:])
         atomic_write_bytes(path, lambda f: f.write(out.getvalue().encode()))
@@ -271,7 +276,7 @@ def truncate_metrics(run_dir: Path, iteration: int, columns: list[str] | None = 
                       stacklevel=2)  # fmt: skip
     out = io.StringIO()
     if header:
-        writer = csv.writer(out)  # the excel dialect, as csv.DictWriter in MetricsLogger
+        writer = csv.writer(out, lineterminator="\n")  # LF, as MetricsLogger writes its rows
         writer.writerow(header)
         writer.writerows(keep)
     new = out.getvalue().encode()

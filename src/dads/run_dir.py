@@ -5,7 +5,6 @@ cannot use, and the finite checks that stop a diverged run."""
 from __future__ import annotations
 
 import fcntl
-import json
 import os
 from pathlib import Path
 from typing import IO
@@ -17,6 +16,7 @@ import numpy as np
 from dads import checkpoint
 from dads.config import ConfigError, TrainConfig
 from dads.errors import NumericsError
+from dads.jsonio import dumps
 from dads.metrics import truncate_metrics
 from dads.run_files import set_aside_corrupt
 from dads.runs import CKPT_RE, checkpoint_path, list_checkpoints
@@ -69,8 +69,9 @@ def resume_at(run_dir: Path, iteration: int, columns: list[str] | None = None) -
 
 
 def write_json(path: Path, data: dict) -> None:
-    """A run file (env_spec.json, summary.json) written atomically and never through a symlink."""
-    checkpoint.atomic_write_bytes(Path(path), lambda f: f.write(json.dumps(data, indent=2).encode()))
+    """A run file (env_spec.json, summary.json) as strict JSON (NaN as null), written atomically
+    and never through a symlink."""
+    checkpoint.atomic_write_bytes(Path(path), lambda f: f.write(dumps(data, indent=2).encode()))
 
 
 def save_rotating(run_dir: Path, iteration: int, tree, meta: dict, extra: dict) -> None:

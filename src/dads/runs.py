@@ -2,9 +2,10 @@
 
     RUN/config.json          resolved TrainConfig
     RUN/metrics.csv          one row per iteration (see dads.metrics for the columns)
-    RUN/tb/                  TensorBoard events (same scalars)
+    RUN/tb/                  TensorBoard events (the same scalars as metrics.csv)
     RUN/checkpoints/         ckpt_<iteration>.npz: SAC + skill dynamics + counters (+ replay)
-    RUN/plots/               traces_<iteration>.png, traces_final.png: x-y traces of eval skills
+    RUN/plots/               traces_final.png, and traces_<iteration>.png every --eval-every
+                             iterations: x-y traces of eval skills
     RUN/summary.json         final skill-quality numbers and timing
 
 An *exported* run (``export_run``; what ``pretrained/`` holds) has config.json, env_spec.json,
@@ -15,6 +16,7 @@ resume training.
 
 from __future__ import annotations
 
+import json
 import re
 import shutil
 import warnings
@@ -27,6 +29,7 @@ import jax
 from dads import checkpoint
 from dads.config import ConfigError, TrainConfig
 from dads.envs import EnvSpec
+from dads.jsonio import write_json
 from dads.method import method_for
 from dads.run_files import load_config_file, load_env_spec_file
 from dads.sac import SAC, SACState
@@ -170,12 +173,18 @@ def export_run(run_dir: str | Path, out_dir: str | Path) -> Path:
     run_dir, out_dir = Path(run_dir), Path(out_dir)
     run = load_run(run_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    for name in ("config.json", "env_spec.json", "metrics.csv", "summary.json"):
+    for name in ("env_spec.json", "metrics.csv", "summary.json"):
         if (run_dir / name).is_file():
             shutil.copyfile(run_dir / name, out_dir / name)
+    # its own config.json names its own directory, not the one it was trained in (maybe on another machine)
+    saved = json.loads((run_dir / "config.json").read_text())
+    write_json(out_dir / "config.json", {**saved, "run_dir": str(out_dir)}, sort_keys=True)
     tree = _inference_tree(run.models, run.sac_state, run.skill_state)
     meta = {k: run.meta[k] for k in ("iteration", "env_steps", "episodes") if k in run.meta}
-    meta.update(config=run.meta.get("config"), env_spec=run.meta.get("env_spec"), exported_from=str(run_dir))
+    config = run.meta.get("config")
+    if isinstance(config, dict):
+        config = {**config, "run_dir": str(out_dir)}
+    meta.update(config=config, env_spec=run.meta.get("env_spec"), exported_from=str(run_dir))
     checkpoint.save(out_dir / MODEL_FILE, tree, meta)
     return out_dir / MODEL_FILE
 

@@ -171,17 +171,24 @@ def make_env(
     factory, gdims, xdims = env_factory(cfg, render_mode)
     n = cfg.num_envs if num_envs is None else num_envs
     venv = SyncVectorEnv([factory for _ in range(n)], autoreset_mode=AutoresetMode.SAME_STEP)
-    obs_space, act_space = venv.single_observation_space, venv.single_action_space
-    if not isinstance(act_space, gym.spaces.Box) or not isinstance(obs_space, gym.spaces.Box):
+    try:
+        spec = env_spec(cfg, venv.single_observation_space, venv.single_action_space, gdims, xdims)
+    except ConfigError:
         venv.close()
+        raise
+    return venv, spec
+
+
+def env_spec(cfg: TrainConfig, obs_space, act_space, gdims, xdims) -> EnvSpec:
+    """The EnvSpec of an env of ``cfg.env`` with these spaces and dims (ConfigError, one line, for
+    spaces the learner cannot use or dims out of range)."""
+    if not isinstance(act_space, gym.spaces.Box) or not isinstance(obs_space, gym.spaces.Box):
         raise ConfigError(f"env {cfg.env!r} must have Box observation and action spaces")
     obs_dim, act_dim = int(np.prod(obs_space.shape)), int(np.prod(act_space.shape))
-    for d in gdims + xdims:
+    for d in tuple(gdims) + tuple(xdims):
         if d >= obs_dim:
-            venv.close()
             raise ConfigError(f"observation index {d} out of range for {cfg.env!r} ({obs_dim} dims)")
-    spec = EnvSpec(cfg.env, obs_dim, act_dim, tuple(gdims), tuple(xdims))
-    return venv, spec
+    return EnvSpec(cfg.env, obs_dim, act_dim, tuple(gdims), tuple(xdims))
 
 
 def true_next_obs(next_obs: np.ndarray, done: np.ndarray, info: dict) -> np.ndarray:

@@ -16,16 +16,15 @@ import numpy as np
 
 from dads.envs import to_env_action, true_next_obs
 from dads.intrinsic_reward import skill_rewards
+from dads.sac import act
 
 
 def env_policy(sac, actor, spec, action_space, deterministic: bool = False):
     """``policy(obs, skills, key) -> env actions`` for ``rollout``: the learned actor on the
     policy's view of the observation, its [-1, 1] output rescaled to the action box."""
     local = np.asarray(spec.local_dims, int)
-    act = jax.jit(sac.act, static_argnames="deterministic")
-
     def policy(obs, skills, key):
-        a, _ = act(actor, obs[:, local], skills, key, deterministic=deterministic)
+        a, _ = act(sac, actor, obs[:, local], skills, key, deterministic=deterministic)
         return to_env_action(a, action_space)
 
     return policy

@@ -9,6 +9,7 @@ terminations, so time-limit truncations bootstrap.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import jax
@@ -172,3 +173,11 @@ def sac_for(cfg, spec) -> SAC:
         target_entropy_scale=cfg.target_entropy_scale,
         compute_dtype=cfg.sac_dtype,
     )
+
+
+@partial(jax.jit, static_argnames=("sac", "deterministic"))
+def act(sac: SAC, actor: Any, obs: jax.Array, skill: jax.Array, key: jax.Array, deterministic: bool = False
+        ) -> tuple[jax.Array, jax.Array]:  # fmt: skip
+    """``sac.act`` jitted once per process and SAC configuration (SAC is a frozen, hashable
+    dataclass): evaluation, planning and the baselines' policies share its compiled programs."""
+    return sac.act(actor, obs, skill, key, deterministic)

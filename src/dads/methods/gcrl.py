@@ -27,14 +27,14 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from dads.config import ConfigError, TrainConfig
-from dads.envs import EnvSpec, env_factory, make_env, to_env_action
+from dads.envs import EnvSpec, env_factory, env_spec, to_env_action
 from dads.method import Method
 from dads.methods.dads import no_goal_fields
 from dads.metrics import HIERARCHICAL_COLUMNS
 from dads.plots import plot_navigation
 from dads.protocols import PAPER_GOALS
 from dads.runs import LoadedRun, Models
-from dads.sac import sac_for
+from dads.sac import act, sac_for
 from dads.skills import SkillPrior
 from dads.tasks import REACH_RADIUS, eval_navigation, navigation_metrics
 from dads.zero_shot import NavigationResult, no_random_skills, record_episodes
@@ -112,18 +112,22 @@ def make_gcrl_env(cfg: TrainConfig, num_envs: int | None = None, render_mode: st
     """``make_env`` for ``--algorithm gcrl``: a lockstep vector env of goal-conditioned envs and
     its EnvSpec (no global dims: u - g takes their place). ``goals`` (n, 2): one fixed goal per
     env (evaluation); None: drawn per episode."""
-    low_venv, low_spec = make_env(replace(cfg, num_envs=1))  # the low env's dims, checked
-    low_venv.close()
-    if len(low_spec.xy_dims) < 2:
-        raise ConfigError(f"goal navigation needs x-y coordinates; {cfg.env} declares {low_spec.xy_dims}")
-    factory, _, _ = env_factory(cfg, render_mode)
+    factory, gdims, xdims = env_factory(cfg, render_mode)
     n = len(goals) if goals is not None else cfg.num_envs if num_envs is None else num_envs
+    low = [factory()]  # the first low env gives the dims (checked) and is the first member
+    try:
+        low_spec = env_spec(cfg, low[0].observation_space, low[0].action_space, gdims, xdims)
+        if len(low_spec.xy_dims) < 2:
+            raise ConfigError(f"goal navigation needs x-y coordinates; {cfg.env} declares {low_spec.xy_dims}")
+    except ConfigError:
+        low[0].close()
+        raise
     sparse = cfg.goal_reward == "sparse"
 
     def make(i):
         goal = None if goals is None else goals[i]
-        return lambda: GoalConditionedEnv(factory(), low_spec.local_dims, low_spec.xy_dims,
-                                          cfg.goal_range, sparse, goal)  # fmt: skip
+        return lambda: GoalConditionedEnv(low.pop() if i == 0 else factory(), low_spec.local_dims,
+                                          low_spec.xy_dims, cfg.goal_range, sparse, goal)  # fmt: skip
 
     venv = SyncVectorEnv([make(i) for i in range(n)], autoreset_mode=AutoresetMode.SAME_STEP)
     spec = EnvSpec(f"gcrl:{cfg.env}", len(low_spec.local_dims) + 2, low_spec.act_dim, (), ())
@@ -143,12 +147,11 @@ def navigate_policy(sac, actor, cfg: TrainConfig, goals: np.ndarray, steps: int,
     goals = np.asarray(goals, np.float32).reshape(-1, 2)
     render = "rgb_array" if frames is not None else None
     venv, _ = make_gcrl_env(replace(cfg, episode_length=steps), render_mode=render, goals=goals)
-    act = jax.jit(sac.act, static_argnames="deterministic")
     n = len(goals)
     keys = jax.random.split(jax.random.PRNGKey(seed), steps)
 
     def step_action(t, obs):
-        a, _ = act(actor, jnp.asarray(obs), jnp.zeros((n, 0)), keys[t], deterministic=deterministic)
+        a, _ = act(sac, actor, jnp.asarray(obs), jnp.zeros((n, 0)), keys[t], deterministic=deterministic)
         return to_env_action(np.asarray(a), venv.single_action_space)
 
     def positions_of(nxt, done, info):

@@ -42,7 +42,7 @@ from dads.metrics import HIERARCHICAL_COLUMNS
 from dads.plots import plot_navigation
 from dads.run_files import load_config_file
 from dads.runs import Models, load_run
-from dads.sac import sac_for
+from dads.sac import act, sac_for
 from dads.skills import SkillPrior
 from dads.tasks import REACH_RADIUS, eval_navigation, navigation_metrics, parse_goal
 
@@ -226,9 +226,8 @@ def evaluate_controller(sac, actor, venv: SyncVectorEnv, cfg: TrainConfig, key: 
     positions = [(goal - obs[:, -2:])[None]]  # u_0, from the observed goal delta g - u
     live = np.ones(n, bool)
     decisions = cfg.episode_length // cfg.hold_steps
-    act = jax.jit(sac.act, static_argnames="deterministic")
     for k in jax.random.split(key, decisions):
-        a, _ = act(actor, jnp.asarray(obs), jnp.zeros((n, 0)), k, deterministic=True)
+        a, _ = act(sac, actor, jnp.asarray(obs), jnp.zeros((n, 0)), k, deterministic=True)
         obs, _, term, trunc, info = venv.step(np.asarray(a))
         pos = step_positions(info, term | trunc, cfg.hold_steps)
         pos[~live] = positions[-1][-1][~live][:, None]  # ended episodes hold their last position

@@ -207,7 +207,7 @@ def test_meta_controller_on_discrete_skills_trains_and_picks_one_hots(tmp_path):
     summary = train(cfg)
     assert summary["env_steps"] == 1200 and np.isfinite(summary["eval_delta"])
     assert cfg.skill_type == "discrete" and cfg.skill_dim == 4
-    from dads.envs import make_env
+    from dads.methods.hierarchical import make_meta_env as make_env  # the method's env (Method.make_env)
 
     venv, spec = make_env(cfg, num_envs=1)
     assert spec.act_dim == 4 and venv.envs[0].discrete  # a 4-vector meta-action, argmax skill

@@ -47,7 +47,8 @@ def test_an_upward_import_breaks_the_layers(tmp_path):
 
 def test_the_core_importing_a_method_module_breaks_a_contract(tmp_path):
     def bad(pkg: Path):  # the CLI (above the methods in the layers) naming one directly
-        (pkg / "cli.py").write_text((pkg / "cli.py").read_text() + "\nfrom dads.methods import gcrl  # noqa\n")
+        cli = pkg / "cli.py"
+        cli.write_text(cli.read_text() + "\nfrom dads.methods import gcrl  # noqa\n")
 
     r = _lint(tmp_path, bad)
     assert r.returncode == 1 and "the core never imports a method module BROKEN" in r.stdout, r.stdout
@@ -76,7 +77,7 @@ def test_no_module_imports_private_names_of_another():
 def _random_skills_method():
     """'random-skills': DADS's models and evaluation, but the policy is never trained (its SAC
     phase gets a zero reward and no updates are kept), the planner's baseline."""
-    from dads.method import Method, get_method
+    from dads.method import get_method
 
     dads_method = get_method("dads")
 

@@ -4,6 +4,11 @@ its data in a CSV of the same name, in ``RUN/analysis/``:
 - ``traces``: x-y traces of a grid of skills (paper fig. 5 left/centre);
 - ``orientation``: for 2-D continuous skills, the heading of the final displacement as a
   function of z (fig. 5 right);
+- ``skill_ends_polar``: next to it, where the skills of a fine z grid end (20 x 20 for 2-D
+  continuous skills, every discrete skill): the direction and distance of each end from its
+  start, the 16 heading sectors and the 5 m circle of ``eval_coverage``, so a direction no skill
+  reaches shows as a hole; the JSON reports ``coverage_16_sectors`` (``sector_coverage`` of that
+  grid) and ``median_speed`` (``skill_speed``, m per step);
 - ``skill_variance``: std of the x-y position over repeated rollouts of the same skill against
   time, normalised by the position norm, averaged over skills (fig. 6);
 - ``interpolation``: traces of skills on the segment between two skills (appendix);
@@ -23,7 +28,6 @@ from __future__ import annotations
 
 import csv
 import json
-from dataclasses import replace
 from pathlib import Path
 
 import jax
@@ -31,27 +35,26 @@ import jax.numpy as jnp
 import numpy as np
 
 from dads.config import ConfigError, TrainConfig
-from dads.envs import make_env
-from dads.evaluation import env_policy, rollout
+from dads.evaluation import COVERAGE_RADIUS, COVERAGE_SECTORS, sector_coverage, sector_of, skill_speeds
 from dads.method import method_for
-from dads.plots import plot_curves, plot_heatmap, plot_learning_curves, plot_traces, plot_traces_side_by_side
+from dads.plots import (
+    plot_curves,
+    plot_heatmap,
+    plot_learning_curves,
+    plot_skill_ends_polar,
+    plot_traces,
+    plot_traces_side_by_side,
+)
 from dads.runs import LoadedRun, load_run
 from dads.tasks import parse_goal
-from dads.zero_shot import dynamics_predictor, navigate
+from dads.zero_shot import dynamics_predictor, navigate, rollout_run
 
 
 def rollout_skills(run: LoadedRun, skills: np.ndarray, steps: int, seed: int = 0,
                    deterministic: bool = False) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """One episode of ``steps`` per skill, all in lockstep: obs (steps+1, n, D), alive mask."""
-    cfg = replace(run.models.cfg, episode_length=steps)
-    venv, spec = make_env(cfg, num_envs=len(skills))
-    try:
-        policy = env_policy(run.models.sac, run.sac_state.actor, spec, venv.single_action_space,
-                            deterministic)  # fmt: skip
-        return rollout(policy, venv, np.asarray(skills, np.float32), steps,
-                       jax.random.PRNGKey(seed), seed)  # fmt: skip
-    finally:
-        venv.close()
+    """One episode of ``steps`` per skill, all in lockstep: obs (steps+1, n, D), alive mask
+    (``dads.zero_shot.rollout_run``)."""
+    return rollout_run(run, skills, steps, seed, deterministic)
 
 
 def _write_csv(path: Path, header: list[str], rows) -> None:
@@ -68,7 +71,7 @@ def _trace_rows(traj, skills, xy):
 
 def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int = 0,
             grid: int = 25, heatmap_side: int = 15, repeats: int = 8,
-            coverage_skills: int = 48) -> dict:  # fmt: skip
+            coverage_skills: int = 48, polar_grid: int = 400) -> dict:  # fmt: skip
     """Write every figure of the module docstring; returns a dict of the scalar results."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -97,6 +100,10 @@ def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int =
                      "trajectory orientation vs skill")  # fmt: skip
         _write_csv(out / "orientation.csv", ["z0", "z1", "angle_deg", "distance"],
                    [[*zz[i], angle[i], np.linalg.norm(disp[i])] for i in range(len(zz))])  # fmt: skip
+
+    # where the skills of a fine z grid end, seen from their start (polar plot)
+    if len(xy) >= 2:
+        results.update(_skill_ends(run, out, steps, seed, xy[:2], polar_grid))
 
     # skill variance over time (repeated stochastic rollouts of the same skills)
     base = prior.sample_np(np.random.default_rng(seed), 8)
@@ -142,6 +149,34 @@ def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int =
     _write_csv(out / "coverage.csv", [f"cell_{c}" for c in pos_cols], cells.tolist())
     (out / "analysis.json").write_text(json.dumps(results, indent=2))
     return results
+
+
+def _skill_ends(run: LoadedRun, out: Path, steps: int, seed: int, xy: list[int], n: int) -> dict:
+    """skill_ends_polar.png|csv: the end of one episode of each skill of ``prior.grid(n)``."""
+    prior = run.models.prior
+    zs = prior.grid(n)
+    tr, alive = rollout_skills(run, zs, steps, seed)
+    start, end = tr[0][:, xy], tr[-1][:, xy]
+    disp = end - start
+    angle = np.arctan2(disp[:, 1], disp[:, 0])
+    dist = np.linalg.norm(disp, axis=-1)
+    speeds = skill_speeds(start, end, alive[1:].sum(0))
+    sectors = sector_of(start, end)
+    coverage = sector_coverage(start, end)
+    if not prior.discrete and prior.dim >= 2:  # colour: the direction of z in its first two dims
+        hue = np.mod(np.arctan2(zs[:, 1], zs[:, 0]) / (2 * np.pi), 1.0)
+    else:
+        hue = np.arange(len(zs)) / len(zs)
+    plot_skill_ends_polar(angle, dist, hue, out / "skill_ends_polar.png",
+                          f"skill ends, {len(zs)} skills, {steps} steps: {coverage * COVERAGE_SECTORS:.0f} "
+                          f"of {COVERAGE_SECTORS} sectors at {COVERAGE_RADIUS:g} m",
+                          COVERAGE_SECTORS, COVERAGE_RADIUS)  # fmt: skip
+    zcols = [f"z{j}" for j in range(prior.dim)]
+    _write_csv(out / "skill_ends_polar.csv", [*zcols, "angle_deg", "distance", "sector", "speed"],
+               [[*np.round(zs[i], 4), round(float(np.degrees(angle[i])), 3), round(float(dist[i]), 4),
+                 int(sectors[i]), round(float(speeds[i]), 5)] for i in range(len(zs))])  # fmt: skip
+    return {"coverage_16_sectors": coverage, "median_speed": float(np.median(speeds)),
+            "polar_skills": int(len(zs))}  # fmt: skip
 
 
 def _prediction_error(run: LoadedRun, out: Path, steps: int, seed: int, xy: list[int]) -> dict:

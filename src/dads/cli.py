@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import os
 import sys
 from pathlib import Path
@@ -101,7 +102,13 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--num-random", type=int, default=20, help="goals of random-goals")
     ev.add_argument("--random-baseline", action="store_true",
                     help="also run random skills instead of the planner")
-    ev.add_argument("--out", default=None, help="output directory (default RUN/eval/PROTOCOL)")
+    ev.add_argument("--along", action="store_true",
+                    help="every checkpoint kept along the run (dads train --keep-every) and the newest: "
+                         "the curve of Delta and reached against env steps and training hours in "
+                         "RUN/eval/along-PROTOCOL/ (curve.csv|json|png); checkpoints evaluated before "
+                         "with the same options are not evaluated again")  # fmt: skip
+    ev.add_argument("--out", default=None, help="output directory (default RUN/eval/PROTOCOL, with --along "
+                    "RUN/eval/along-PROTOCOL)")  # fmt: skip
     an = sub.add_parser("analyze", help="figures about the skills (paper fig. 5, 6, appendix)")
     an.add_argument("--run", default=None, help="a training run directory")
     an.add_argument("--compare", nargs="+", metavar="RUN", default=None,
@@ -343,6 +350,13 @@ def cmd_plan(ns: argparse.Namespace) -> int:
                     f"goal {goal}, {reward} reward, Delta={res.metrics[0]['delta']:.3f}",
                     REACH_RADIUS)  # fmt: skip
     report = {"goal": list(goal), "reward": reward, **res.metrics[0], "figure": str(out / f"{stem}.png")}
+    from dads.tasks import speed_floor_delta
+    from dads.zero_shot import skills_speed
+
+    speed = skills_speed(run, ns.steps, seed=ns.seed, deterministic=ns.deterministic)  # None: no skills
+    if speed is not None:  # the Delta of a straight run to the goal at the skills' median speed
+        report["median_speed"] = speed
+        report["delta_floor"] = speed_floor_delta(math.hypot(*goal), speed, ns.steps)
     if ns.video:
         from dads.video import write_mp4
 
@@ -356,13 +370,24 @@ def cmd_evaluate(ns: argparse.Namespace) -> int:
     for name in ("seeds", "steps", "scale", "num_random"):
         _positive(name.replace("_", "-"), getattr(ns, name))
     run = _load(ns.run)
+    rewards = ("dense", "sparse") if ns.reward == "both" else (ns.reward,)
+    sparse = {"released": ("sparse",), "unit": ("sparse-unit",), "both": ("sparse", "sparse-unit")}
+    rewards = tuple(x for r in rewards for x in (sparse[ns.sparse_reward] if r == "sparse" else (r,)))
+    if ns.along:
+        from dads.protocols import along_checkpoints, evaluate_along
+
+        checkpoints = along_checkpoints(Path(ns.run))  # refused in one line before any work
+        out = Path(ns.out or Path(ns.run) / "eval" / f"along-{ns.protocol}")
+        _writable(out)
+        curve = evaluate_along(Path(ns.run), ns.protocol, out, rewards, tuple(range(ns.seeds)), ns.steps,
+                               ns.scale, ns.random_baseline, ns.num_random, checkpoints,
+                               log=lambda m: print(m, file=sys.stderr))  # fmt: skip
+        print(json.dumps({"out": str(out), **curve}, indent=2))
+        return 0
     out = Path(ns.out or Path(ns.run) / "eval" / ns.protocol)
     _writable(out)
     from dads.protocols import evaluate_protocol
 
-    rewards = ("dense", "sparse") if ns.reward == "both" else (ns.reward,)
-    sparse = {"released": ("sparse",), "unit": ("sparse-unit",), "both": ("sparse", "sparse-unit")}
-    rewards = tuple(x for r in rewards for x in (sparse[ns.sparse_reward] if r == "sparse" else (r,)))
     summary = evaluate_protocol(run, ns.protocol, out, rewards, tuple(range(ns.seeds)), ns.steps,
                                 ns.scale, ns.random_baseline, ns.num_random)  # fmt: skip
     print(json.dumps({"out": str(out), **summary["results"]}, indent=2))

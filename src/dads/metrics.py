@@ -10,7 +10,8 @@ Metric names (columns):
 - ``env_steps_per_s``: training throughput of the iteration (collection and both update phases;
   evaluation and checkpoints excluded); ``nonfinite_resets``: envs reset because they produced a
   non-finite state;
-- ``eval_*``: written on evaluation iterations only (see ``dads.evaluation``).
+- ``eval_*``: written on evaluation iterations only (see ``dads.evaluation``); ``eval_coverage``
+  and ``eval_speed`` (skills methods) are the last two columns, after those of earlier runs.
 
 DIAYN runs (``--algorithm diayn``) have ``discriminator_loss`` (-mean w log q(z | s')),
 ``discriminator_log_lik`` (mean log q(z | s') on its training batches) and, for discrete skills,
@@ -37,7 +38,7 @@ COLUMNS = [
     "iteration", "env_steps", "episodes", "intrinsic_reward", "log_q_true", "log_q_alt",
     "dynamics_nll", "is_weight", "critic_loss", "actor_loss", "alpha_loss", "alpha", "entropy",
     "q_mean", "env_steps_per_s", "nonfinite_resets", "eval_reward", "eval_distinctness",
-    "eval_prediction_error",
+    "eval_prediction_error", "eval_coverage", "eval_speed",
 ]  # fmt: skip
 
 

@@ -159,3 +159,51 @@ def plot_heatmap(values: np.ndarray, extent: tuple[float, float, float, float], 
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     _save(fig, path)
+
+
+def plot_skill_ends_polar(angle: np.ndarray, distance: np.ndarray, hue: np.ndarray, path: Path,
+                          title: str = "", sectors: int = 16, radius: float = 5.0) -> None:  # fmt: skip
+    """Where skills end, seen from their start: one dot per skill at its heading ``angle``
+    (radians, counter-clockwise from +x) and ``distance``, coloured by ``hue`` in [0, 1) (hsv);
+    the ``sectors`` heading sectors as spokes, shaded where some skill ends ``radius`` or further
+    out, and the ``radius`` circle dashed."""
+    angle, distance = np.asarray(angle, float), np.asarray(distance, float)
+    fig = plt.figure(figsize=(5.2, 5.2))
+    ax = fig.add_subplot(projection="polar")
+    width = 2 * np.pi / sectors
+    top = max(float(distance.max(initial=0.0)) * 1.08, radius * 1.2)
+    hit = np.mod(angle, 2 * np.pi) // width
+    for k in range(sectors):
+        covered = bool(np.any((hit == k) & (distance >= radius)))
+        ax.bar(k * width, top, width=width, bottom=0.0, align="edge", edgecolor="0.7", lw=0.5,
+               color="tab:green" if covered else "tab:red", alpha=0.08 if covered else 0.18)  # fmt: skip
+    ax.plot(np.linspace(0, 2 * np.pi, 200), np.full(200, radius), "k--", lw=0.8, label=f"{radius:g} m")
+    ax.scatter(angle, distance, c=plt.cm.hsv(np.asarray(hue, float)), s=10, edgecolors="none")
+    ax.set_ylim(0, top)
+    ax.set_title(title, fontsize=9)
+    ax.legend(loc="lower left", fontsize=7, bbox_to_anchor=(-0.1, -0.1))
+    _save(fig, path)
+
+
+def plot_along_curve(xs: dict[str, np.ndarray], curves: dict[str, tuple[np.ndarray, np.ndarray]],
+                     floor: np.ndarray | None, path: Path, title: str = "") -> None:  # fmt: skip
+    """Navigation along a training run: one row of panels per x axis ``xs`` {label: x} (e.g. env
+    steps, training hours), Delta on the left and the fraction of episodes that reached the goal
+    on the right, one line per curve {label: (delta, reached)}; ``floor`` (the Delta that the
+    skills' speed allows at best) dashed on the Delta panels."""
+    fig, axes = plt.subplots(len(xs), 2, figsize=(10, 3.6 * len(xs)), squeeze=False)
+    for row, (xlabel, x) in zip(axes, xs.items(), strict=True):
+        for label, (delta, reached) in curves.items():
+            row[0].plot(x, delta, "o-", ms=3, label=label)
+            row[1].plot(x, reached, "o-", ms=3, label=label)
+        if floor is not None:
+            row[0].plot(x, floor, "k--", lw=0.8, label="speed floor")
+        row[0].set_ylabel("Delta (lower is better)")
+        row[1].set_ylabel("reached (fraction of episodes)")
+        row[1].set_ylim(-0.05, 1.05)
+        for ax in row:
+            ax.set_xlabel(xlabel)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7)
+    axes[0][0].set_title(title, fontsize=9)
+    _save(fig, path)

@@ -9,22 +9,32 @@ Each protocol runs with dense and/or sparse rewards over several seeds. Outputs,
 ``OUT = RUN/eval/<protocol>/``: ``episodes.csv`` (one row per goal, seed and reward),
 ``summary.json`` (mean and std over goals and seeds), ``trajectories_<reward>.png`` and
 ``delta_vs_distance.png`` (with its data in ``delta_vs_distance.csv``).
+
+For a run with skills, every episode row and every result also has ``delta_floor``: the Delta of
+a straight run to the goal at the skills' median speed (``dads.tasks.speed_floor_delta``; the
+speed measured once per evaluation with the checkpoint evaluated, ``dads.zero_shot.skills_speed``,
+and reported as ``median_speed``), what these skills could do at best.
+
+``evaluate_along`` (``dads evaluate --along``) runs a protocol on every checkpoint kept along a
+run (``--keep-every``) and the newest one, and writes the curve in ``RUN/eval/along-<protocol>/``.
 """
 
 from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from dads.errors import ConfigError
 from dads.method import method_for
-from dads.plots import plot_curves, plot_navigation
-from dads.runs import LoadedRun
-from dads.tasks import REACH_RADIUS
-from dads.zero_shot import navigate
+from dads.metrics import read_metrics
+from dads.plots import plot_along_curve, plot_curves, plot_navigation
+from dads.runs import CKPT_RE, LoadedRun, checkpoint_dir, list_checkpoints, list_kept, load_run
+from dads.tasks import REACH_RADIUS, speed_floor_delta
+from dads.zero_shot import navigate, skills_speed
 
 PAPER_GOALS = np.array([[10, 10], [-10, 10], [-10, -10], [10, -10], [0, -10], [5, 10]], float)
 PROTOCOLS = ("paper-goals", "random-goals", "distance-sweep")
@@ -92,16 +102,25 @@ def evaluate_protocol(run: LoadedRun, protocol: str, out_dir: Path,
                     plot_navigation(res.positions, goals, out_dir / f"trajectories_{reward}_{mode}.png",
                                     f"{protocol}, {reward} reward, {mode} (seed {seed})",
                                     REACH_RADIUS)  # fmt: skip
+    speed = skills_speed(run, steps, seed=seeds[0])  # None: a run with no skills
+    if speed is not None:
+        for r in rows:
+            r["delta_floor"] = speed_floor_delta(r["goal_distance"], speed, steps)
     with open(out_dir / "episodes.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
     summary = {"protocol": protocol, "steps": steps, "scale": scale, "seeds": list(seeds),
                "goals": goals.tolist(), "results": {}}  # fmt: skip
+    if speed is not None:
+        summary["median_speed"] = speed
     for reward in rewards:
         for mode in modes:
             sel = [r for r in rows if r["reward"] == reward and r["mode"] == mode]
             summary["results"][f"{reward}/{mode}"] = aggregate(sel)
+            if speed is not None:
+                summary["results"][f"{reward}/{mode}"]["delta_floor"] = float(np.mean([r["delta_floor"]
+                                                                                       for r in sel]))
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     _delta_vs_distance(rows, out_dir)
     return summary
@@ -125,3 +144,132 @@ def _delta_vs_distance(rows: list[dict], out_dir: Path) -> None:
         w = csv.DictWriter(f, fieldnames=list(table[0]))
         w.writeheader()
         w.writerows(table)
+
+
+def along_checkpoints(run_dir: Path) -> list[Path]:
+    """What ``evaluate_along`` evaluates: the kept checkpoints of the run (``--keep-every``), oldest
+    first, then its newest rotating checkpoint unless a kept one has its iteration. ConfigError
+    (one line) when the run kept none."""
+    kept = list_kept(run_dir)
+    if not kept:
+        raise ConfigError(f"--along: {run_dir} has no kept checkpoints in checkpoints/kept/ (train it "
+                          "with --keep-every STEPS)")  # fmt: skip
+    newest = list_checkpoints(run_dir)[:1]
+    iterations = {int(CKPT_RE.search(p.name).group(1)) for p in kept}
+    return kept + [p for p in newest if int(CKPT_RE.search(p.name).group(1)) not in iterations]
+
+
+def training_seconds(run_dir: Path) -> tuple[np.ndarray, np.ndarray] | None:
+    """(env_steps, estimated training seconds up to that row) of the rows of a run's metrics.csv,
+    or None without one (or without ``env_steps_per_s``). The loop does not log its per-iteration
+    time; each row's is estimated as the env steps it collected (its env_steps less the previous
+    row's; the first row: the second row's difference) over its ``env_steps_per_s``, so the
+    estimate counts collection and updates, not evaluation, checkpoints or the initial
+    collection; a row slower than 5x the median (a paused or suspended process) counts as the
+    median."""
+    if not (Path(run_dir) / "metrics.csv").is_file():
+        return None
+    rows = read_metrics(run_dir)
+    if len(rows) < 2 or "env_steps_per_s" not in rows[0]:
+        return None
+    steps = np.array([r["env_steps"] for r in rows], float)
+    rate = np.array([r["env_steps_per_s"] for r in rows], float)
+    collected = np.diff(steps, prepend=steps[0] - (steps[1] - steps[0]))
+    dt = np.where(np.isfinite(rate) & (rate > 0), collected / np.where(rate > 0, rate, 1.0), 0.0)
+    med = float(np.median(dt))
+    return steps, np.cumsum(np.minimum(dt, 5 * med))
+
+
+def _hours_at(seconds: tuple[np.ndarray, np.ndarray] | None, env_steps: int) -> float | None:
+    if seconds is None:
+        return None
+    steps, cum = seconds
+    upto = np.flatnonzero(steps <= env_steps)
+    return round(float(cum[upto[-1]]) / 3600, 4) if len(upto) else 0.0
+
+
+def evaluate_along(run_dir: Path, protocol: str, out_dir: Path | None = None,
+                   rewards: tuple[str, ...] = ("dense", "sparse"), seeds: tuple[int, ...] = (0, 1, 2),
+                   steps: int = 200, scale: float = 1.0, random_baseline: bool = False,
+                   num_random: int = 20, checkpoints: list[Path] | None = None,
+                   log: Callable[[str], None] | None = None) -> dict:  # fmt: skip
+    """``evaluate_protocol`` on every checkpoint along a run (``along_checkpoints``, or the given
+    ``checkpoints`` files of that run), and the curve: in ``OUT = RUN/eval/along-<protocol>/``,
+
+    - ``curve.csv``: one row per checkpoint and result (reward/mode): iteration, env_steps,
+      train_hours, delta_mean, delta_std, reached (fraction of episodes), delta_floor, episodes;
+    - ``curve.json``: the same per checkpoint, with its cache key and the protocol options;
+    - ``curve.png``: Delta (with the speed floor) and reached against env steps, and against
+      training hours when metrics.csv gives them (``training_seconds``: an estimate from its
+      ``env_steps_per_s``, collection and updates only);
+    - ``<checkpoint>/``: each checkpoint's own protocol outputs (``evaluate_protocol``).
+
+    A checkpoint already in curve.json with the same key (its path in the run's checkpoints/,
+    its mtime and the protocol options) is not evaluated again; checkpoints no longer there drop
+    out of the curve. Returns the curve with ``evaluated`` (checkpoints evaluated by this call) and
+    ``reused``."""
+    run_dir = Path(run_dir)
+    paths = list(checkpoints) if checkpoints is not None else along_checkpoints(run_dir)
+    out = Path(out_dir) if out_dir is not None else run_dir / "eval" / f"along-{protocol}"
+    out.mkdir(parents=True, exist_ok=True)
+    options = {"protocol": protocol, "rewards": list(rewards), "seeds": list(seeds), "steps": steps,
+               "scale": scale, "random_baseline": random_baseline, "num_random": num_random}  # fmt: skip
+    cache_path = out / "curve.json"
+    cached = json.loads(cache_path.read_text()).get("checkpoints", []) if cache_path.is_file() else []
+    by_key = {c["key"]: c for c in cached}
+    seconds = training_seconds(run_dir)
+    entries, evaluated = [], 0
+    for path in paths:
+        path = Path(path)
+        try:
+            name = path.resolve().relative_to(checkpoint_dir(run_dir).resolve()).as_posix()
+        except ValueError:
+            name = str(path.resolve())
+        key = f"{name}@{path.stat().st_mtime_ns}|{json.dumps(options, sort_keys=True)}"
+        entry = by_key.get(key)
+        if entry is None:
+            run = load_run(run_dir, checkpoint=path)
+            sub = out / name.replace("/", "_").removesuffix(".npz")
+            summary = evaluate_protocol(run, protocol, sub, rewards, seeds, steps, scale, random_baseline,
+                                        num_random)  # fmt: skip
+            results = {k: {"delta_mean": v["delta"]["mean"], "delta_std": v["delta"]["std"],
+                           "reached": v["success"]["mean"], "episodes": v["success"]["n"],
+                           "delta_floor": v.get("delta_floor")}
+                       for k, v in summary["results"].items()}  # fmt: skip
+            entry = {"key": key, "checkpoint": name, "iteration": int(run.meta["iteration"]),
+                     "env_steps": int(run.meta["env_steps"]), "median_speed": summary.get("median_speed"),
+                     "results": results}  # fmt: skip
+            evaluated += 1
+            if log:
+                log(f"{name}: {run.meta['env_steps']} env steps, "
+                    + ", ".join(f"{k} Delta {v['delta_mean']:.3f}" for k, v in results.items()))  # fmt: skip
+        entries.append({**entry, "train_hours": _hours_at(seconds, entry["env_steps"])})
+    entries.sort(key=lambda e: (e["env_steps"], e["iteration"]))
+    table = [{"checkpoint": e["checkpoint"], "iteration": e["iteration"], "env_steps": e["env_steps"],
+              "train_hours": e["train_hours"], "result": k, **v}
+             for e in entries for k, v in e["results"].items()]  # fmt: skip
+    with open(out / "curve.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["checkpoint", "iteration", "env_steps", "train_hours", "result",
+                                          "delta_mean", "delta_std", "reached", "delta_floor", "episodes"])
+        w.writeheader()
+        w.writerows(table)
+    curve = {"run": str(run_dir), "options": options, "checkpoints": entries, "evaluated": evaluated,
+             "reused": len(entries) - evaluated}  # fmt: skip
+    cache_path.write_text(json.dumps(curve, indent=2))
+    _plot_along(entries, out / "curve.png", f"{protocol} along {run_dir.name}")
+    return curve
+
+
+def _plot_along(entries: list[dict], path: Path, title: str) -> None:
+    xs = {"env steps": np.array([e["env_steps"] for e in entries], float)}
+    if entries and all(e["train_hours"] is not None for e in entries):
+        xs["training hours (estimated)"] = np.array([e["train_hours"] for e in entries], float)
+    labels = list(dict.fromkeys(k for e in entries for k in e["results"]))
+
+    def series(label, field):
+        return np.array([e["results"].get(label, {}).get(field, np.nan) for e in entries], float)
+
+    curves = {k: (series(k, "delta_mean"), series(k, "reached")) for k in labels}
+    floors = [series(k, "delta_floor") for k in labels]
+    floor = next((f for f in floors if np.isfinite(f).any()), None)
+    plot_along_curve(xs, curves, floor, path, title)

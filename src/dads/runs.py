@@ -4,6 +4,7 @@
     RUN/metrics.csv          one row per iteration (see dads.metrics for the columns)
     RUN/tb/                  TensorBoard events (same scalars)
     RUN/checkpoints/         ckpt_<iteration>.npz: SAC + skill dynamics + counters (+ replay)
+    RUN/checkpoints/kept/    ckpt_<iteration>.npz kept along the run (--keep-every), no replay
     RUN/plots/               traces_<iteration>.png, traces_final.png: x-y traces of eval skills
     RUN/summary.json         final skill-quality numbers and timing
 
@@ -34,6 +35,7 @@ from dads.skill_dynamics import SkillDynamics
 from dads.skills import SkillPrior
 
 CKPT_RE = re.compile(r"ckpt_(\d+)\.npz$")
+_checkpoints = checkpoint  # the module, under a name ``load_run``'s ``checkpoint`` argument leaves free
 
 
 def checkpoint_dir(run_dir: Path) -> Path:
@@ -189,8 +191,9 @@ def model_file(run_dir: str | Path) -> Path | None:
     return run_dir / MODEL_FILE if (run_dir / MODEL_FILE).is_file() else None
 
 
-def load_run(run_dir: str | Path) -> LoadedRun:
-    """Load the config and newest good checkpoint of a run directory."""
+def load_run(run_dir: str | Path, checkpoint: str | Path | None = None) -> LoadedRun:
+    """Load the config and newest good checkpoint of a run directory, or the checkpoint file
+    ``checkpoint`` (e.g. a kept one, ``list_kept``) of that run."""
     run_dir = Path(run_dir)
     cfg_path = run_dir / "config.json"
     if not cfg_path.is_file():
@@ -200,10 +203,15 @@ def load_run(run_dir: str | Path) -> LoadedRun:
     spec = EnvSpec(meta_spec["name"], meta_spec["obs_dim"], meta_spec["act_dim"],
                    tuple(meta_spec["global_dims"]), tuple(meta_spec["xy_dims"]))  # fmt: skip
     models = Models.build(cfg, spec)
+    if checkpoint is not None:
+        if not Path(checkpoint).is_file():
+            raise _checkpoints.CheckpointError(f"checkpoint {checkpoint}: no such file")
+        tree, meta, _ = _checkpoints.load(Path(checkpoint), models.init(jax.random.PRNGKey(0)))
+        return LoadedRun(models, tree.get("sac"), tree.get(models.skill_key), meta)
     if not list_checkpoints(run_dir) and (run_dir / MODEL_FILE).is_file():  # an exported run
         full = models.init(jax.random.PRNGKey(0))
         template = _inference_tree(models, full["sac"], full.get(models.skill_key))
-        tree, meta, _ = checkpoint.load(run_dir / MODEL_FILE, template)
+        tree, meta, _ = _checkpoints.load(run_dir / MODEL_FILE, template)
         sac_state = full["sac"].replace(actor=tree["actor"])
         key = models.skill_key
         skill_state = full[key].replace(**tree[key]) if key else None

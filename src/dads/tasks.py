@@ -101,3 +101,16 @@ def navigation_metrics(positions: np.ndarray, goal: np.ndarray,
         "final_distance": float(d[-1]),
         "success": float(len(reached) > 0),
     }
+
+
+def speed_floor_delta(goal_distance: float, speed: float, steps: int) -> float:
+    """The Delta of ``navigation_metrics`` for a straight run at ``speed`` (m per step) from the
+    start to a goal ``goal_distance`` away, holding the goal once there: u_t at min(t * speed, D)
+    along the line for t = 1..H (``steps``), so Delta = (1/H) sum_t (D - min(t * speed, D)) / D.
+    The floor that the skills' own speed sets on Delta (e.g. a 14 m goal at 0.1 m/step in 200
+    steps: 0.35). 1.0 for a speed of 0 and NaN for a goal at the start, as ``navigation_metrics``."""
+    if not goal_distance > 0:
+        return float("nan")
+    t = np.arange(1, int(steps) + 1, dtype=float)
+    remaining = goal_distance - np.minimum(t * max(float(speed), 0.0), goal_distance)
+    return float(remaining.mean() / goal_distance)

@@ -135,7 +135,7 @@ def make_phases(models: Models, reward_block_rows: int | None = None) -> Phases:
 
 
 EVAL_SUMMARY = ("eval_reward", "eval_distinctness", "eval_prediction_error", "eval_delta", "eval_success",
-                "eval_final_distance")
+                "eval_final_distance", "eval_coverage", "eval_speed")
 """The evaluation metrics of the last row that summary.json repeats (those the method has)."""
 
 FAULT_ENV = "DADS_INJECT_NAN"
@@ -256,6 +256,7 @@ def _train(cfg: TrainConfig, method: Method, resume: bool, stack: contextlib.Exi
     stack.callback(bar.close)
     start = time.time()
     row: dict[str, Any] = {}
+    last_eval: dict[str, Any] = {}  # the progress bar shows the last evaluation's numbers until the next
     try:
         if not resume:
             if not cfg.on_policy and cfg.initial_collect_steps > 0:
@@ -306,7 +307,8 @@ def _train(cfg: TrainConfig, method: Method, resume: bool, stack: contextlib.Exi
                 save_checkpoint(iteration)
             if cfg.keep_every and env_steps // cfg.keep_every > steps_before // cfg.keep_every:
                 save_checkpoint(iteration, kept=True)
-            bar.set_postfix(method.progress(row))
+            last_eval.update({k: v for k, v in row.items() if k.startswith("eval_")})
+            bar.set_postfix(method.progress({**last_eval, **row}))
     except NumericsError as e:
         good = list_checkpoints(run_dir)
         last_good = good[0] if good else "none"

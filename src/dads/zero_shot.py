@@ -16,11 +16,40 @@ import numpy as np
 
 from dads.config import ConfigError
 from dads.envs import make_env, true_next_obs
-from dads.evaluation import env_policy
+from dads.evaluation import coverage_grid, env_policy, rollout, skill_speed
 from dads.method import method_for
 from dads.planning import DENSE, SPARSE, MPPIConfig, enumerate_plan, mppi, shift_plan
 from dads.runs import LoadedRun
 from dads.tasks import REACH_RADIUS, goal_task, navigation_metrics
+
+
+def rollout_run(run: LoadedRun, skills: np.ndarray, steps: int, seed: int = 0,
+                deterministic: bool = False) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """One episode of ``steps`` per skill with the run's policy, all in lockstep: obs (steps+1, n,
+    D) and the alive mask (``dads.evaluation.rollout``)."""
+    cfg = replace(run.models.cfg, episode_length=steps)
+    venv, spec = make_env(cfg, num_envs=len(skills))
+    try:
+        policy = env_policy(run.models.sac, run.sac_state.actor, spec, venv.single_action_space,
+                            deterministic)  # fmt: skip
+        return rollout(policy, venv, np.asarray(skills, np.float32), steps, jax.random.PRNGKey(seed), seed)
+    finally:
+        venv.close()
+
+
+def skills_speed(run: LoadedRun, steps: int, seed: int = 0, deterministic: bool = False) -> float | None:
+    """The median speed of the run's skills (``dads.evaluation.skill_speed``: straight-line m per
+    step), measured on one ``steps``-step episode of each skill of the coverage grid with the
+    loaded checkpoint; None for a run with no skills (``Method.no_skills``). This is the speed
+    behind ``delta_floor`` (``dads.tasks.speed_floor_delta``): measured here, not read from
+    metrics.csv, because a kept or exported checkpoint has no eval_speed of its own (its iteration
+    need not be an evaluation one, older runs lack the column) and a training evaluation runs the
+    run's episode length, not the planning one; the cost is one episode of 25 skills."""
+    if method_for(run.models.cfg).no_skills or run.sac_state is None:
+        return None
+    traj, alive = rollout_run(run, coverage_grid(run.models.prior), steps, seed, deterministic)
+    xy = list(run.models.spec.xy_dims)
+    return skill_speed(traj[0][:, xy], traj[-1][:, xy], alive[1:].sum(0))
 
 
 def planner_defaults(sparse: bool) -> MPPIConfig:

@@ -21,7 +21,7 @@ import numpy as np
 
 from dads.config import ConfigError, TrainConfig
 from dads.envs import EnvSpec, make_env
-from dads.evaluation import env_policy, rollout, skill_quality
+from dads.evaluation import coverage_grid, coverage_metrics, env_policy, rollout, skill_quality
 from dads.intrinsic_reward import skill_rewards
 from dads.method import Method
 from dads.metrics import COLUMNS
@@ -67,19 +67,28 @@ def make_rewards(models: Models, block_rows: int | None) -> Callable:
 def skill_grid_evaluator(quality: Callable[..., dict[str, float]]) -> Callable:
     """``Method.make_evaluator`` of a skills method: one episode of each skill of an evaluation
     grid (``--eval-skills``), ``quality(models, skill_state, traj, alive, skills, key)`` of them,
-    and their x-y traces (plots/traces_NAME.png and .npz)."""
+    and their x-y traces (plots/traces_NAME.png and .npz); then one episode of each skill of the
+    coverage grid (``dads.evaluation.coverage_grid``: 5 x 5 for 2-D continuous skills, every
+    discrete skill) for ``eval_coverage`` and ``eval_speed`` (``coverage_metrics``). The first
+    rollout's skills, seed and keys are those of earlier runs, so their numbers stay comparable."""
 
     def make_evaluator(models: Models, run_dir: Path, stack: contextlib.ExitStack):
         cfg, spec, sac = models.cfg, models.spec, models.sac
         skills = models.prior.grid(cfg.eval_skills)
         venv, _ = make_env(cfg, num_envs=len(skills))
         stack.callback(venv.close)
+        cover = coverage_grid(models.prior)
+        cover_venv, _ = make_env(cfg, num_envs=len(cover))
+        stack.callback(cover_venv.close)
 
         def evaluate(name: str, sac_state, skill_state, key: jax.Array, env_steps: int) -> dict[str, float]:
             k_roll, k_q = jax.random.split(key)
             policy = env_policy(sac, sac_state.actor, spec, venv.single_action_space, cfg.eval_deterministic)
             traj, alive = rollout(policy, venv, skills, cfg.episode_length, k_roll, seed=cfg.seed + 12345)
             q = quality(models, skill_state, traj, alive, skills, k_q)
+            c_traj, c_alive = rollout(policy, cover_venv, cover, cfg.episode_length,
+                                      jax.random.fold_in(key, 1), seed=cfg.seed + 23456)  # fmt: skip
+            q.update(coverage_metrics(c_traj, c_alive, spec.xy_dims))
             title = f"{cfg.env}: {env_steps} steps, r={q['eval_reward']:.2f}"
             plot_traces(traj, alive, spec.xy_dims, skills, run_dir / "plots" / f"traces_{name}.png", title)
             np.savez(run_dir / "plots" / f"traces_{name}.npz", traj=traj, alive=alive, skills=skills)
@@ -93,6 +102,17 @@ def skill_grid_evaluator(quality: Callable[..., dict[str, float]]) -> Callable:
 def _quality(models: Models, dyn_state, traj, alive, skills, key) -> dict[str, float]:
     return skill_quality(models.dynamics, dyn_state, models.prior, traj, alive, skills,
                          models.cfg.num_alt_skills, key, models.spec.xy_dims)  # fmt: skip
+
+
+def coverage_progress(row: dict) -> dict[str, str]:
+    """The progress bar's coverage and speed of a skills method, once the run has evaluated (the
+    trainer hands ``progress`` the last evaluation's eval_* values with every row)."""
+    out = {}
+    if "eval_coverage" in row:
+        out["cov"] = f"{row['eval_coverage']:.2f}"
+    if "eval_speed" in row:
+        out["speed"] = f"{row['eval_speed']:.3g}"
+    return out
 
 
 def skills_summary(cfg: TrainConfig, models: Models, row: dict, max_reward: float | None) -> dict:
@@ -116,7 +136,7 @@ METHOD = Method(
     navigator=navigate_skills,
     validate=no_goal_fields,
     progress=lambda row: {"r": f"{row['intrinsic_reward']:.2f}", "nll": f"{row['dynamics_nll']:.2f}",
-                          "alpha": f"{row['alpha']:.3f}"},
+                          "alpha": f"{row['alpha']:.3f}", **coverage_progress(row)},
     summary=_summary,
     skill_model_name="skill-dynamics",
 )

@@ -11,8 +11,9 @@ log q(z | s') - log p(z) replaces the DADS reward in the same trainer loop.
 - trained (before the agent in each iteration, like the skill dynamics) by Adam on
   -mean(w * log q(z | s')), w the importance weights when the run uses them;
 - the reward is recomputed with the current discriminator for every SAC batch;
-- evaluation as DADS's (a grid of skills), with ``eval_reward`` the DIAYN reward and no
-  prediction error; its runs cannot plan zero-shot (no skill dynamics).
+- evaluation as DADS's (a grid of skills, and the coverage grid for ``eval_coverage`` and
+  ``eval_speed``), with ``eval_reward`` the DIAYN reward and no prediction error; its runs
+  cannot plan zero-shot (no skill dynamics).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from dads.config import ConfigError, TrainConfig
 from dads.envs import EnvSpec
 from dads.evaluation import distinctness
 from dads.method import Method
-from dads.methods.dads import no_goal_fields, skill_grid_evaluator, skills_summary
+from dads.methods.dads import coverage_progress, no_goal_fields, skill_grid_evaluator, skills_summary
 from dads.metrics import DIAYN_COLUMNS
 from dads.networks import MLP
 from dads.runs import Models
@@ -205,7 +206,7 @@ METHOD = Method(
     navigator=WHY_NOT,
     validate=validate,
     progress=lambda row: {"r": f"{row['intrinsic_reward']:.2f}", "nll": f"{row['discriminator_loss']:.2f}",
-                          "alpha": f"{row['alpha']:.3f}"},
+                          "alpha": f"{row['alpha']:.3f}", **coverage_progress(row)},
     summary=_summary,
     skill_model_name="discriminator",
 )

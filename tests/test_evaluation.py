@@ -1,0 +1,256 @@
+"""Skill coverage and speed (``dads.evaluation``), the speed floor of Delta (``dads.tasks``), the
+eval_coverage/eval_speed columns of a training run, checkpoints kept along a run
+(``--keep-every``) and ``dads evaluate --along``."""
+
+import contextlib
+import csv
+import io
+import json
+import math
+import os
+import shutil
+
+import numpy as np
+import pytest
+from cli_helpers import TINY, refused
+
+from dads.evaluation import (
+    coverage_grid,
+    coverage_metrics,
+    sector_coverage,
+    sector_of,
+    skill_speed,
+    skill_speeds,
+)
+from dads.skills import SkillPrior
+from dads.tasks import navigation_metrics, speed_floor_delta
+
+# ---- pure functions, hand-computed -----------------------------------------------------------
+
+
+def test_sector_coverage_counts_sectors_seen_from_the_start():
+    start = np.array([[1.0, 1.0]] * 6)
+    disp = np.array([[6.0, 0.0],     # 0 deg: sector 0
+                     [6.0, 0.5],     # 4.8 deg: sector 0 again
+                     [0.0, 6.0],     # 90 deg: sector 4
+                     [-3.0, -4.0],   # 233.1 deg, exactly 5 m: sector 10 (225-247.5)
+                     [1.0, 1.0],     # 1.4 m: too close
+                     [0.0, -4.99]])  # 4.99 m: too close
+    end = start + disp
+    assert list(sector_of(start, end)) == [0, 0, 4, 10, 2, 12]
+    assert sector_coverage(start, end) == 3 / 16
+    # from the origin instead, the same ends are other displacements: (7, 1) 8.1 deg s0, (7, 1.5) s0,
+    # (1, 7) 81.9 deg s3, (-2, -3) 3.6 m, (2, 2) 2.8 m, (1, -3.99) 4.1 m: two sectors
+    assert sector_coverage(np.zeros((6, 2)), end) == 2 / 16
+
+
+def test_every_sector_reached_is_full_coverage():
+    angles = np.radians((np.arange(16) + 0.5) * 22.5)
+    end = 6.0 * np.stack([np.cos(angles), np.sin(angles)], -1)
+    assert sector_coverage(np.zeros((16, 2)), end) == 1.0
+    assert sector_coverage(np.zeros((15, 2)), end[:15]) == 15 / 16
+    assert sector_coverage(np.zeros((16, 2)), end, radius=6.5) == 0.0
+
+
+def test_speed_is_the_median_straight_line_distance_per_step():
+    start = np.zeros((3, 2))
+    end = np.array([[3.0, 4.0], [6.0, 8.0], [0.0, 0.0]])
+    np.testing.assert_allclose(skill_speeds(start, end, np.array([50, 20, 10])), [0.1, 0.5, 0.0])
+    assert skill_speed(start, end, np.array([50, 20, 10])) == pytest.approx(0.1)
+    assert skill_speed(start, end, 10) == pytest.approx(0.5)  # [0.5, 1.0, 0]: median 0.5
+
+
+def test_coverage_metrics_of_a_rollout_count_the_steps_taken_alive():
+    # 3 skills, 4 steps, obs (x, y, v): skill 0 runs +2 m/step in x, skill 1 reaches (0, -6) in 2
+    # steps and its episode ends (the rollout holds its last observation), skill 2 stays
+    traj = np.zeros((5, 3, 3))
+    traj[:, 0, 0] = [0, 2, 4, 6, 8]
+    traj[:, 1, 1] = [0, -3, -6, -6, -6]
+    alive = np.ones((5, 3), bool)
+    alive[3:, 1] = False
+    m = coverage_metrics(traj, alive, (0, 1))
+    assert m["eval_speed"] == pytest.approx(2.0)  # median of 2, 3 (6 m in 2 steps), 0
+    assert m["eval_coverage"] == 2 / 16  # 8 m at 0 deg, 6 m at 270 deg
+    assert set(coverage_metrics(traj, alive, (0,))) == {"eval_speed"}  # one x-y dim: no sectors
+
+
+def test_the_coverage_grid_is_5x5_or_every_discrete_skill():
+    grid = coverage_grid(SkillPrior("continuous", 2))
+    assert grid.shape == (25, 2) and sorted(set(grid[:, 0])) == [-1.0, -0.5, 0.0, 0.5, 1.0]
+    np.testing.assert_array_equal(coverage_grid(SkillPrior("discrete", 6)), np.eye(6))
+
+
+def test_speed_floor_delta_of_a_straight_run():
+    # 14 m at 0.1 m/step for 200 steps: there at step 140; sum_{t=1}^{140} (14 - 0.1 t) = 1960 - 987
+    assert speed_floor_delta(14.0, 0.1, 200) == pytest.approx(973 / 200 / 14)  # 0.3475
+    assert speed_floor_delta(1.0, 0.5, 4) == pytest.approx(0.125)  # d = 0.5, 0, 0, 0
+    assert speed_floor_delta(10.0, 0.0, 50) == 1.0
+    assert speed_floor_delta(2.0, 5.0, 10) == 0.0
+    assert math.isnan(speed_floor_delta(0.0, 0.1, 200))
+
+
+def test_speed_floor_delta_is_navigation_metrics_delta_of_that_run():
+    goal = np.array([-8.4, 11.2])  # 14 m
+    t = np.arange(1, 201)[:, None]
+    positions = np.minimum(t * 0.1, 14.0) * goal / 14.0
+    assert speed_floor_delta(14.0, 0.1, 200) == pytest.approx(navigation_metrics(positions, goal)["delta"])
+
+
+# ---- a tiny run kept along the way ---------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def kept_run(tmp_path_factory):
+    from dads.cli import main
+
+    run = tmp_path_factory.mktemp("kept") / "pm"
+    # 8 envs: 104 env steps per 100 collected; initial collection 104, then 208, 312, 416, 520
+    bar = io.StringIO()
+    with contextlib.redirect_stderr(bar), contextlib.redirect_stdout(io.StringIO()):
+        assert main(["train", "--run-dir", str(run), *TINY, "--total-env-steps", "520", "--keep-every", "200",
+                     "--progress"]) == 0  # fmt: skip
+    (run / "progress.txt").write_text(bar.getvalue())
+    return run
+
+
+def _rows(run):
+    with open(run / "metrics.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_keep_every_keeps_the_checkpoints_that_pass_a_multiple(kept_run):
+    from dads import checkpoint
+    from dads.runs import CKPT_RE, list_checkpoints, list_kept
+
+    rows = _rows(kept_run)
+    steps = [104] + [int(r["env_steps"]) for r in rows]
+    assert steps == [104, 208, 312, 416, 520]
+    passing = [int(r["iteration"]) for r, before in zip(rows, steps, strict=False)
+               if int(r["env_steps"]) // 200 > before // 200]  # fmt: skip
+    kept = list_kept(kept_run)
+    assert [int(CKPT_RE.search(p.name).group(1)) for p in kept] == passing == [1, 3]  # 200 and 400 passed
+    # no replay buffer in a kept checkpoint; the rotating ones of this off-policy run have it
+    import jax
+
+    from dads.runs import load_run
+
+    template = load_run(kept_run).models.init(jax.random.PRNGKey(0))
+    assert checkpoint.load(kept[0], template)[2] == {}
+    assert any(k.startswith("replay/") for k in checkpoint.load(list_checkpoints(kept_run)[0], template)[2])
+
+
+def test_a_kept_checkpoint_loads_and_plans(kept_run):
+    import jax
+
+    from dads.errors import CheckpointError
+    from dads.runs import list_kept, load_run
+    from dads.zero_shot import navigate
+
+    first = load_run(kept_run, checkpoint=list_kept(kept_run)[0])
+    newest = load_run(kept_run)
+    assert (first.meta["iteration"], first.meta["env_steps"]) == (1, 208)
+    assert newest.meta["iteration"] == 4
+    leaves = zip(jax.tree_util.tree_leaves(first.sac_state.actor),
+                 jax.tree_util.tree_leaves(newest.sac_state.actor), strict=True)  # fmt: skip
+    assert any(not np.array_equal(a, b) for a, b in leaves)  # another state than the newest
+    res = navigate(first, np.array([[1.0, 1.0]]), steps=10)
+    assert np.isfinite(res.metrics[0]["delta"]) and res.positions.shape == (11, 1, 2)
+    with pytest.raises(CheckpointError, match="no such file"):
+        load_run(kept_run, checkpoint=kept_run / "checkpoints" / "kept" / "ckpt_000099.npz")
+
+
+def test_a_run_logs_coverage_and_speed_last_and_in_its_summary_and_progress_bar(kept_run):
+    from dads.metrics import COLUMNS, DIAYN_COLUMNS
+
+    header = next(csv.reader(open(kept_run / "metrics.csv")))
+    assert header[-2:] == ["eval_coverage", "eval_speed"] == COLUMNS[-2:] == DIAYN_COLUMNS[-2:]
+    assert header[:-2] == [c for c in COLUMNS if c not in ("eval_coverage", "eval_speed")]
+    last = _rows(kept_run)[-1]
+    cov, speed = float(last["eval_coverage"]), float(last["eval_speed"])
+    assert cov in {k / 16 for k in range(17)} and 0 <= speed < 1.0  # point-mass: at most 1 m per step
+    summary = json.loads((kept_run / "summary.json").read_text())
+    assert summary["eval_coverage"] == pytest.approx(cov)
+    assert summary["eval_speed"] == pytest.approx(speed, 1e-5)
+    events = b"".join(p.read_bytes() for p in (kept_run / "tb").iterdir())
+    assert b"eval_coverage" in events and b"eval_speed" in events
+    # the --eval-skills grid is untouched (4 skills), the coverage grid is its own
+    assert np.load(kept_run / "plots" / "traces_final.npz")["skills"].shape == (4, 2)
+    bar = (kept_run / "progress.txt").read_text()
+    assert f"cov={cov:.2f}" in bar and "speed=" in bar, bar[-500:]
+
+
+def test_the_progress_bar_shows_coverage_and_speed():
+    from dads.method import get_method
+
+    row = {"intrinsic_reward": 0.5, "dynamics_nll": 1.0, "discriminator_loss": 2.0, "alpha": 0.1}
+    for name in ("dads", "diayn"):
+        progress = get_method(name).progress
+        assert "cov" not in progress(row)
+        shown = progress({**row, "eval_coverage": 0.8125, "eval_speed": 0.0934})
+        assert shown["cov"] == "0.81" and shown["speed"] == "0.0934", shown
+
+
+def test_a_diayn_run_logs_coverage_and_speed(tmp_path):
+    from dads.cli import main
+
+    run = tmp_path / "diayn"
+    assert main(["train", "--algorithm", "diayn", "--run-dir", str(run), *TINY,
+                 "--total-env-steps", "200"]) == 0  # fmt: skip
+    header = next(csv.reader(open(run / "metrics.csv")))
+    assert header[-2:] == ["eval_coverage", "eval_speed"] and "discriminator_loss" in header
+    last = _rows(run)[-1]
+    assert 0 <= float(last["eval_coverage"]) <= 1 and float(last["eval_speed"]) >= 0
+
+
+# ---- dads evaluate --along ------------------------------------------------------------------
+
+ALONG = ["--protocol", "paper-goals", "--reward", "dense", "--seeds", "1", "--steps", "10", "--scale", "0.3"]
+
+
+def _along(capsys, run):
+    from dads.cli import main
+
+    capsys.readouterr()
+    assert main(["evaluate", "--run", str(run), "--along", *ALONG]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_evaluate_along_writes_the_curve_and_reuses_what_it_evaluated(kept_run, capsys):
+    first = _along(capsys, kept_run)
+    out = kept_run / "eval" / "along-paper-goals"
+    assert first["out"] == str(out)
+    assert [c["checkpoint"] for c in first["checkpoints"]] == ["kept/ckpt_000001.npz", "kept/ckpt_000003.npz",
+                                                              "ckpt_000004.npz"]  # kept, then the newest
+    assert [c["env_steps"] for c in first["checkpoints"]] == [208, 416, 520]
+    assert (first["evaluated"], first["reused"]) == (3, 0)
+    hours = [c["train_hours"] for c in first["checkpoints"]]
+    assert hours == sorted(hours) and hours[-1] > 0
+    for c in first["checkpoints"]:
+        r = c["results"]["dense/planner"]
+        assert 0 <= r["reached"] <= 1 and np.isfinite(r["delta_mean"]) and r["episodes"] == 6
+        assert 0 <= r["delta_floor"] <= 1 and c["median_speed"] >= 0
+    with open(out / "curve.csv", newline="") as f:
+        table = list(csv.DictReader(f))
+    assert [int(r["env_steps"]) for r in table] == [208, 416, 520]
+    assert {r["result"] for r in table} == {"dense/planner"}
+    assert (out / "curve.png").stat().st_size > 1000 and (out / "curve.json").is_file()
+    episodes = out / "kept_ckpt_000001" / "episodes.csv"
+    stamp = episodes.stat().st_mtime_ns
+
+    second = _along(capsys, kept_run)  # nothing new: every row reused
+    assert (second["evaluated"], second["reused"]) == (0, 3)
+    assert episodes.stat().st_mtime_ns == stamp
+    assert [c["results"] for c in second["checkpoints"]] == [c["results"] for c in first["checkpoints"]]
+
+    kept3 = kept_run / "checkpoints" / "kept" / "ckpt_000003.npz"
+    os.utime(kept3, ns=(kept3.stat().st_atime_ns, kept3.stat().st_mtime_ns + 10**9))  # a rewritten file
+    third = _along(capsys, kept_run)
+    assert (third["evaluated"], third["reused"]) == (1, 2)
+    assert episodes.stat().st_mtime_ns == stamp
+
+
+def test_evaluate_along_refuses_a_run_with_no_kept_checkpoints(kept_run, tmp_path, capsys):
+    plain = tmp_path / "plain"
+    shutil.copytree(kept_run, plain, ignore=shutil.ignore_patterns("kept", "eval"))
+    assert refused(capsys, "no kept checkpoints", "evaluate", "--run", plain, "--along", *ALONG)
+    assert not (plain / "eval").exists()

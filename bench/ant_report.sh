@@ -3,7 +3,8 @@
 #   bash bench/ant_report.sh RUN OUT [ARCHIVE]
 # RUN: a run directory (e.g. pretrained/ant-xy); OUT: where the evaluations go; ARCHIVE: optional
 # directory of checkpoints saved along the training run (for the Delta-vs-env-steps curve; needs
-# RUN to be the training run itself, with its metrics.csv).
+# RUN to be the training run itself, with its metrics.csv); give ARCHIVE=kept for the run's own
+# kept checkpoints (dads train --keep-every).
 set -euo pipefail
 RUN=$1
 OUT=$2
@@ -27,6 +28,7 @@ stamp "planning diagnostics (3 seeds)"
 $PY "$(dirname "$0")/planning_diagnostics.py" "$RUN" --seeds 3 --out "$OUT/diagnostics.json" > /dev/null
 if [ -n "$ARCHIVE" ]; then
   stamp "Delta along the run"
-  $PY "$(dirname "$0")/navigation_curve.py" "$RUN" "$ARCHIVE" --seeds 3 --out "$OUT/curve" > /dev/null
+  if [ "$ARCHIVE" = kept ]; then ARCHIVE_ARG=(); else ARCHIVE_ARG=("$ARCHIVE"); fi
+  $PY "$(dirname "$0")/navigation_curve.py" "$RUN" "${ARCHIVE_ARG[@]}" --seeds 3 --out "$OUT/curve" > /dev/null
 fi
 stamp "done"

@@ -38,6 +38,12 @@ def test_plan_prints_metrics_and_writes_a_figure(runs):
     report = json.loads(r.stdout)
     assert set(report) >= {"delta", "steps_to_goal", "final_distance", "success", "figure"}
     assert (runs / "point-mass" / "plans" / "plan_3_3_dense.png").stat().st_size > 1000
+    # the floor the skills' own speed sets: a straight run to the 4.24 m goal at their median speed
+    from dads.tasks import speed_floor_delta
+
+    assert report["median_speed"] >= 0 and 0 <= report["delta_floor"] <= 1
+    floor = speed_floor_delta(np.hypot(3, 3), report["median_speed"], 30)
+    assert report["delta_floor"] == pytest.approx(floor)
 
 
 @pytest.mark.parametrize("preset", ["point-mass", "ant-xy-offpolicy"])
@@ -65,6 +71,14 @@ def test_every_protocol(runs, protocol):
     with open(out / "episodes.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 6 * len(summary["goals"])
+    from dads.tasks import speed_floor_delta  # the speed floor of each episode and result
+
+    speed = summary["median_speed"]
+    for r in rows:
+        floor = speed_floor_delta(float(r["goal_distance"]), speed, 15)
+        assert float(r["delta_floor"]) == pytest.approx(floor)
+    for result in summary["results"].values():
+        assert 0 <= result["delta_floor"] <= 1
     for png in ("delta_vs_distance.png", "trajectories_dense_planner.png",
                 "trajectories_sparse_planner.png"):  # fmt: skip
         assert (out / png).stat().st_size > 1000
@@ -76,10 +90,23 @@ def test_analyze_writes_every_figure_with_its_data(runs):
     assert r.returncode == 0, r.stderr[-2000:]
     out = runs / "point-mass" / "analysis"
     for name in ("traces", "orientation", "skill_variance", "interpolation", "prediction_error",
-                 "coverage"):  # fmt: skip
+                 "coverage", "skill_ends_polar"):  # fmt: skip
         assert (out / f"{name}.png").stat().st_size > 1000, name
         assert len((out / f"{name}.csv").read_text().splitlines()) > 1, name
-    assert json.loads(r.stdout)["coverage_cells"] >= 1
+    result = json.loads(r.stdout)
+    assert result["coverage_cells"] >= 1
+    # the polar plot's 20 x 20 z grid: each skill's end, its sector, and their coverage and speed
+    with open(out / "skill_ends_polar.csv") as f:
+        ends = list(csv.DictReader(f))
+    assert len(ends) == 400 == result["polar_skills"]
+    from dads.evaluation import COVERAGE_RADIUS
+
+    far = {int(e["sector"]) for e in ends if float(e["distance"]) >= COVERAGE_RADIUS}
+    assert result["coverage_16_sectors"] == len(far) / 16
+    assert result["median_speed"] == pytest.approx(np.median([float(e["speed"]) for e in ends]), abs=1e-5)
+    for e in ends:
+        assert int(e["sector"]) == int((float(e["angle_deg"]) % 360) // 22.5) % 16
+        assert float(e["speed"]) == pytest.approx(float(e["distance"]) / 15, abs=1e-4)
 
 
 def test_clear_errors(runs, tmp_path):

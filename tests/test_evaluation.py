@@ -254,3 +254,41 @@ def test_evaluate_along_refuses_a_run_with_no_kept_checkpoints(kept_run, tmp_pat
     shutil.copytree(kept_run, plain, ignore=shutil.ignore_patterns("kept", "eval"))
     assert refused(capsys, "no kept checkpoints", "evaluate", "--run", plain, "--along", *ALONG)
     assert not (plain / "eval").exists()
+
+
+def test_bench_navigation_curve_is_a_call_of_evaluate_along(kept_run, tmp_path, capsys, monkeypatch):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "bench" / "navigation_curve.py"
+    spec = importlib.util.spec_from_file_location("navigation_curve", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    archive = tmp_path / "archive"  # checkpoints copied aside, as for a run without --keep-every
+    archive.mkdir()
+    shutil.copy(kept_run / "checkpoints" / "kept" / "ckpt_000001.npz", archive)
+    for argv in ([], [str(archive)]):
+        monkeypatch.setattr("sys.argv", ["navigation_curve.py", str(kept_run), *argv, "--seeds", "1",
+                                         "--out", str(tmp_path / f"curve{len(argv)}")])  # fmt: skip
+        capsys.readouterr()
+        bench.main()
+        report = json.loads(capsys.readouterr().out)
+        assert report["checkpoints"] == (3 if not argv else 1) == report["evaluated"]
+        assert [r["env_steps"] for r in report["rows"]] == ([208, 416, 520] if not argv else [208])
+        assert set(report) >= {"first_below_0.5", "first_below_0.35"}
+        curve = json.loads((tmp_path / f"curve{len(argv)}" / "curve.json").read_text())
+        assert curve["options"]["steps"] == 200 and curve["options"]["rewards"] == ["dense"]
+
+
+def test_a_kept_checkpoint_warm_restarts_a_run_with_an_empty_replay(kept_run, tmp_path):
+    from dads.cli import main
+
+    warm = tmp_path / "warm"  # what the README says: the run's config, the kept file, --resume
+    (warm / "checkpoints").mkdir(parents=True)
+    for name in ("config.json", "env_spec.json"):
+        shutil.copy(kept_run / name, warm / name)
+    shutil.copy(kept_run / "checkpoints" / "kept" / "ckpt_000003.npz", warm / "checkpoints")
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert main(["train", "--resume", str(warm), "--total-env-steps", "624", "--no-progress"]) == 0
+    rows = _rows(warm)
+    assert [(int(r["iteration"]), int(r["env_steps"])) for r in rows] == [(4, 520), (5, 624)]

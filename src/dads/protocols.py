@@ -221,15 +221,16 @@ def evaluate_along(run_dir: Path, protocol: str, out_dir: Path | None = None,
     entries, evaluated = [], 0
     for path in paths:
         path = Path(path)
-        try:
+        try:  # kept/ckpt_000010.npz, ckpt_000012.npz; a file elsewhere: its absolute path
             name = path.resolve().relative_to(checkpoint_dir(run_dir).resolve()).as_posix()
+            sub = out / name.replace("/", "_").removesuffix(".npz")
         except ValueError:
             name = str(path.resolve())
+            sub = out / f"{path.parent.name}_{path.stem}"
         key = f"{name}@{path.stat().st_mtime_ns}|{json.dumps(options, sort_keys=True)}"
         entry = by_key.get(key)
         if entry is None:
             run = load_run(run_dir, checkpoint=path)
-            sub = out / name.replace("/", "_").removesuffix(".npz")
             summary = evaluate_protocol(run, protocol, sub, rewards, seeds, steps, scale, random_baseline,
                                         num_random)  # fmt: skip
             results = {k: {"delta_mean": v["delta"]["mean"], "delta_std": v["delta"]["std"],

@@ -96,6 +96,20 @@ def test_speed_floor_delta_is_navigation_metrics_delta_of_that_run():
     assert speed_floor_delta(14.0, 0.1, 200) == pytest.approx(navigation_metrics(positions, goal)["delta"])
 
 
+def test_training_seconds_from_metrics_rows(tmp_path):
+    from dads.protocols import training_seconds
+
+    # 100 env steps per row at 100, 50, 100 and 1 env steps/s: 1, 2, 1 and 100 s, the last (a
+    # paused process) counted as 5x the median 1.5 s; the first row's steps are the second's
+    # difference; the last row is longer than the header (a run resumed across new columns)
+    (tmp_path / "metrics.csv").write_text("iteration,env_steps,env_steps_per_s\n1,200,100\n2,300,50\n"
+                                          "3,400,100\n4,500,1,0.5,0.1\n")  # fmt: skip
+    steps, seconds = training_seconds(tmp_path)
+    np.testing.assert_array_equal(steps, [200, 300, 400, 500])
+    np.testing.assert_allclose(seconds, [1.0, 3.0, 4.0, 11.5])
+    assert training_seconds(tmp_path / "nowhere") is None
+
+
 # ---- a tiny run kept along the way ---------------------------------------------------------
 
 

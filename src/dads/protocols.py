@@ -30,7 +30,6 @@ import numpy as np
 
 from dads.errors import ConfigError
 from dads.method import method_for
-from dads.metrics import read_metrics
 from dads.plots import plot_along_curve, plot_curves, plot_navigation
 from dads.runs import CKPT_RE, LoadedRun, checkpoint_dir, list_checkpoints, list_kept, load_run
 from dads.tasks import REACH_RADIUS, speed_floor_delta
@@ -166,14 +165,19 @@ def training_seconds(run_dir: Path) -> tuple[np.ndarray, np.ndarray] | None:
     row's; the first row: the second row's difference) over its ``env_steps_per_s``, so the
     estimate counts collection and updates, not evaluation, checkpoints or the initial
     collection; a row slower than 5x the median (a paused or suspended process) counts as the
-    median."""
-    if not (Path(run_dir) / "metrics.csv").is_file():
+    median. Rows are read by column name, so a run resumed across a change of columns reads too."""
+    path = Path(run_dir) / "metrics.csv"
+    if not path.is_file():
         return None
-    rows = read_metrics(run_dir)
-    if len(rows) < 2 or "env_steps_per_s" not in rows[0]:
+    with open(path, newline="") as f:  # by name: a row longer than an older header still reads
+        rows = [(r.get("env_steps"), r.get("env_steps_per_s")) for r in csv.DictReader(f)]
+    try:
+        pairs = np.array([(float(a), float(b) if b else np.nan) for a, b in rows if a], float)
+    except (TypeError, ValueError):
         return None
-    steps = np.array([r["env_steps"] for r in rows], float)
-    rate = np.array([r["env_steps_per_s"] for r in rows], float)
+    if len(pairs) < 2:
+        return None
+    steps, rate = pairs[:, 0], pairs[:, 1]
     collected = np.diff(steps, prepend=steps[0] - (steps[1] - steps[0]))
     dt = np.where(np.isfinite(rate) & (rate > 0), collected / np.where(rate > 0, rate, 1.0), 0.0)
     med = float(np.median(dt))
@@ -262,7 +266,7 @@ def evaluate_along(run_dir: Path, protocol: str, out_dir: Path | None = None,
 
 
 def _plot_along(entries: list[dict], path: Path, title: str) -> None:
-    xs = {"env steps": np.array([e["env_steps"] for e in entries], float)}
+    xs = {"env steps (M)": np.array([e["env_steps"] for e in entries], float) / 1e6}
     if entries and all(e["train_hours"] is not None for e in entries):
         xs["training hours (estimated)"] = np.array([e["train_hours"] for e in entries], float)
     labels = list(dict.fromkeys(k for e in entries for k in e["results"]))

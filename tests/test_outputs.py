@@ -341,3 +341,19 @@ def test_readme_preset_table_lists_every_preset():
     table = [ln for ln in (ROOT / "README.md").read_text().splitlines() if ln.startswith("| `")]
     for name in PRESETS:
         assert any(f"`{name}`" in ln for ln in table), name
+
+
+def test_resume_says_where_it_resumed_and_a_finished_run_says_nothing_to_do(tmp_path, capsys):
+    from dads.cli import main
+
+    run = tmp_path / "r"
+    tiny = ["--total-env-steps", "300", "--collect-steps", "100", "--initial-collect-steps", "100",
+            "--dynamics-steps", "2", "--agent-steps", "2", "--batch-size", "32", "--num-alt-skills", "8",
+            "--eval-skills", "4", "--no-progress"]  # fmt: skip
+    assert main(["train", *tiny, "--run-dir", str(run)]) == 0
+    capsys.readouterr()
+    assert main(["train", "--resume", str(run), "--total-env-steps", "500"]) == 0
+    err = capsys.readouterr().err
+    assert f"resumed {run} from checkpoint 2 (env step 312)" in err
+    assert main(["train", "--resume", str(run), "--total-env-steps", "500"]) == 0
+    assert f"{run} already finished (520 env steps): nothing to do" in capsys.readouterr().err

@@ -154,7 +154,9 @@ class TrainConfig:
     buffer_size: int = 10000
     """Off-policy replay capacity (FIFO)."""
     total_env_steps: int = 100000
-    """Stop after this many environment steps."""
+    """Stop once this many environment steps are collected, at the end of the iteration that
+    reaches them (so the count is rounded up to whole iterations: 3000 with 400-step iterations
+    after 1000 initial steps ends at 3400)."""
     seed: int = 0
     """Seed of everything (environments, networks, skills)."""
 

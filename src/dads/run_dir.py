@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import fcntl
 import os
+import sys
 from pathlib import Path
 from typing import IO
 
@@ -58,10 +59,18 @@ def prepare_run_dir(cfg: TrainConfig, resume: bool) -> tuple[Path, IO]:
     return run_dir, lock
 
 
-def resume_at(run_dir: Path, iteration: int, columns: list[str] | None = None) -> None:
+def notice(message: str) -> None:
+    """One line on stderr, where the progress bar is (what a resume did, or why it did nothing)."""
+    print(message, file=sys.stderr, flush=True)
+
+
+def resume_at(run_dir: Path, iteration: int, columns: list[str] | None = None, env_steps: int | None = None
+              ) -> None:  # fmt: skip
     """After loading the checkpoint of ``iteration``: metrics cut back to its rows 1..iteration
     (with the run's ``columns`` if the file lost its header), and the unreadable checkpoints newer
-    than it set aside (``.corrupt``, the newest few kept)."""
+    than it set aside (``.corrupt``, the newest few kept). Says where it resumed from."""
+    if env_steps is not None:
+        notice(f"resumed {run_dir} from checkpoint {iteration} (env step {env_steps})")
     truncate_metrics(run_dir, iteration, columns=columns)
     for newer in list_checkpoints(run_dir):
         if int(CKPT_RE.search(newer.name).group(1)) > iteration:

@@ -48,7 +48,7 @@ from dads.method import Method, method_for
 from dads.metrics import MetricsLogger
 from dads.networks import tanh_gaussian_log_prob_of_action
 from dads.replay import ReplayBuffer
-from dads.run_dir import check_finite, prepare_run_dir, resume_at, save_rotating, write_json
+from dads.run_dir import check_finite, notice, prepare_run_dir, resume_at, save_rotating, write_json
 from dads.run_files import load_config_file
 from dads.runs import Models, checkpoint_path, kept_dir, list_checkpoints, load_latest, spec_to_json
 from dads.sac import SACBatch
@@ -217,7 +217,7 @@ def _train(cfg: TrainConfig, method: Method, resume: bool, stack: contextlib.Exi
         sample_rng.bit_generator.state = meta["rng"]["sample"]
         if extra:
             buffer.load_state_dict({k[len("replay/"):]: v for k, v in extra.items()})
-        resume_at(run_dir, iteration, list(method.columns))
+        resume_at(run_dir, iteration, list(method.columns), env_steps)
     else:
         state = models.init(jax.random.PRNGKey(cfg.seed))
         sac_state, skill_state, key = state["sac"], state.get(models.skill_key), state["key"]
@@ -247,7 +247,7 @@ def _train(cfg: TrainConfig, method: Method, resume: bool, stack: contextlib.Exi
         buffer.add(**traj.as_dict())
         env_steps += len(traj.obs) * per_transition
         episodes += traj.episodes
-        bar.update(len(traj.obs) * per_transition)
+        bar.update(min(len(traj.obs) * per_transition, max(bar.total - bar.n, 0)))  # ends at the budget
         return traj
 
     logger = MetricsLogger(run_dir, columns=list(method.columns), on_row=on_row)
@@ -317,6 +317,7 @@ def _train(cfg: TrainConfig, method: Method, resume: bool, stack: contextlib.Exi
         raise NumericsError(f"{e}; run stopped, last good checkpoint: {last_good}") from None
 
     if not row and (run_dir / "summary.json").is_file():  # resumed a run that had already finished
+        notice(f"{run_dir} already finished ({env_steps} env steps): nothing to do")
         return json.loads((run_dir / "summary.json").read_text())
     summary = {"env": cfg.env, "env_steps": env_steps, "iterations": iteration, "episodes": episodes,
                "seconds": round(time.time() - start, 1), **method.summary(cfg, models, row),

@@ -55,7 +55,7 @@ from dads.planning import MPPIConfig, mppi_refine
 from dads.plots import plot_navigation
 from dads.protocols import goal_set
 from dads.replay import ReplayBuffer
-from dads.run_dir import check_finite, prepare_run_dir, resume_at, save_rotating, write_json
+from dads.run_dir import check_finite, notice, prepare_run_dir, resume_at, save_rotating, write_json
 from dads.runs import LoadedRun, Models, load_latest, spec_to_json
 from dads.skills import SkillPrior
 from dads.tasks import REACH_RADIUS, eval_navigation, goal_task, navigation_metrics, parse_goal
@@ -282,7 +282,7 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], 
             collector.rng.bit_generator.state = meta["rng"]["collector"]
             sample_rng.bit_generator.state = meta["rng"]["sample"]
             buffer.load_state_dict({k[len("replay/"):]: v for k, v in extra.items()})
-            resume_at(run_dir, iteration, MBRL_COLUMNS)
+            resume_at(run_dir, iteration, MBRL_COLUMNS, env_steps)
         else:
             init = models.init(jax.random.PRNGKey(cfg.seed))
             state, key = init["model"], init["key"]
@@ -342,6 +342,7 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], 
                 save_checkpoint(iteration)
 
         if not row and (run_dir / "summary.json").is_file():  # resumed a finished run
+            notice(f"{run_dir} already finished ({env_steps} env steps): nothing to do")
             return json.loads((run_dir / "summary.json").read_text())
         summary = {"env": cfg.env, "algorithm": "mbrl", "variant": cfg.mbrl_variant, "env_steps": env_steps,
                    "iterations": iteration, "episodes": episodes, "seconds": round(time.time() - start, 1),

@@ -189,10 +189,10 @@ def test_a_figure_is_written_atomically(tmp_path, monkeypatch):
 
     monkeypatch.setattr(matplotlib.figure.Figure, "savefig", dies_half_way)
     with pytest.raises(OSError, match="killed"):
-        dads.plots.plot_curves(np.arange(3), {"a": (np.ones(3), np.zeros(3))}, path, "x", "y")
+        dads.plots.plot_bands(np.arange(3), {"a": (np.ones(3), np.ones(3), np.ones(3))}, path, "x", "y")
     assert path.read_bytes() == b"the previous figure" and [p.name for p in tmp_path.iterdir()] == [path.name]
     monkeypatch.undo()
-    dads.plots.plot_curves(np.arange(3), {"a": (np.ones(3), np.zeros(3))}, path, "x", "y")
+    dads.plots.plot_bands(np.arange(3), {"a": (np.ones(3), np.ones(3), np.ones(3))}, path, "x", "y")
     assert path.read_bytes()[:4] == b"\x89PNG" and [p.name for p in tmp_path.iterdir()] == [path.name]
 
 

@@ -51,9 +51,7 @@ from dads.jsonio import dumps
 from dads.method import method_for
 from dads.plots import (
     plot_bands,
-    plot_curves,
     plot_heatmap,
-    plot_learning_curves,
     plot_skill_ends_polar,
     plot_traces,
     plot_traces_side_by_side,
@@ -272,12 +270,13 @@ def compare(runs: list[LoadedRun], labels: list[str], out_dir: Path, steps: int 
     base = variance_skills(prior, seed, skills)
     curves = [skill_variance(r, base, repeats, steps, seed + 1) for r in runs]
     t = np.arange(steps + 1)
-    grouped: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    grouped: dict[str, tuple[np.ndarray, ...]] = {}
     for label in dict.fromkeys(labels):
         c = np.stack([v for v, lab in zip(curves, labels, strict=True) if lab == label])
         n = len(c)
-        grouped[f"{label} ({n} run{'s' if n > 1 else ''})"] = (c.mean(0)[1:], c.std(0)[1:])
-    plot_curves(t[1:], grouped, out / "skill_variance.png", "time step",
+        mean, std = c.mean(0)[1:], c.std(0)[1:]
+        grouped[f"{label} ({n} run{'s' if n > 1 else ''})"] = (mean, mean - std, mean + std)
+    plot_bands(t[1:], grouped, out / "skill_variance.png", "time step",
                 "std of x-y / ||mean x-y||",
                 f"skill variance: {skills} skills x {repeats} rollouts")  # fmt: skip
     _write_csv(out / "skill_variance.csv", ["run", "label", "t", "normalised_std"],
@@ -367,8 +366,9 @@ def hierarchical_figure(run_dirs: list[Path], out_dir: Path, labels: list[str] |
                                                        random_skills=True).metrics]  # fmt: skip
         references = {"zero-shot MPPI on DADS skills": float(np.mean(mppi)),
                       "random DADS skills": float(np.mean(rnd))}  # fmt: skip
-    plot_learning_curves(curves, references, out / "hierarchical.png", "meta-training environment steps",
-                         "Delta (lower is better)", "hierarchical control on frozen skills")  # fmt: skip
+    bands = {k: (x, m, m - s, m + s) for k, (x, m, s) in curves.items()}  # mean +- std over skills runs
+    plot_bands(None, bands, out / "hierarchical.png", "meta-training environment steps",
+               "Delta (lower is better)", "hierarchical control on frozen skills", references)  # fmt: skip
     _write_csv(out / "hierarchical.csv",
                ["label", "env_steps", "delta_mean", "delta_std", "skills_runs", "runs"], table)  # fmt: skip
     summary = {"final_delta": final, "references": references, "runs": [str(d) for d in run_dirs],

@@ -153,30 +153,6 @@ def plot_points(x: np.ndarray, curves: dict[str, tuple[np.ndarray, np.ndarray]],
     _save(fig, path)
 
 
-def plot_curves(x: np.ndarray, curves: dict[str, tuple[np.ndarray, np.ndarray]], path: Path,
-                xlabel: str, ylabel: str, title: str = "") -> None:  # fmt: skip
-    """Lines with a shaded std band: curves = {label: (mean, std)} over x."""
-    fig, ax = plt.subplots(figsize=(5.5, 4))
-    for label, (mean, std) in curves.items():
-        ax.plot(x, mean, "o-", label=label, ms=3)
-        ax.fill_between(x, mean - std, mean + std, alpha=0.2)
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend()
-    _save(fig, path)
-
-
-def plot_learning_curves(curves: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
-                         hlines: dict[str, float], path: Path, xlabel: str, ylabel: str,
-                         title: str = "") -> None:  # fmt: skip
-    """Curves {label: (x, mean, std)} with std bands, each on its own x, and dashed horizontal
-    reference lines {label: y} (``plot_bands`` with the band mean +- std)."""
-    bands = {k: (x, m, np.asarray(m) - s, np.asarray(m) + s) for k, (x, m, s) in curves.items()}
-    plot_bands(None, bands, path, xlabel, ylabel, title, hlines)
-
-
 def plot_bands(x: np.ndarray | None, curves: dict[str, tuple[np.ndarray, ...]], path: Path,
                xlabel: str, ylabel: str, title: str = "", hlines: dict[str, float] | None = None) -> None:
     """Lines with a shaded confidence band: curves = {label: (mean, lo, hi)} over x, or, with

@@ -26,9 +26,9 @@ def pytest_unconfigure(config):
 # The longest test files first: `pytest -n 2 --dist loadfile` hands files to the two workers in
 # collection order, so a long file collected last would run alone at the end while the other
 # worker idles. Measured per-file times (clean clone, 2 cores), longest first.
-LONG_FILES = ("test_reliability", "test_sweep", "test_cli_planning", "test_training", "test_sac",
-              "test_reproduce", "test_diayn", "test_cli_presets", "test_mbrl", "test_cli",
-              "test_hierarchical", "test_gcrl")  # fmt: skip
+LONG_FILES = ("test_reliability", "test_reliability_windows", "test_sweep", "test_cli_planning",
+              "test_training", "test_sac", "test_reproduce", "test_diayn", "test_cli_presets", "test_mbrl",
+              "test_cli", "test_hierarchical", "test_gcrl")  # fmt: skip
 
 
 def pytest_collection_modifyitems(session, config, items):

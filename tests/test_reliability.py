@@ -143,7 +143,8 @@ def test_resume_into_a_different_architecture_fails_clearly(finished, tmp_path, 
     run = _copy(finished, tmp_path)
     cfg_before = (run / "config.json").read_text()
     metrics_before = (run / "metrics.csv").read_text()
-    assert refused(capsys, "does not fit this model",
+    # a resume keeps the run's architecture: refused before anything loads (issue 20, window 9)
+    assert refused(capsys, "--hidden cannot change on resume",
                    "train", "--resume", run, "--hidden", "64", "--total-env-steps", "5000")  # fmt: skip
     assert (run / "config.json").read_text() == cfg_before  # nothing overwritten
     assert (run / "metrics.csv").read_text() == metrics_before

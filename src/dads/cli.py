@@ -21,6 +21,7 @@ from dads.errors import (
     CheckpointError,
     ConfigError,
     DiskFullError,
+    Interrupted,
     NumericsError,
     disk_full,
 )
@@ -110,13 +111,15 @@ def build_parser() -> argparse.ArgumentParser:
                        "TrainConfig's; --preset (default point-mass) sets some fields to its own "
                        "values first (dads train --preset P --print-config shows them all), and any "
                        "flag given overrides both.")  # fmt: skip
-    t.add_argument("--preset", default="point-mass", choices=list(PRESETS),
-                   help="named configuration of the released code (default: point-mass)")
+    t.add_argument("--preset", default=None, choices=list(PRESETS),
+                   help="named configuration of the released code (default: point-mass; not with "
+                        "--resume, which keeps the run's config)")
     _add_config_flags(t)
     t.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
     t.add_argument("--resume", metavar="RUN", default=None,
-                   help="continue the run in RUN from its newest good checkpoint (its config.json, "
-                        "plus any flags given here, e.g. a larger --total-env-steps)")
+                   help="continue the run in RUN from its newest good checkpoint with its config.json; "
+                        "only --total-env-steps, --checkpoint-every, --keep-every, --eval-every and "
+                        "--progress may change (recorded in RUN/resumes.jsonl)")
     pl = sub.add_parser("plan", help="zero-shot: plan in skill space to a goal and execute it")
     pl.add_argument("--run", required=True, help="a training run directory")
     pl.add_argument("--goal", required=True, help="goal x,y, e.g. 10,10 (write --goal=-5,3 for a minus)")
@@ -243,7 +246,10 @@ def build_parser() -> argparse.ArgumentParser:
     ex = sub.add_parser("export", help="write a run's policy and skill dynamics as a small, "
                         "plan-only run directory (what pretrained/ holds)")
     ex.add_argument("--run", required=True, help="a training run directory")
-    ex.add_argument("--out", required=True, help="output run directory (created)")
+    ex.add_argument("--out", required=True, help="output run directory (created; an existing non-empty "
+                    "one only with --force, and never one that holds a run)")
+    ex.add_argument("--force", action="store_true",
+                    help="write into an existing non-empty --out (its files of the same names replaced)")
     d = sub.add_parser("demo", help="learn point-mass skills and plan with them (~2 min on 2 cores)")
     d.add_argument("--run-dir", default="runs/demo")
     d.add_argument("--total-env-steps", type=int, default=None)
@@ -257,15 +263,25 @@ def _overrides(ns: argparse.Namespace) -> dict:
 
 
 def _resume_config(resume: str, overrides: dict) -> TrainConfig:
+    """The config of ``--resume RUN``: its config.json with the flags given, of which only
+    ``config.CHANGEABLE_ON_RESUME`` may change a value (any other: one line naming it)."""
     cfg_path = Path(resume) / "config.json"
     if not cfg_path.is_file():
         raise ConfigError(f"--resume {resume}: not a dads run directory (no config.json)")
+    from dads.config import resume_changes
     from dads.run_files import load_config_file
 
     saved = load_config_file(cfg_path)  # damaged or hand-edited: one line
-    if "run_dir" in overrides and Path(overrides["run_dir"]) != Path(resume):
+    run_dir = overrides.pop("run_dir", resume)
+    try:  # the same directory however it is written (runs/../runs/f1)
+        same = Path(run_dir).resolve() == Path(resume).resolve()
+    except (OSError, RuntimeError, ValueError):  # a symlink loop, a NUL byte
+        same = False
+    if not same:
         raise ConfigError("--run-dir cannot differ from --resume RUN")
-    return dataclasses.replace(saved, **{**overrides, "run_dir": resume}).validate()
+    cfg = dataclasses.replace(saved, **{**overrides, "run_dir": resume})
+    resume_changes(saved, cfg, f"--resume {resume}")
+    return cfg.validate()
 
 
 def _run_training(cfg: TrainConfig, ns: argparse.Namespace) -> int:
@@ -282,9 +298,12 @@ def _run_training(cfg: TrainConfig, ns: argparse.Namespace) -> int:
 def cmd_train(ns: argparse.Namespace) -> int:
     overrides = _overrides(ns)
     if ns.resume is not None:
+        if ns.preset is not None:
+            raise ConfigError(f"--preset cannot be given with --resume: the run keeps its config.json "
+                              f"(dads train --resume {ns.resume} without --preset)")  # fmt: skip
         cfg = _resume_config(ns.resume, overrides)
     else:
-        cfg = preset_config(ns.preset, **overrides)
+        cfg = preset_config(ns.preset or "point-mass", **overrides)
         if method_for(cfg).trained_by:  # a method with its own command
             raise ConfigError(method_for(cfg).trained_by)
         cfg.validate()
@@ -498,6 +517,15 @@ def cmd_export(ns: argparse.Namespace) -> int:
     out = Path(ns.out)
     if out.resolve() == Path(ns.run).resolve():
         raise ConfigError("--out must differ from --run")
+    from dads.run_files import holds_run
+
+    held = holds_run(out)
+    if held:
+        raise ConfigError(f"--out {out} holds a run ({held}): dads export never writes into a run "
+                          "directory; choose a new --out")  # fmt: skip
+    if out.is_dir() and any(out.iterdir()) and not ns.force:
+        raise ConfigError(f"--out {out} exists and is not empty; choose a new --out, or --force to write "
+                          "into it")  # fmt: skip
     _writable(out)
     _load(ns.run)  # a run with no loadable checkpoint is refused here, in one line
     from dads.runs import export_run
@@ -635,6 +663,9 @@ def main(argv: list[str] | None = None) -> int:
         run_dir = getattr(ns, "resume", None) or getattr(ns, "run_dir", None)
         print(f"dads: error: {_one_line(disk_full(e.filename, run_dir))}", file=sys.stderr)
         return EXIT_DISK_FULL
+    except Interrupted as e:  # SIGINT/SIGTERM during training: its checkpoint was written
+        print(f"dads: {_one_line(e)}", file=sys.stderr)
+        return e.exit_code
     except KeyboardInterrupt:
         print("dads: interrupted", file=sys.stderr)
         return 130

@@ -19,7 +19,8 @@ from typing import Any
 from dads.errors import ConfigError
 from dads.method import method_for
 
-__all__ = ["PRESETS", "ConfigError", "TrainConfig", "parse_dims", "preset_config"]
+__all__ = ["CHANGEABLE_ON_RESUME", "PRESETS", "ConfigError", "TrainConfig", "parse_dims", "preset_config",
+           "resume_changes"]  # fmt: skip
 
 
 @dataclass
@@ -256,6 +257,30 @@ class TrainConfig:
 
 def _flag(name: str) -> str:
     return name.replace("_", "-")
+
+
+CHANGEABLE_ON_RESUME = ("total_env_steps", "checkpoint_every", "keep_every", "eval_every", "progress")
+"""The fields a resume may change: the budget, the checkpoint and evaluation cadence, the progress
+bar. Every other field is the run's own (its models, environment, data, seed): changing it on
+resume is refused (``resume_changes``). ``run_dir`` is where the run is now (it may have moved)."""
+
+
+def resume_changes(saved: TrainConfig, new: TrainConfig, where: str = "") -> dict[str, Any]:
+    """The fields ``new`` changes from the run's ``saved`` config, {field: new value}; a change of
+    a field outside ``CHANGEABLE_ON_RESUME`` (and ``run_dir``) is a ConfigError naming it (one
+    line; ``where`` prefixes it, e.g. "--resume RUN")."""
+    changes = {}
+    for f in dataclasses.fields(TrainConfig):
+        before, after = getattr(saved, f.name), getattr(new, f.name)
+        if before == after or f.name == "run_dir":
+            continue
+        if f.name not in CHANGEABLE_ON_RESUME:
+            allowed = ", ".join(f"--{_flag(k)}" for k in CHANGEABLE_ON_RESUME)
+            raise ConfigError(f"{where}{': ' if where else ''}--{_flag(f.name)} cannot change on resume "
+                              f"(the run has {before!r}, given {after!r}); a resume keeps the run's config "
+                              f"except {allowed}: drop it, or start a new run")  # fmt: skip
+        changes[f.name] = after
+    return changes
 
 
 def parse_dims(text: str, name: str = "dims") -> tuple[int, ...]:

@@ -19,6 +19,16 @@ class NumericsError(RuntimeError):
     checkpoint stays (exit 3)."""
 
 
+class Interrupted(Exception):
+    """SIGINT or SIGTERM stopped a training run at the end of an iteration, after writing its
+    checkpoint (``dads.run_dir.stop_on_signals``). One line; ``exit_code`` 130 (SIGINT) or 143
+    (SIGTERM)."""
+
+    def __init__(self, message: str, exit_code: int):
+        super().__init__(message)
+        self.exit_code = exit_code
+
+
 class CheckpointMismatch(CheckpointError):
     """A readable checkpoint written for a different architecture (never skipped silently)."""
 

@@ -1,45 +1,115 @@
 """The run directory's machinery shared by every training loop (the trainer's and MBRL's own):
-checking and locking the directory, the rotation of checkpoints, setting aside what a resume
-cannot use, and the finite checks that stop a diverged run."""
+checking and locking the directory (a run stopped before its first checkpoint starts over), the
+rotation of checkpoints, setting aside what a resume cannot use, the history of resumes, the
+summary (rebuilt from metrics.csv when the process that wrote the final checkpoint died before
+it), SIGINT/SIGTERM turned into a checkpoint and a clean exit, and the finite checks that stop a
+diverged run. docs/reliability.md lists the guarantees."""
 
 from __future__ import annotations
 
+import contextlib
+import csv
+import datetime
 import fcntl
+import json
 import os
+import shutil
+import signal
+import threading
+import warnings
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import IO
+from typing import IO, Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from dads import checkpoint
-from dads.config import ConfigError, TrainConfig
-from dads.errors import NumericsError
+from dads.config import ConfigError, TrainConfig, resume_changes
+from dads.errors import Interrupted, NumericsError
 from dads.jsonio import dumps
 from dads.metrics import truncate_metrics
-from dads.run_files import set_aside_corrupt
-from dads.runs import CKPT_RE, checkpoint_path, list_checkpoints
+from dads.run_files import load_config_file, set_aside_corrupt
+from dads.runs import CKPT_RE, MODEL_FILE, checkpoint_dir, checkpoint_path, list_checkpoints
 
 KEEP_CHECKPOINTS = 3
 """Checkpoints kept by the rotation (the newest ones)."""
 
 
-def prepare_run_dir(cfg: TrainConfig, resume: bool) -> tuple[Path, IO]:
-    """Check the run directory, create it, and lock it against a second process. Returns the
-    directory and the open lock file (the lock is released when it is closed or the process ends)."""
+STARTED_FILES = ("config.json", "env_spec.json", "metrics.csv", "tb", "plots", "checkpoints",
+                 ".metrics.csv.tmp", ".env_spec.json.tmp", ".config.json.tmp")  # fmt: skip
+"""What a training process writes before its first checkpoint (checkpoint 0 follows the initial
+collection): cleared when a run stopped before it starts over."""
+
+
+class Prepared(NamedTuple):
+    """The checked and locked run directory (``prepare_run_dir``)."""
+
+    run_dir: Path
+    lock: IO
+    """The open lock file (the lock is released when it is closed or the process ends)."""
+    resume: bool
+    """Whether to load the newest checkpoint: False for a new run, and for a ``--resume`` of a
+    run stopped before its first checkpoint (it starts over)."""
+    changes: dict[str, Any]
+    """A resume: the fields it changes from the run's config.json (``config.resume_changes``)."""
+
+
+def _no_checkpoint_why(run_dir: Path) -> str | None:
+    """For a directory without a rotating checkpoint: None if it holds a run stopped before its
+    first checkpoint, or nothing of a run (it can start over); else what it holds instead."""
+    ckpts = checkpoint_dir(run_dir)
+    aside = sorted(p.name for p in ckpts.glob("*.corrupt")) if ckpts.is_dir() else []
+    if aside:
+        return f"only checkpoints set aside as unreadable ({aside[0]})"
+    if (ckpts / "kept").is_dir() and any((ckpts / "kept").iterdir()):
+        return "checkpoints/kept but no rotating checkpoint"
+    if (run_dir / MODEL_FILE).is_file():
+        return f"an exported run ({MODEL_FILE})"
+    if (run_dir / "summary.json").is_file():
+        return "summary.json (a finished run whose checkpoints are gone)"
+    metrics = run_dir / "metrics.csv"
+    if metrics.is_file() or metrics.is_symlink():
+        try:
+            with open(metrics, newline="") as f:
+                lines = [ln for ln in f.read().splitlines() if ln.strip()]
+        except (OSError, UnicodeDecodeError):
+            return "an unreadable metrics.csv"
+        if lines and next(csv.reader(lines[:1]), [])[:1] != ["iteration"]:
+            return "a metrics.csv of no dads run"
+        if len(lines) > 1:
+            return "a metrics.csv with rows"
+    return None
+
+
+def prepare_run_dir(cfg: TrainConfig, resume: bool) -> Prepared:
+    """Check the run directory, create it, and lock it against a second process.
+
+    A new run refuses a directory that holds a run (a checkpoint: ``--resume`` it). A directory
+    whose run was stopped before its first checkpoint (killed during the initial collection:
+    config.json and a metrics header, nothing to resume from) is not a run: a new run and a
+    ``--resume`` both start it over (its files cleared, under the lock, with one warning). Any
+    other directory without a checkpoint but with run files (an exported run, a summary, metrics
+    rows, set-aside checkpoints) is refused by both, with the same line. A resume that changes a
+    field a resume may not change (``config.resume_changes``) is refused before anything is
+    written."""
     run_dir = Path(cfg.run_dir)
+    changes: dict[str, Any] = {}
     if resume:
         if not (run_dir / "config.json").is_file():
             raise ConfigError(f"--resume {run_dir}: not a dads run directory (no config.json)")
-        if not list_checkpoints(run_dir):
-            raise ConfigError(f"--resume {run_dir}: the run has no checkpoints to resume from")
-    elif (run_dir / "metrics.csv").exists() or list_checkpoints(run_dir):
+        changes = resume_changes(load_config_file(run_dir / "config.json"), cfg, f"--resume {run_dir}")
+    has_run = bool(list_checkpoints(run_dir))
+    if has_run and not resume:
         raise ConfigError(f"run directory {run_dir} already holds a run; choose a new --run-dir "
                           "or --resume it")  # fmt: skip
+    why = None if has_run else _no_checkpoint_why(run_dir)
+    if why is not None:
+        raise ConfigError(f"run directory {run_dir} already holds a run ({why}) with no checkpoints to "
+                          "resume from; choose a new --run-dir")  # fmt: skip
     try:
-        for sub in ("checkpoints", "plots"):
-            (run_dir / sub).mkdir(parents=True, exist_ok=True)
+        run_dir.mkdir(parents=True, exist_ok=True)
         lock = checkpoint.open_nofollow(run_dir / ".lock", "a+")  # held for the whole run; no symlink
     except OSError as e:
         raise ConfigError(f"cannot write run directory {run_dir}: {e.strerror}") from None
@@ -51,11 +121,52 @@ def prepare_run_dir(cfg: TrainConfig, resume: bool) -> tuple[Path, IO]:
         lock.close()
         raise ConfigError(f"run directory {run_dir} is in use by another dads process"
                           + (f" (pid {holder})" if holder.isdigit() else "")) from None  # fmt: skip
-    lock.seek(0)
-    lock.truncate()
-    lock.write(f"{os.getpid()}\n")  # who holds it (the lock itself is the flock, not this text)
-    lock.flush()
-    return run_dir, lock
+    try:
+        lock.seek(0)
+        lock.truncate()
+        lock.write(f"{os.getpid()}\n")  # who holds it (the lock itself is the flock, not this text)
+        lock.flush()
+        if not list_checkpoints(run_dir):  # looked at again under the lock: nobody writes it now
+            started = [name for name in STARTED_FILES if os.path.lexists(run_dir / name)]
+            if "config.json" not in started and "metrics.csv" not in started:
+                started = []  # no run was started here: other files are left alone
+            if resume or "metrics.csv" in started:
+                warnings.warn(f"{run_dir} was stopped before its first checkpoint: starting it over",
+                              stacklevel=2)  # fmt: skip
+            for name in started:
+                path = run_dir / name
+                if path.is_dir() and not path.is_symlink():
+                    shutil.rmtree(path)
+                elif name != "config.json":  # rewritten by the new run (a resume reads it first)
+                    path.unlink()
+            resume = False
+        for sub in ("checkpoints", "plots"):
+            (run_dir / sub).mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        lock.close()
+        raise ConfigError(f"cannot write run directory {run_dir}: {e.strerror}") from None
+    except BaseException:
+        lock.close()
+        raise
+    return Prepared(run_dir, lock, resume, changes if resume else {})
+
+
+RESUMES_FILE = "resumes.jsonl"
+
+
+def record_resume(run_dir: Path, iteration: int, env_steps: int, changes: dict[str, Any]) -> None:
+    """Append one line to ``RUN/resumes.jsonl``: when, from which checkpoint, and the fields this
+    resume changed (``Prepared.changes``: new values, with the values they replace under
+    ``before``). config.json holds the run's config as it trains now; its first values of those
+    fields are the ``before`` of their first change."""
+    saved = json.loads((Path(run_dir) / "config.json").read_text()) if changes else {}
+    line = {"time": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+            "from_iteration": iteration, "env_steps": env_steps, "overrides": changes,
+            "before": {k: saved.get(k) for k in changes}}  # fmt: skip
+    with checkpoint.open_nofollow(Path(run_dir) / RESUMES_FILE, "a") as f:
+        f.write(dumps(line, indent=None) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
 
 
 def resume_at(run_dir: Path, iteration: int, columns: list[str] | None = None) -> None:
@@ -75,7 +186,9 @@ def write_json(path: Path, data: dict) -> None:
 
 
 def save_rotating(run_dir: Path, iteration: int, tree, meta: dict, extra: dict) -> None:
-    """Write the checkpoint of ``iteration`` and keep the newest ``KEEP_CHECKPOINTS``."""
+    """Write the checkpoint of ``iteration`` and keep the newest ``KEEP_CHECKPOINTS``: the old ones
+    are deleted only once the new one is complete (renamed into place, fsynced), so a reader
+    always finds one; ``runs.load_latest`` lists again when one vanishes under it."""
     checkpoint.save(checkpoint_path(run_dir, iteration), tree, meta, extra)
     for old in list_checkpoints(run_dir)[KEEP_CHECKPOINTS:]:
         old.unlink(missing_ok=True)
@@ -99,3 +212,109 @@ def check_finite(iteration: int, infos: dict, states: dict) -> None:
     for name, tree in states.items():
         if tree is not None and not bool(_finite(tree)):
             raise NumericsError(f"non-finite {name} at iteration {iteration}")
+
+
+def _parse_cell(text: str) -> Any:
+    """A metrics.csv cell as the number it holds (int or float), else the text."""
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def as_written(row: dict[str, Any]) -> dict[str, Any]:
+    """``row`` as metrics.csv holds it (``MetricsLogger.log``: floats to 6 significant digits),
+    read back: what a summary is made of, whether from the row in memory or from the file."""
+    return {k: _parse_cell(f"{v:.6g}" if isinstance(v, float) else str(v)) for k, v in row.items()}
+
+
+def metrics_row(run_dir: Path, iteration: int) -> dict[str, Any]:
+    """The row of ``iteration`` in metrics.csv, read back as ``as_written`` gives it (empty cells
+    left out), or {} if there is none."""
+    try:
+        with open(Path(run_dir) / "metrics.csv", newline="") as f:
+            rows = [r for r in csv.DictReader(f) if r.get("iteration") == str(iteration)]
+    except (OSError, UnicodeDecodeError, csv.Error):
+        return {}
+    if not rows:
+        return {}
+    return {k: _parse_cell(v) for k, v in rows[-1].items() if k is not None and v not in ("", None)}
+
+
+def finish(run_dir: Path, iteration: int, row: dict[str, Any], summary_of: Callable[[dict], dict]) -> dict:
+    """Write and return summary.json: ``summary_of(row)`` of the last row trained (``as_written``).
+    A process that trained no iteration (a resume of a run whose final checkpoint was written)
+    returns the summary already there, or rebuilds it from the row of ``iteration`` in metrics.csv
+    (its rows are fsynced before every checkpoint): the same summary as the uninterrupted run's
+    but for ``seconds``, the time of this process."""
+    path = Path(run_dir) / "summary.json"
+    if not row:
+        if path.is_file():
+            return json.loads(path.read_text())
+        row = metrics_row(run_dir, iteration)
+        if not row:
+            warnings.warn(f"{run_dir}/metrics.csv has no row for iteration {iteration}: the summary has "
+                          "no metrics", stacklevel=2)  # fmt: skip
+    summary = summary_of(as_written(row))
+    write_json(path, summary)
+    return summary
+
+
+INTERRUPT_EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143}
+"""The exit status of a run stopped by each signal (128 + its number, as the shell reports it)."""
+
+
+class StopFlag:
+    """Set by SIGINT or SIGTERM while a loop runs (``stop_on_signals``); the loop looks at it once
+    per iteration (``check``)."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+
+    def check(self, run_dir: Path, iteration: int, save: Callable[[], None] | None) -> None:
+        """After an iteration: if a signal came, ``save()`` the checkpoint of ``iteration`` (None:
+        it was just written) and raise ``Interrupted`` (the CLI: one line, exit 130 or 143)."""
+        if self.signum is None:
+            return
+        if save is not None:
+            save()
+        raise Interrupted(f"interrupted: checkpoint {iteration} written; resume with dads train --resume "
+                          f"{run_dir}", INTERRUPT_EXIT.get(self.signum, 128 + self.signum))  # fmt: skip
+
+
+@contextlib.contextmanager
+def stop_on_signals() -> Iterator[StopFlag]:
+    """SIGINT and SIGTERM set the flag instead of stopping the process at once; a second signal
+    stops it at once (SIGINT: KeyboardInterrupt; SIGTERM: exit 143); the handlers before are
+    restored on exit. Outside the main thread (a Ray worker's trainable) signals cannot be
+    handled: the flag is never set; a signal ignored when the process started (SIGINT in a job a
+    shell started in the background) stays ignored."""
+    flag = StopFlag()
+    if threading.current_thread() is not threading.main_thread():
+        yield flag
+        return
+    previous = {s: h for s in INTERRUPT_EXIT if (h := signal.getsignal(s)) is not signal.SIG_IGN}
+
+    def restore() -> None:
+        for s, h in previous.items():
+            signal.signal(s, h if h is not None else signal.SIG_DFL)
+
+    def handler(signum, frame):
+        if flag.signum is None:
+            flag.signum = signum
+            return
+        restore()
+        if signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        raise SystemExit(INTERRUPT_EXIT[signum])
+
+    for s in previous:
+        signal.signal(s, handler)
+    try:
+        yield flag
+    finally:
+        restore()

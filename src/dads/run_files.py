@@ -199,3 +199,12 @@ def set_aside_corrupt(path: str | Path, keep: int = 3) -> Path:
     for old in sorted(others, key=stamp, reverse=True)[keep - 1 :]:
         old.unlink(missing_ok=True)
     return aside
+
+
+def holds_run(path: str | Path) -> str:
+    """What makes the directory ``path`` a run directory (a training or an exported run): its
+    ``config.json`` or ``checkpoints/``; '' if neither (or no such directory). Commands that write
+    a new run (``dads export --out``) never write into one."""
+    path = Path(path)
+    return ", ".join(name for name in ("config.json", "checkpoints/")
+                     if os.path.lexists(path / name.rstrip("/")))  # fmt: skip

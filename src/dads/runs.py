@@ -31,7 +31,7 @@ from dads.config import ConfigError, TrainConfig
 from dads.envs import EnvSpec
 from dads.jsonio import write_json
 from dads.method import method_for
-from dads.run_files import load_config_file, load_env_spec_file
+from dads.run_files import holds_run, load_config_file, load_env_spec_file
 from dads.sac import SAC, SACState
 from dads.skill_dynamics import SkillDynamics
 from dads.skills import SkillPrior
@@ -116,22 +116,38 @@ def spec_to_json(spec: EnvSpec) -> dict[str, Any]:
             "global_dims": list(spec.global_dims), "xy_dims": list(spec.xy_dims)}  # fmt: skip
 
 
+RELIST = 5
+"""How many times ``load_latest`` lists a run's checkpoints again when one vanished before it was
+read (the rotation of a run still training deleted it)."""
+
+
 def load_latest(models: Models, run_dir: Path):
     """(tree, meta, extra) of the newest checkpoint that loads; a corrupt one is skipped with a
-    warning. Raises CheckpointError when none loads."""
-    paths = list_checkpoints(run_dir)
-    if not paths:
-        raise checkpoint.CheckpointError(f"run directory {run_dir} has no checkpoints")
-    template = models.init(jax.random.PRNGKey(0))
+    warning. A checkpoint that no longer exists when it is read was rotated away by the run still
+    training: the checkpoints are listed again (up to ``RELIST`` times), without a warning.
+    Raises CheckpointError when none loads."""
+    template = None
     last_error = None
-    for p in paths:
-        try:
-            return checkpoint.load(p, template)
-        except checkpoint.CheckpointMismatch:
-            raise
-        except checkpoint.CheckpointError as e:
-            warnings.warn(f"skipping checkpoint: {e}", stacklevel=2)
-            last_error = e
+    for _ in range(RELIST + 1):
+        paths = list_checkpoints(run_dir)
+        if not paths:
+            raise checkpoint.CheckpointError(f"run directory {run_dir} has no checkpoints")
+        if template is None:
+            template = models.init(jax.random.PRNGKey(0))
+        vanished = False
+        for p in paths:
+            try:
+                return checkpoint.load(p, template)
+            except checkpoint.CheckpointMismatch:
+                raise
+            except checkpoint.CheckpointError as e:
+                if not p.exists():  # rotated away since the listing: list again
+                    vanished, last_error = True, e
+                    break
+                warnings.warn(f"skipping checkpoint: {e}", stacklevel=2)
+                last_error = e
+        if not vanished:
+            break
     raise checkpoint.CheckpointError(f"no readable checkpoint in {run_dir}: {last_error}")
 
 
@@ -169,8 +185,13 @@ def _inference_tree(models: Models, sac_state: SACState, skill_state: Any) -> di
 
 def export_run(run_dir: str | Path, out_dir: str | Path) -> Path:
     """Write the newest good checkpoint of ``run_dir`` as an exported run in ``out_dir`` (see the
-    module docstring): a few MB instead of a training checkpoint's optimiser and replay state."""
+    module docstring): a few MB instead of a training checkpoint's optimiser and replay state.
+    ``out_dir`` must not hold a run (``run_files.holds_run``; ConfigError): its files would be
+    replaced under its checkpoints."""
     run_dir, out_dir = Path(run_dir), Path(out_dir)
+    held = holds_run(out_dir)
+    if held:
+        raise ConfigError(f"{out_dir} holds a run ({held}): an export never writes into a run directory")
     run = load_run(run_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     for name in ("env_spec.json", "metrics.csv", "summary.json"):

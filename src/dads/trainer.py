@@ -48,7 +48,16 @@ from dads.method import Method, method_for
 from dads.metrics import MetricsLogger
 from dads.networks import tanh_gaussian_log_prob_of_action
 from dads.replay import ReplayBuffer
-from dads.run_dir import check_finite, prepare_run_dir, resume_at, save_rotating, write_json
+from dads.run_dir import (
+    check_finite,
+    finish,
+    prepare_run_dir,
+    record_resume,
+    resume_at,
+    save_rotating,
+    stop_on_signals,
+    write_json,
+)
 from dads.run_files import load_config_file
 from dads.runs import Models, checkpoint_path, kept_dir, list_checkpoints, load_latest, spec_to_json
 from dads.sac import SACBatch
@@ -196,8 +205,9 @@ def _train(cfg: TrainConfig, method: Method, resume: bool, stack: contextlib.Exi
     agent, evaluate, checkpoint (module docstring); what differs by method comes from ``method``."""
     venv, spec = (method.make_env or make_env)(cfg)
     stack.callback(venv.close)
-    run_dir, lock = prepare_run_dir(cfg, resume)
+    run_dir, lock, resume, changes = prepare_run_dir(cfg, resume)
     stack.callback(lock.close)
+    stop = stack.enter_context(stop_on_signals())  # SIGINT/SIGTERM: a checkpoint, then exit
     models = method.build_models(cfg, spec)
     sac, prior = models.sac, models.prior
     phases = make_phases(models)
@@ -218,6 +228,7 @@ def _train(cfg: TrainConfig, method: Method, resume: bool, stack: contextlib.Exi
         if extra:
             buffer.load_state_dict({k[len("replay/"):]: v for k, v in extra.items()})
         resume_at(run_dir, iteration, list(method.columns))
+        record_resume(run_dir, iteration, env_steps, changes)
     else:
         state = models.init(jax.random.PRNGKey(cfg.seed))
         sac_state, skill_state, key = state["sac"], state.get(models.skill_key), state["key"]
@@ -264,6 +275,7 @@ def _train(cfg: TrainConfig, method: Method, resume: bool, stack: contextlib.Exi
                 key, k = jax.random.split(key)
                 collect(cfg.initial_collect_steps, k)
             save_checkpoint(0)
+            stop.check(cfg.run_dir, 0, None)
         while iteration == 0 or env_steps < cfg.total_env_steps:
             t0, steps_before = time.time(), env_steps
             iteration += 1
@@ -304,20 +316,23 @@ def _train(cfg: TrainConfig, method: Method, resume: bool, stack: contextlib.Exi
                 name = "final" if last else f"{iteration:06d}"
                 row.update(evaluate(name, sac_state, skill_state, k_eval, env_steps))
             logger.log(row)
-            if iteration % cfg.checkpoint_every == 0 or last:  # 6. checkpoint
+            saved = iteration % cfg.checkpoint_every == 0 or last
+            if saved:  # 6. checkpoint
                 save_checkpoint(iteration)
             if cfg.keep_every and env_steps // cfg.keep_every > steps_before // cfg.keep_every:
                 save_checkpoint(iteration, kept=True)
             bar.set_postfix(method.progress(row))
+            if not last:  # a signal in the last iteration lets the run finish
+                stop.check(cfg.run_dir, iteration, None if saved else lambda i=iteration: save_checkpoint(i))
     except NumericsError as e:
         good = list_checkpoints(run_dir)
         last_good = good[0] if good else "none"
         raise NumericsError(f"{e}; run stopped, last good checkpoint: {last_good}") from None
 
-    if not row and (run_dir / "summary.json").is_file():  # resumed a run that had already finished
-        return json.loads((run_dir / "summary.json").read_text())
-    summary = {"env": cfg.env, "env_steps": env_steps, "iterations": iteration, "episodes": episodes,
-               "seconds": round(time.time() - start, 1), **method.summary(cfg, models, row),
-               **{k: row[k] for k in EVAL_SUMMARY if k in row}}
-    write_json(run_dir / "summary.json", summary)
-    return summary
+    def summary_of(row: dict[str, Any]) -> dict[str, Any]:
+        return {"env": cfg.env, "env_steps": env_steps, "iterations": iteration, "episodes": episodes,
+                "seconds": round(time.time() - start, 1), **method.summary(cfg, models, row),
+                **{k: row[k] for k in EVAL_SUMMARY if k in row}}
+
+    # resumed a finished run: its summary, or rebuilt from its last metrics row if the process died first
+    return finish(run_dir, iteration, row, summary_of)

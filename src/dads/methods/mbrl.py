@@ -33,7 +33,6 @@
 from __future__ import annotations
 
 import contextlib
-import json
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
@@ -55,7 +54,16 @@ from dads.planning import MPPIConfig, mppi_refine
 from dads.plots import plot_navigation
 from dads.protocols import goal_set
 from dads.replay import ReplayBuffer
-from dads.run_dir import check_finite, prepare_run_dir, resume_at, save_rotating, write_json
+from dads.run_dir import (
+    check_finite,
+    finish,
+    prepare_run_dir,
+    record_resume,
+    resume_at,
+    save_rotating,
+    stop_on_signals,
+    write_json,
+)
 from dads.runs import LoadedRun, Models, load_latest, spec_to_json
 from dads.skills import SkillPrior
 from dads.tasks import REACH_RADIUS, eval_navigation, goal_task, navigation_metrics, parse_goal
@@ -259,8 +267,9 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], 
         stack.callback(venv.close)
         if len(spec.xy_dims) < 2:
             raise ConfigError(f"goal navigation needs x-y coordinates; {cfg.env} declares {spec.xy_dims}")
-        run_dir, lock = prepare_run_dir(cfg, resume)
+        run_dir, lock, resume, changes = prepare_run_dir(cfg, resume)
         stack.callback(lock.close)
+        stop = stack.enter_context(stop_on_signals())  # SIGINT/SIGTERM: a checkpoint, then exit
         models = build_models(cfg, spec)
         ens: Ensemble = models.skill_model
         xy = list(spec.xy_dims[:2])
@@ -283,6 +292,7 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], 
             sample_rng.bit_generator.state = meta["rng"]["sample"]
             buffer.load_state_dict({k[len("replay/"):]: v for k, v in extra.items()})
             resume_at(run_dir, iteration, MBRL_COLUMNS)
+            record_resume(run_dir, iteration, env_steps, changes)
         else:
             init = models.init(jax.random.PRNGKey(cfg.seed))
             state, key = init["model"], init["key"]
@@ -309,6 +319,7 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], 
                 buffer.add(**traj.as_dict())
                 env_steps, episodes = env_steps + len(traj.obs), episodes + traj.episodes
             save_checkpoint(0)
+            stop.check(cfg.run_dir, 0, None)
         collector.policy, collector.fixed_skills = behaviour, fixed.get(cfg.mbrl_variant)
         collector.reset()  # the variant's goals and behaviour from here on
         goals_eval = eval_goals(cfg)
@@ -338,17 +349,20 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], 
                 name = "final" if last else f"{iteration:06d}"
                 row.update(_evaluate(ens, state, cfg, spec, goals_eval, run_dir, name, env_steps))
             logger.log(row)
-            if iteration % cfg.checkpoint_every == 0 or last:
+            saved = iteration % cfg.checkpoint_every == 0 or last
+            if saved:
                 save_checkpoint(iteration)
+            if not last:  # a signal in the last iteration lets the run finish
+                stop.check(cfg.run_dir, iteration, None if saved else lambda i=iteration: save_checkpoint(i))
 
-        if not row and (run_dir / "summary.json").is_file():  # resumed a finished run
-            return json.loads((run_dir / "summary.json").read_text())
-        summary = {"env": cfg.env, "algorithm": "mbrl", "variant": cfg.mbrl_variant, "env_steps": env_steps,
-                   "iterations": iteration, "episodes": episodes, "seconds": round(time.time() - start, 1),
-                   **{k: row[k] for k in ("model_nll", "model_error", "eval_delta", "eval_success",
-                                          "eval_final_distance") if k in row}}  # fmt: skip
-        write_json(run_dir / "summary.json", summary)
-        return summary
+        def summary_of(row: dict[str, Any]) -> dict[str, Any]:
+            return {"env": cfg.env, "algorithm": "mbrl", "variant": cfg.mbrl_variant, "env_steps": env_steps,
+                    "iterations": iteration, "episodes": episodes, "seconds": round(time.time() - start, 1),
+                    **{k: row[k] for k in ("model_nll", "model_error", "eval_delta", "eval_success",
+                                           "eval_final_distance") if k in row}}  # fmt: skip
+
+        # resumed a finished run: its summary, or rebuilt from its last metrics row if the process died first
+        return finish(run_dir, iteration, row, summary_of)
 
 
 def _evaluate(ens, state, cfg, spec, goals, run_dir, name, env_steps) -> dict[str, float]:

@@ -25,6 +25,7 @@ SEEDS = (0, 1)
 
 def _run(argv: list[str]) -> float:
     env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
+    env["DADS_JAX_CACHE"] = "off"  # cold: no compilation cache (the CLI's own included)
     t0 = time.perf_counter()
     r = subprocess.run([sys.executable, "-m", "dads.cli", *argv], capture_output=True, text=True, env=env)
     if r.returncode != 0:

@@ -33,5 +33,7 @@ def refused(capsys, needle, *argv) -> bool:
 
 def no_jax_cache_env() -> dict[str, str]:
     """The environment without JAX's persistent compilation cache (see conftest): for processes a
-    test kills, which could otherwise leave a torn cache entry behind."""
-    return {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
+    test kills, which could otherwise leave a torn cache entry behind (nor the CLI's own cache in
+    the user's cache directory: ``DADS_JAX_CACHE=off``)."""
+    env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
+    return {**env, "DADS_JAX_CACHE": "off"}

@@ -4,6 +4,9 @@ import tempfile
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
+# imageio's ffmpeg reader, used by the video tests, would otherwise start ffmpeg with preexec_fn,
+# which forks this (JAX) process and makes JAX warn "os.fork() was called ... deadlock"
+os.environ.setdefault("IMAGEIO_FFMPEG_NO_PREVENT_SIGINT", "1")
 
 # JAX's persistent compilation cache, one fresh directory per pytest worker (a worker and the `dads`
 # subprocesses it starts never compile at the same time, so no entry is read while being written).

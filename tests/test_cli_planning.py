@@ -2,6 +2,7 @@
 
 import csv
 import json
+from pathlib import Path
 
 import imageio.v2 as imageio
 import jax
@@ -10,6 +11,8 @@ import pytest
 from cli_helpers import TINY, dads, one_line_error
 
 from dads.protocols import PROTOCOLS
+
+PRETRAINED = Path(__file__).parents[1] / "pretrained"
 
 
 @pytest.fixture(scope="module")
@@ -45,11 +48,23 @@ def test_plan_video(runs, preset, tmp_path):
     r = dads("plan", "--run", runs / preset, "--goal=-3,2", "--sparse", "--video", "--steps", "12",
              "--out", tmp_path)  # fmt: skip
     assert r.returncode == 0, r.stderr[-2000:]
+    assert "os.fork()" not in r.stderr  # JAX's fork warning: the encoder is spawned, not forked
     video = tmp_path / "plan_-3_2_sparse.mp4"
     reader = imageio.get_reader(video, format="FFMPEG")
     frames = list(reader.iter_data())
     assert len(frames) == 12 and frames[0].ndim == 3
     assert frames[0].std() > 1  # an image, not a blank frame
+    if preset == "ant-xy-offpolicy":
+        assert frames[0].shape == (320, 640, 3)  # the follow view and the top view side by side
+
+
+def test_pretrained_point_mass_video_does_not_fork_jax(tmp_path):
+    r = dads("plan", "--run", PRETRAINED / "point-mass-dads", "--goal", "3,3", "--steps", "10", "--video",
+             "--out", tmp_path)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "os.fork()" not in r.stderr and "deadlock" not in r.stderr, r.stderr[-2000:]
+    frames = list(imageio.get_reader(tmp_path / "plan_3_3_dense.mp4", format="FFMPEG").iter_data())
+    assert len(frames) == 10 and frames[0].shape == (320, 320, 3)  # the arena's top view
 
 
 @pytest.mark.parametrize("protocol", PROTOCOLS)

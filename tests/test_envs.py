@@ -127,3 +127,61 @@ def test_skill_priors():
     disc = SkillPrior("discrete", 20).sample(jax.random.PRNGKey(0), (500,))
     assert disc.shape == (500, 20) and np.all(np.asarray(disc).sum(-1) == 1)
     assert len(np.unique(np.asarray(disc).argmax(-1))) == 20
+
+
+def test_point_mass_render_draws_arena_goal_and_trail():
+    from dads.envs import PointMass, render_frame
+
+    env = PointMass(10.0, render_mode="rgb_array")
+    env.reset()
+    for _ in range(20):
+        env.step(np.array([1.0, 0.0]))  # 4 m along x
+    img = render_frame(env, goal=(-5.0, 5.0), trail=[(x * 0.2, 0.0) for x in range(21)])
+    assert img.shape == (320, 320, 3) and img.dtype == np.uint8
+    rgb = img.astype(int)
+    wall = (rgb.sum(-1) < 250).sum()
+    assert wall > 4 * 300  # the arena's border
+    assert (rgb[..., 1] - rgb[..., 0] > 60).sum() > 30  # the green goal marker
+    assert ((rgb[..., 2] - rgb[..., 0] > 80) & (rgb[..., 2] > 150)).sum() > 20  # the blue trail
+    goal_px = np.argwhere(rgb[..., 1] - rgb[..., 0] > 60).mean(0)
+    assert goal_px[1] < 160 and goal_px[0] < 160  # top left: x < 0, y > 0
+
+
+def test_mujoco_frames_follow_the_body_and_show_the_goal():
+    from dataclasses import replace
+
+    from dads.config import preset_config
+    from dads.envs import make_env, render_frame
+
+    venv, _ = make_env(replace(preset_config("ant-xy-offpolicy"), episode_length=5), num_envs=1,
+                       render_mode="rgb_array")  # fmt: skip
+    try:
+        venv.reset(seed=0)
+        base = venv.envs[0].unwrapped
+        qpos, qvel = base.data.qpos.copy(), base.data.qvel.copy()
+        qpos[:2] = (30.0, -20.0)  # far from the origin: a fixed camera would show only the floor
+        base.set_state(qpos, qvel)
+        near = render_frame(venv.envs[0], goal=(31.0, -19.0)).astype(int)
+        tan = (near[..., 0] - near[..., 2] > 60) & (near[..., 0] > 120)
+        assert near.shape == (320, 320, 3) and tan.sum() > 200  # the Ant, in frame
+        assert (near[..., 1] - near[..., 0] > 60).sum() > 100  # the goal's green disc and post
+    finally:
+        venv.close()
+
+
+def test_recorded_frames_stop_with_the_episode():
+    from dataclasses import replace
+
+    from dads.config import preset_config
+    from dads.zero_shot import record_episodes, xy_reached
+
+    venv, spec = make_env(replace(preset_config("point-mass"), episode_length=12), num_envs=2,
+                          render_mode="rgb_array")  # fmt: skip
+    obs, _ = venv.reset(seed=0)
+    act = lambda t, obs: np.tile([1.0, 0.0], (2, 1))  # noqa: E731 - straight along x, 0.2 m a step
+    positions, frames = record_episodes(venv, obs, obs[:, :2].copy(), act, 15, xy_reached(spec.xy_dims),
+                                        render=True, goal=np.array([3.0, 0.0]))  # fmt: skip
+    venv.close()
+    assert positions.shape == (16, 2, 2) and len(frames) == 12  # u_0..u_11: none after the episode's end
+    blue = [((f[..., 2].astype(int) - f[..., 0] > 80) & (f[..., 2] > 150)).sum() for f in frames]
+    assert blue[0] == 0 and blue[-1] > blue[6] > 0  # the trail grows; no frame of the reset pose

@@ -56,3 +56,33 @@ def test_pretrained_diayn_ant_is_the_same_budget_and_refuses_planning(ant):
         assert getattr(diayn.models.cfg, field) == getattr(ant.models.cfg, field), field
     with pytest.raises(ConfigError, match="DIAYN"):
         navigate(diayn, GOALS, steps=10)
+
+
+def ant_pixels(frames: np.ndarray) -> np.ndarray:
+    """Per frame, the pixels of the Ant's colour (the tan 0.8, 0.6, 0.4 of gymnasium's ant.xml): red
+    well above blue. The floor is grey/black/white, the goal green: none of them passes."""
+    rgb = frames.astype(int)
+    return ((rgb[..., 0] - rgb[..., 2] > 60) & (rgb[..., 0] > 120)).sum((1, 2))
+
+
+def test_ant_video_follows_the_ant_to_a_goal_10_m_away(tmp_path):
+    import imageio.v2 as imageio
+
+    r = dads("plan", "--run", ANT, "--goal", "10,10", "--steps", "200", "--video", "--out", tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "os.fork()" not in r.stderr  # the encoder is not forked from the JAX process
+    report = json.loads(r.stdout)
+    assert np.hypot(10, 10) - report["final_distance"] >= 10  # it travelled 10+ m from the origin
+    video = Path(report["video"])
+    assert video.stat().st_size < 2 * 2**20
+    frames = np.stack(list(imageio.get_reader(video, format="FFMPEG").iter_data()))
+    assert frames.shape == (200, 320, 640, 3)  # follow view | top view, one frame per step
+    follow, top = frames[:, :, :320], frames[:, :, 320:]
+    assert ant_pixels(follow).min() > 200  # the Ant is in every frame of the follow view
+    green = (top[..., 1].astype(int) - top[..., 0] > 60).sum((1, 2))
+    assert green.min() > 50  # the goal marker is in every top view
+    # the last frame shows the Ant at the goal (its green disc in view), not back at the origin
+    # after the vector env's autoreset (the goal 14 m away, out of view)
+    assert report["final_distance"] < 3
+    assert (follow[-1, ..., 1].astype(int) - follow[-1, ..., 0] > 60).sum() > 100
+    assert (follow[0, ..., 1].astype(int) - follow[0, ..., 0] > 60).sum() == 0

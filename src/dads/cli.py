@@ -431,9 +431,11 @@ def cmd_plan(ns: argparse.Namespace) -> int:
                     REACH_RADIUS, arena=arena)  # fmt: skip
     report = {"goal": list(goal), "reward": reward, **res.metrics[0], "figure": str(out / f"{stem}.png")}
     if ns.video:
-        from dads.video import write_mp4
+        from dads.video import compose, write_mp4
 
-        report["video"] = str(write_mp4(res.frames, out / f"{stem}.mp4"))
+        frames = compose(res.frames, res.positions[:, 0], res.goals[0], res.skills[:, 0], res.skill_steps,
+                         top_view=arena is None, reach=REACH_RADIUS)  # fmt: skip
+        report["video"] = str(write_mp4(frames, out / f"{stem}.mp4"))
     (out / f"{stem}.json").write_text(dumps(report, indent=2))
     print(dumps(report, indent=2))
     return 0
@@ -614,6 +616,9 @@ def cmd_demo(ns: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MPLBACKEND", "Agg")
     ns = build_parser().parse_args(argv)
+    from dads.jax_cache import enable
+
+    enable()  # before anything compiles: DADS_JAX_CACHE=DIR moves it, =off turns it off
     try:
         commands = {"train": cmd_train, "plan": cmd_plan, "evaluate": cmd_evaluate,
                     "analyze": cmd_analyze, "export": cmd_export, "demo": cmd_demo,

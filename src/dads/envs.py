@@ -19,6 +19,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from dads.config import ConfigError, TrainConfig, parse_dims
+from dads.tasks import REACH_RADIUS
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless offscreen rendering (read at first render)
 
@@ -57,19 +58,15 @@ class PointMass(gym.Env):
         self._state = np.array([x, y, theta])
         return self._state.astype(np.float32), 0.0, False, False, {}
 
-    def render(self, size: int = 256) -> np.ndarray:
-        """A top view: grey arena, the mass as a red disc with a black heading tick."""
-        img = np.full((size, size, 3), 235, np.uint8)
+    def render(self, size: int = 320, goal=None, trail=None, reach: float = REACH_RADIUS) -> np.ndarray:
+        """A top view of the arena: its border, the ``goal`` (x, y) with its ``reach`` circle, the
+        ``trail`` (k, 2) of positions so far, and the mass as a red disc with a heading tick."""
+        from dads.video import TopView
+
+        view = TopView(size, (-self.arena_size, self.arena_size, -self.arena_size, self.arena_size),
+                       border=True)  # fmt: skip
         x, y, theta = self._state
-        to_px = lambda v: (v / self.arena_size + 1.0) * 0.5 * (size - 1)  # noqa: E731
-        cx, cy = to_px(x), size - 1 - to_px(y)
-        yy, xx = np.mgrid[:size, :size]
-        img[(xx - cx) ** 2 + (yy - cy) ** 2 <= (size / 60) ** 2] = (200, 30, 30)
-        for r in np.linspace(0, size / 25, 12):
-            px, py = int(cx + r * np.cos(theta)), int(cy - r * np.sin(theta))
-            if 0 <= px < size and 0 <= py < size:
-                img[py, px] = 0
-        return img
+        return view.draw(trail if trail is not None else [(x, y)], goal, reach, heading=theta)
 
 
 @dataclass(frozen=True)
@@ -93,10 +90,16 @@ class EnvSpec:
 Factory = Callable[[int, TrainConfig, str | None], gym.Env]
 
 
+RENDER_SIZE = 320
+"""Width and height of a MuJoCo frame (gymnasium's default, 480, makes 3x larger videos)."""
+
+
 def _mujoco(env_id: str, **kwargs: Any) -> Factory:
-    return lambda steps, cfg, render_mode: gym.make(
-        env_id, max_episode_steps=steps, render_mode=render_mode, **kwargs
-    )
+    def make(steps, cfg, render_mode):
+        size = {"width": RENDER_SIZE, "height": RENDER_SIZE} if render_mode else {}
+        return gym.make(env_id, max_episode_steps=steps, render_mode=render_mode, **kwargs, **size)
+
+    return make
 
 
 # name -> (factory(episode_length, cfg, render_mode), global dims, xy dims)
@@ -182,6 +185,50 @@ def make_env(
             raise ConfigError(f"observation index {d} out of range for {cfg.env!r} ({obs_dim} dims)")
     spec = EnvSpec(cfg.env, obs_dim, act_dim, tuple(gdims), tuple(xdims))
     return venv, spec
+
+
+FOLLOW_DISTANCE = 9.0
+"""The follow camera's distance from the point it looks at (m): about 7 m of floor across."""
+
+
+def render_frame(env: gym.Env, goal=None, trail=None) -> np.ndarray:
+    """One RGB frame of ``env`` (made with ``render_mode="rgb_array"``) that follows the agent.
+
+    A MuJoCo env is seen by a camera that follows its root body (the Ant's torso) from above and
+    behind, looking at a point between the body and the ``goal`` (x, y) when the goal is near (at
+    most 2 m from the body, so the body stays in frame); the goal is drawn in the scene as a green
+    post in a disc of the reach radius. The point-mass draws its arena with the goal and the
+    ``trail`` of positions so far. Other envs render as they do."""
+    base = env.unwrapped
+    if isinstance(base, PointMass):
+        return base.render(goal=goal, trail=trail)
+    renderer = getattr(base, "mujoco_renderer", None)
+    if renderer is None:
+        return env.render()
+    import mujoco
+
+    # gymnasium's offscreen viewer, made at the first frame; no multisampling and no shadows: with
+    # Mesa on a CPU a frame takes 20 ms instead of 250 (turning reflections off gives black frames)
+    if "rgb_array" not in renderer._viewers:
+        base.model.vis.quality.offsamples = 0
+    viewer = renderer._get_viewer(render_mode="rgb_array")
+    viewer.scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+    body = np.array(base.data.xpos[1])  # the root body (world is 0)
+    look = body.copy()
+    if goal is not None:
+        goal = np.asarray(goal, np.float64)
+        to_goal = goal - body[:2]
+        look[:2] += 0.5 * to_goal * min(1.0, 4.0 / max(float(np.linalg.norm(to_goal)), 1e-9))
+        disc = mujoco.mjtGeom.mjGEOM_CYLINDER  # size: radius, half-height (MuJoCo's geom convention)
+        viewer.add_marker(type=disc, pos=np.array([*goal, 0.01]), size=np.array([REACH_RADIUS, 0.005, 0.0]),
+                          rgba=np.array([0.1, 0.8, 0.2, 0.35]))  # fmt: skip
+        viewer.add_marker(type=disc, pos=np.array([*goal, 0.75]), size=np.array([0.06, 0.75, 0.0]),
+                          rgba=np.array([0.1, 0.8, 0.2, 1.0]))  # fmt: skip
+    look[2] = 0.3
+    cam = viewer.cam
+    cam.lookat[:] = look
+    cam.distance, cam.elevation, cam.azimuth = FOLLOW_DISTANCE, -55.0, 90.0
+    return env.render()
 
 
 def true_next_obs(next_obs: np.ndarray, done: np.ndarray, info: dict) -> np.ndarray:

@@ -102,6 +102,13 @@ class Models:
             raise ConfigError(f"this is {self.why_no_dynamics or 'a run with no skill dynamics'}")
         return self.skill_model
 
+    def init_fast(self, key: jax.Array) -> dict[str, Any]:
+        """``init`` as one jitted program: loading a run needs a template (and, for an exported
+        run, the states it does not store), and one program, cached by JAX's persistent
+        compilation cache, starts in milliseconds where the op-by-op initialisation takes
+        seconds."""
+        return jax.jit(self.init)(key)
+
     def init(self, key: jax.Array) -> dict[str, Any]:
         k1, k2, k3 = jax.random.split(key, 3)
         if self.sac is None:
@@ -122,7 +129,7 @@ def load_latest(models: Models, run_dir: Path):
     paths = list_checkpoints(run_dir)
     if not paths:
         raise checkpoint.CheckpointError(f"run directory {run_dir} has no checkpoints")
-    template = models.init(jax.random.PRNGKey(0))
+    template = models.init_fast(jax.random.PRNGKey(0))
     last_error = None
     for p in paths:
         try:
@@ -210,7 +217,7 @@ def load_run(run_dir: str | Path) -> LoadedRun:
                    tuple(meta_spec["global_dims"]), tuple(meta_spec["xy_dims"]))  # fmt: skip
     models = Models.build(cfg, spec)
     if not list_checkpoints(run_dir) and (run_dir / MODEL_FILE).is_file():  # an exported run
-        full = models.init(jax.random.PRNGKey(0))
+        full = models.init_fast(jax.random.PRNGKey(0))
         template = _inference_tree(models, full["sac"], full.get(models.skill_key))
         tree, meta, _ = checkpoint.load(run_dir / MODEL_FILE, template)
         sac_state = full["sac"].replace(actor=tree["actor"])

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dads.config import ConfigError
-from dads.envs import make_env, true_next_obs
+from dads.envs import make_env, render_frame, true_next_obs
 from dads.evaluation import env_policy
 from dads.method import method_for
 from dads.planning import DENSE, SPARSE, MPPIConfig, enumerate_plan, mppi, shift_plan
@@ -42,36 +42,45 @@ def dynamics_predictor(run: LoadedRun) -> Callable[[jax.Array, jax.Array], jax.A
 
 @dataclass
 class NavigationResult:
-    """One episode per goal. positions (H+1, n, 2) hold u_0..u_H; skills (decisions, n, D)."""
+    """One episode per goal. positions (H+1, n, 2) hold u_0..u_H; skills (decisions, n, D), each
+    held ``skill_steps`` steps (None: the rows are not skills, e.g. an action planner's actions);
+    frames[t] shows the first goal's episode at u_t, the state its t-th action is taken from."""
 
     goals: np.ndarray
     positions: np.ndarray
     skills: np.ndarray
     metrics: list[dict[str, float]]
     frames: list[np.ndarray] | None = None
+    skill_steps: int | None = None
 
 
 def record_episodes(venv, obs: np.ndarray, start: np.ndarray, act: Callable[[int, np.ndarray], np.ndarray],
                     steps: int, positions_of: Callable[..., np.ndarray], render: bool = False,
-                    ) -> tuple[np.ndarray, list[np.ndarray]]:  # fmt: skip
+                    goal: np.ndarray | None = None) -> tuple[np.ndarray, list[np.ndarray]]:  # fmt: skip
     """Step ``venv`` from ``obs`` for ``steps`` steps and record where each env is: the stepping
     and recording loop of every way of acting towards goals (skill planners, action planners,
     goal-conditioned policies). ``act(t, obs)`` gives the env actions of step t;
     ``positions_of(next_obs, done, info)`` the (n, 2) positions reached (an episode's true last
     one, not the reset of same-step autoreset). An episode that terminated holds its last
     position. Returns (positions (steps+1, n, 2) with ``start`` first, the first env's RGB frames
-    when ``render``)."""
+    when ``render``).
+
+    Frame t is rendered before step t (``envs.render_frame``, following the agent, with ``goal``
+    (x, y) drawn and the path so far): it shows u_t, and the frames stop with the first env's
+    episode, so none shows the reset of same-step autoreset."""
     positions, frames = [start], []
     live = np.ones(len(start), bool)
+    filming = render
     for t in range(steps):
+        if filming:
+            frames.append(render_frame(venv.envs[0], goal, np.stack(positions)[:, 0]))
         nxt, _, term, trunc, info = venv.step(act(t, obs))
         pos = positions_of(nxt, term | trunc, info)
         pos[~live] = positions[-1][~live]
         positions.append(pos)
         live &= ~term
+        filming &= not (term[0] or trunc[0])
         obs = nxt
-        if render:
-            frames.append(venv.envs[0].render())
     return np.stack(positions), frames
 
 
@@ -174,8 +183,9 @@ def navigate_skills(
 
     try:
         positions_arr, frames = record_episodes(venv, obs, obs[:, xy].copy(), act, steps,
-                                                xy_reached(spec.xy_dims), render)  # fmt: skip
+                                                xy_reached(spec.xy_dims), render, goals[0])  # fmt: skip
     finally:
         venv.close()
     metrics = [navigation_metrics(positions_arr[1:, i], goals[i], REACH_RADIUS) for i in range(n)]
-    return NavigationResult(goals, positions_arr, np.stack(chosen), metrics, frames or None)
+    return NavigationResult(goals, positions_arr, np.stack(chosen), metrics, frames or None,
+                            planner.skill_steps)  # fmt: skip

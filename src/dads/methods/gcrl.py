@@ -160,7 +160,7 @@ def navigate_policy(sac, actor, cfg: TrainConfig, goals: np.ndarray, steps: int,
     try:
         obs, info = venv.reset(seed=seed)
         traj, recorded = record_episodes(venv, obs, np.asarray(info["xy"], np.float32), step_action, steps,
-                                         positions_of, frames is not None)  # fmt: skip
+                                         positions_of, frames is not None, goals[0])  # fmt: skip
         if frames is not None:
             frames.extend(recorded)
     finally:

@@ -226,7 +226,7 @@ def run_episodes(ens: Ensemble, state: EnsembleState, cfg: TrainConfig, xy_dims,
     try:
         obs, _ = venv.reset(seed=seed)
         traj, frames = record_episodes(venv, obs, obs[:, list(xy_dims[:2])].copy(), step_action, steps,
-                                       xy_reached(xy_dims), render)  # fmt: skip
+                                       xy_reached(xy_dims), render, goals[0])  # fmt: skip
     finally:
         venv.close()
     metrics = [navigation_metrics(traj[1:, i], goals[i], REACH_RADIUS) for i in range(n)]

@@ -103,7 +103,9 @@ def _add_config_flags(p: argparse.ArgumentParser, only: tuple[str, ...] | None =
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="dads", description="DADS skill discovery and zero-shot planning.")
+    p = _Parser(prog="dads", description="DADS skill discovery and zero-shot planning.",
+                epilog="Compiled programs are cached in $XDG_CACHE_HOME/dads/jax (~/.cache/dads/jax): "
+                "DADS_JAX_CACHE=DIR moves the cache, DADS_JAX_CACHE=off turns it off.")  # fmt: skip
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     t = sub.add_parser("train", help="learn skills and their skill dynamics",
                        description="Learn skills and their skill dynamics. The defaults shown are "

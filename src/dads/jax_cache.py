@@ -21,13 +21,15 @@ from __future__ import annotations
 
 import os
 import time
+import zlib
 from pathlib import Path
 
 ENV = "DADS_JAX_CACHE"
 STAMP = ".dads-checked"
-MIN_COMPILE_TIME_S = 0.05
-"""Programs that took at least this long to compile are written (JAX's default, 1 s, leaves out
-most of the planner's programs, which compile in 0.1-0.9 s each)."""
+MIN_COMPILE_TIME_S = 0.0
+"""Every program is written, however fast it compiled (JAX's default, 1 s, leaves out most of the
+planner's programs, which compile in 0.05-0.9 s each; a warm ``dads plan`` on the Ant loads about
+20 entries, 1.4 MB)."""
 
 
 def cache_dir(environ=os.environ) -> Path | None:
@@ -46,7 +48,10 @@ def drop_torn_entries(directory: Path) -> list[Path]:
     """Delete the cache entries written since the last check that do not decompress (torn by a
     killed writer); returns them. Stamps the directory with the time the check began, so entries
     written meanwhile are checked next time."""
-    from jax._src.compilation_cache import decompress_executable
+    try:  # JAX's own reader (zstandard when installed, else zlib)
+        from jax._src.compilation_cache import decompress_executable
+    except ImportError:  # another JAX: its entries are zlib streams unless zstandard is installed
+        decompress_executable = zlib.decompress
 
     began = time.time()
     stamp = directory / STAMP

@@ -36,8 +36,6 @@ import warnings
 from collections.abc import Callable
 from pathlib import Path
 
-from tensorboardX import SummaryWriter
-
 from dads.errors import DISK_FULL_ERRNOS, DiskFullError, disk_full
 
 COLUMNS = [
@@ -91,7 +89,10 @@ class MetricsLogger:
                 with self._disk_full_is_one_line():
                     self._csv.writeheader()
                     self.sync()
-            self._tb = SummaryWriter(str(Path(run_dir) / "tb")) if tensorboard else None
+            if tensorboard:  # imported here: 0.3 s of every command's start otherwise
+                from tensorboardX import SummaryWriter
+
+                self._tb = SummaryWriter(str(Path(run_dir) / "tb"))
         except BaseException:
             self._file.close()
             raise

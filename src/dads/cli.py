@@ -105,7 +105,9 @@ def _add_config_flags(p: argparse.ArgumentParser, only: tuple[str, ...] | None =
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="dads", description="DADS skill discovery and zero-shot planning.")
+    p = _Parser(prog="dads", description="DADS skill discovery and zero-shot planning.",
+                epilog="Compiled programs are cached in $XDG_CACHE_HOME/dads/jax (~/.cache/dads/jax): "
+                "DADS_JAX_CACHE=DIR moves the cache, DADS_JAX_CACHE=off turns it off.")  # fmt: skip
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     t = sub.add_parser("train", help="learn skills and their skill dynamics",
                        description="Learn skills and their skill dynamics. The defaults shown are "
@@ -464,9 +466,11 @@ def cmd_plan(ns: argparse.Namespace) -> int:
         report["median_speed"] = speed
         report["delta_floor"] = speed_floor_delta(math.hypot(*goal), speed, ns.steps)
     if ns.video:
-        from dads.video import write_mp4
+        from dads.video import compose, write_mp4
 
-        report["video"] = str(write_mp4(res.frames, out / f"{stem}.mp4"))
+        frames = compose(res.frames, res.positions[:, 0], res.goals[0], res.skills[:, 0], res.skill_steps,
+                         top_view=arena is None, reach=REACH_RADIUS)  # fmt: skip
+        report["video"] = str(write_mp4(frames, out / f"{stem}.mp4"))
     (out / f"{stem}.json").write_text(dumps(report, indent=2))
     print(dumps(report, indent=2))
     return 0
@@ -667,6 +671,9 @@ def cmd_demo(ns: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MPLBACKEND", "Agg")
     ns = build_parser().parse_args(argv)
+    from dads.jax_cache import enable
+
+    enable()  # before anything compiles: DADS_JAX_CACHE=DIR moves it, =off turns it off
     try:
         commands = {"train": cmd_train, "plan": cmd_plan, "evaluate": cmd_evaluate,
                     "analyze": cmd_analyze, "export": cmd_export, "demo": cmd_demo,

@@ -104,6 +104,13 @@ class Models:
             raise ConfigError(f"this is {self.why_no_dynamics or 'a run with no skill dynamics'}")
         return self.skill_model
 
+    def init_fast(self, key: jax.Array) -> dict[str, Any]:
+        """``init`` as one jitted program: loading a run needs a template (and, for an exported
+        run, the states it does not store), and one program, cached by JAX's persistent
+        compilation cache, starts in milliseconds where the op-by-op initialisation takes
+        seconds."""
+        return jax.jit(self.init)(key)
+
     def init(self, key: jax.Array) -> dict[str, Any]:
         k1, k2, k3 = jax.random.split(key, 3)
         if self.sac is None:
@@ -135,7 +142,7 @@ def load_latest(models: Models, run_dir: Path):
         if not paths:
             raise checkpoint.CheckpointError(f"run directory {run_dir} has no checkpoints")
         if template is None:
-            template = models.init(jax.random.PRNGKey(0))
+            template = models.init_fast(jax.random.PRNGKey(0))
         vanished = False
         for p in paths:
             try:
@@ -239,7 +246,7 @@ def load_run(run_dir: str | Path, checkpoint: str | Path | None = None) -> Loade
         tree, meta, _ = _checkpoints.load(Path(checkpoint), models.init(jax.random.PRNGKey(0)))
         return LoadedRun(models, tree.get("sac"), tree.get(models.skill_key), meta)
     if not list_checkpoints(run_dir) and (run_dir / MODEL_FILE).is_file():  # an exported run
-        full = models.init(jax.random.PRNGKey(0))
+        full = models.init_fast(jax.random.PRNGKey(0))
         template = _inference_tree(models, full["sac"], full.get(models.skill_key))
         tree, meta, _ = _checkpoints.load(run_dir / MODEL_FILE, template)
         sac_state = full["sac"].replace(actor=tree["actor"])

@@ -198,7 +198,7 @@ def _hours_at(seconds: tuple[np.ndarray, np.ndarray] | None, env_steps: int) -> 
         return None
     steps, cum = seconds
     upto = np.flatnonzero(steps <= env_steps)
-    return round(float(cum[upto[-1]]) / 3600, 4) if len(upto) else 0.0
+    return round(float(cum[upto[-1]]) / 3600, 7) if len(upto) else 0.0  # 0.4 ms: a tiny run is > 0
 
 
 def evaluate_along(run_dir: Path, protocol: str, out_dir: Path | None = None,

@@ -29,8 +29,8 @@ def pytest_unconfigure(config):
 # The longest test files first: `pytest -n 2 --dist loadfile` hands files to the two workers in
 # collection order, so a long file collected last would run alone at the end while the other
 # worker idles. Measured per-file times (2 cores, 2026-12-16: 1,555 s of tests in 13:14), longest first.
-LONG_FILES = ("test_sweep", "test_cli_planning", "test_cli_presets", "test_reliability", "test_sac", "test_diayn",
-              "test_training", "test_reliability_windows", "test_reward_schedule", "test_cli",
+LONG_FILES = ("test_sweep", "test_cli_planning", "test_cli_presets", "test_reliability", "test_sac",
+              "test_diayn", "test_training", "test_reliability_windows", "test_reward_schedule", "test_cli",
               "test_intrinsic_reward", "test_reproduce", "test_outputs", "test_hierarchical",
               "test_reliability_files", "test_mbrl", "test_ensemble", "test_pretrained", "test_evaluation",
               "test_skill_dynamics", "test_gcrl", "test_jax_cache")  # fmt: skip

@@ -63,3 +63,25 @@ def test_cli_caches_in_the_user_cache_and_survives_a_torn_entry(tmp_path):
     assert len(again) > 5  # written afresh (those compiled in over MIN_COMPILE_TIME_S this time)
     for e in again:
         zlib.decompress(e.read_bytes())  # whole again
+
+
+def test_memo_remembers_a_value_per_key_and_computes_when_the_cache_is_off(tmp_path):
+    from dads.jax_cache import MEMO, memo
+
+    env = {"DADS_JAX_CACHE": str(tmp_path / "c")}
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return 0.25
+
+    assert memo({"a": 1}, compute, env) == 0.25 and memo({"a": 1}, compute, env) == 0.25
+    assert len(calls) == 1  # the second came from the memo file
+    assert memo({"a": 2}, compute, env) == 0.25 and len(calls) == 2  # another key
+    (tmp_path / "c" / MEMO).write_text("{torn")  # unreadable: treated as empty, then rewritten
+    assert memo({"a": 1}, compute, env) == 0.25 and len(calls) == 3
+    assert memo({"a": 1}, compute, env) == 0.25 and len(calls) == 3
+    off = {"DADS_JAX_CACHE": "off"}
+    memo({"a": 1}, compute, off)
+    memo({"a": 1}, compute, off)
+    assert len(calls) == 5

@@ -458,10 +458,18 @@ def cmd_plan(ns: argparse.Namespace) -> int:
                     f"goal {goal}, {reward} reward, Delta={res.metrics[0]['delta']:.3f}",
                     REACH_RADIUS, arena=arena)  # fmt: skip
     report = {"goal": list(goal), "reward": reward, **res.metrics[0], "figure": str(out / f"{stem}.png")}
+    from dads.jax_cache import memo
+    from dads.runs import model_file
     from dads.tasks import speed_floor_delta
     from dads.zero_shot import skills_speed
 
-    speed = skills_speed(run, ns.steps, seed=ns.seed, deterministic=ns.deterministic)  # None: no skills
+    model = model_file(ns.run)  # the checkpoint planned with: its skills' speed is remembered per file
+    stat = model.stat() if model is not None else None
+    key = {"skills_speed": str(model.resolve()) if model else ns.run, "steps": ns.steps, "seed": ns.seed,
+           "mtime_ns": stat and stat.st_mtime_ns, "size": stat and stat.st_size,
+           "deterministic": ns.deterministic}
+    speed = memo(key, lambda: skills_speed(run, ns.steps, seed=ns.seed,
+                                           deterministic=ns.deterministic))  # None: no skills
     if speed is not None:  # the Delta of a straight run to the goal at the skills' median speed
         report["median_speed"] = speed
         report["delta_floor"] = speed_floor_delta(math.hypot(*goal), speed, ns.steps)

@@ -19,10 +19,14 @@ pays a directory listing, not a read of the whole cache.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import time
 import zlib
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 ENV = "DADS_JAX_CACHE"
 STAMP = ".dads-checked"
@@ -42,6 +46,39 @@ def cache_dir(environ=os.environ) -> Path | None:
     if value:
         return Path(value).expanduser()
     return Path(environ.get("XDG_CACHE_HOME") or "~/.cache").expanduser() / "dads" / "jax"
+
+
+MEMO = ".dads-memo.json"
+"""Small results kept beside the compiled programs (``memo``), e.g. a checkpoint's skill speed."""
+
+
+def memo(key: dict[str, Any], compute: Callable[[], Any], environ=os.environ) -> Any:
+    """``compute()``, remembered under ``key`` (JSON values) in the cache directory's ``MEMO``
+    file, so that a repeated command skips the work (e.g. ``dads plan``'s 25-skill rollout behind
+    ``delta_floor``: 2.4 s of a 6.3 s warm plan on the Ant). With the cache off (or the test
+    suite's own JAX cache) it computes every time. An unreadable memo file is treated as empty;
+    it is replaced atomically."""
+    directory = cache_dir(environ)
+    if directory is None:
+        return compute()
+    path = directory / MEMO
+    name = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
+    try:
+        table = json.loads(path.read_text()) if path.is_file() else {}
+    except (OSError, ValueError):
+        table = {}
+    table = table if isinstance(table, dict) else {}
+    if name in table:
+        return table[name]
+    table[name] = value = compute()
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{MEMO}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(table))
+        os.replace(tmp, path)
+    except OSError:
+        pass  # a read-only or full cache: the value is just not remembered
+    return value
 
 
 def drop_torn_entries(directory: Path) -> list[Path]:

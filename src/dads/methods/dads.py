@@ -115,6 +115,13 @@ def coverage_progress(row: dict) -> dict[str, str]:
     return out
 
 
+def skills_progress(loss: str):
+    """``Method.progress`` of a skills method: intrinsic reward, its skill model's loss column
+    ``loss`` (shown as 'nll'), alpha, and the last coverage and speed."""
+    return lambda row: {"r": f"{row['intrinsic_reward']:.2f}", "nll": f"{row[loss]:.2f}",
+                        "alpha": f"{row['alpha']:.3f}", **coverage_progress(row)}
+
+
 def skills_summary(cfg: TrainConfig, models: Models, row: dict, max_reward: float | None) -> dict:
     """summary.json's fields of a skills method."""
     return {"eval_skills": len(models.prior.grid(cfg.eval_skills)),
@@ -135,8 +142,7 @@ METHOD = Method(
     columns=tuple(COLUMNS),
     navigator=navigate_skills,
     validate=no_goal_fields,
-    progress=lambda row: {"r": f"{row['intrinsic_reward']:.2f}", "nll": f"{row['dynamics_nll']:.2f}",
-                          "alpha": f"{row['alpha']:.3f}", **coverage_progress(row)},
+    progress=skills_progress("dynamics_nll"),
     summary=_summary,
     skill_model_name="skill-dynamics",
 )

@@ -32,7 +32,7 @@ from dads.config import ConfigError, TrainConfig
 from dads.envs import EnvSpec
 from dads.evaluation import distinctness
 from dads.method import Method
-from dads.methods.dads import coverage_progress, no_goal_fields, skill_grid_evaluator, skills_summary
+from dads.methods.dads import no_goal_fields, skill_grid_evaluator, skills_progress, skills_summary
 from dads.metrics import DIAYN_COLUMNS
 from dads.networks import MLP
 from dads.runs import Models
@@ -205,8 +205,7 @@ METHOD = Method(
     columns=tuple(DIAYN_COLUMNS),
     navigator=WHY_NOT,
     validate=validate,
-    progress=lambda row: {"r": f"{row['intrinsic_reward']:.2f}", "nll": f"{row['discriminator_loss']:.2f}",
-                          "alpha": f"{row['alpha']:.3f}", **coverage_progress(row)},
+    progress=skills_progress("discriminator_loss"),
     summary=_summary,
     skill_model_name="discriminator",
 )

@@ -2,12 +2,14 @@
 against a hand computation, and on a toy linear system with known noise it learns the mean and
 the noise level; trajectory sampling draws from the member each particle names."""
 
+from dataclasses import replace
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from dads.methods.ensemble import BOUND_PENALTY, Ensemble
+from dads.methods.ensemble import BOUND_PENALTY, Ensemble, action_returns
 
 SIGMA = 0.05
 A = np.array([[0.0, 0.3, -0.2], [0.0, -0.1, 0.2], [0.0, 0.2, 0.1]])  # column 0 (global) unused
@@ -115,3 +117,51 @@ def test_action_mppi_on_the_ensemble_improves_on_its_initial_sample():
     assert after > before + 3.0, (before, after)  # standing still: -22.4; heading to the goal: ~-13
     direction = np.asarray(mean[:3].mean(0))
     assert direction @ np.array([2.0, -1.0]) / np.linalg.norm(direction) / np.sqrt(5) > 0.9  # towards g
+
+
+def _all_members_returns(ens, state, plans, obs0, reward, key):
+    """The reference: every member on every candidate, candidate k keeping member k mod M's draw
+    (``sample_next``) with step t's noise normal(split(key, H)[t], (K, D))."""
+    k = plans.shape[0]
+    member = jnp.arange(k) % ens.members
+    obs = jnp.broadcast_to(obs0, (k,) + obs0.shape)
+    total = jnp.zeros(k)
+    for t, kk in enumerate(jax.random.split(key, plans.shape[1])):
+        obs = ens.sample_next(state, obs, plans[:, t], member, kk)
+        total = total + reward(obs)
+    return total
+
+
+@pytest.mark.parametrize("candidates", [64, 7, 1])
+def test_action_returns_run_each_member_on_its_own_candidates_only(candidates):
+    ens = Ensemble(obs_dim=5, act_dim=2, input_dims=(2, 3, 4), members=3, hidden=16)
+    state = ens.init(jax.random.PRNGKey(4))
+    rng = np.random.default_rng(4)
+    obs, act = rng.normal(size=(200, 5)).astype(np.float32), rng.uniform(-1, 1, (200, 2)).astype(np.float32)
+    state = ens.fit_normaliser(state, obs, act, obs + 0.1 * rng.normal(size=(200, 5)).astype(np.float32))
+    plans = jnp.asarray(rng.uniform(-1, 1, (candidates, 6, 2)), jnp.float32)
+    obs0 = jnp.asarray(obs[0])
+    reward = lambda s: -jnp.linalg.norm(s[..., :2] - jnp.array([1.0, -2.0]), axis=-1)  # noqa: E731
+    want = np.asarray(_all_members_returns(ens, state, plans, obs0, reward, jax.random.PRNGKey(5)))
+    returns = jax.jit(lambda p: action_returns(ens, state, p, obs0, reward, jax.random.PRNGKey(5)))
+    got = np.asarray(returns(plans))
+    assert got.shape == (candidates,)
+    np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5)  # the same draws, member by member
+    other = np.asarray(action_returns(ens, state, plans, obs0, reward, jax.random.PRNGKey(6)))
+    assert np.abs(other - want).max() > 1e-3  # the noise matters: the comparison above can fail
+    # bf16 rollouts (opt-in): close to the float32 returns, not equal to them
+    bf16 = replace(ens, plan_dtype="bfloat16")
+    approx = np.asarray(action_returns(bf16, state, plans, obs0, reward, jax.random.PRNGKey(5)))
+    np.testing.assert_allclose(approx, want, rtol=0.05, atol=0.05)
+    assert np.abs(approx - want).max() > 0
+
+
+def test_bf16_planning_keeps_float32_parameters_and_training():
+    ens = Ensemble(obs_dim=3, act_dim=2, input_dims=(1, 2), members=3, hidden=8, plan_dtype="bfloat16")
+    state = ens.init(jax.random.PRNGKey(0))
+    assert all(leaf.dtype == jnp.float32 for leaf in jax.tree_util.tree_leaves(state.params))
+    obs, act, nxt, _ = _data(16)
+    f32 = replace(ens, plan_dtype="float32")
+    b = lambda x: jnp.broadcast_to(x, (3, *x.shape))  # noqa: E731
+    args = (state.params, state.log_std_min, state.log_std_max, state.norm, b(obs), b(act), b(nxt))
+    assert float(ens.nll(*args)) == float(f32.nll(*args))  # the loss (training) ignores plan_dtype

@@ -243,9 +243,12 @@ def test_evaluate_along_writes_the_curve_and_reuses_what_it_evaluated(kept_run, 
         r = c["results"]["dense/planner"]
         assert 0 <= r["reached"] <= 1 and np.isfinite(r["delta_mean"]) and r["episodes"] == 6
         assert 0 <= r["delta_floor"] <= 1 and c["median_speed"] >= 0
+        assert 0 <= c["coverage"] <= 1 and c["coverage"] * 16 == round(c["coverage"] * 16)  # of 16 sectors
     with open(out / "curve.csv", newline="") as f:
         table = list(csv.DictReader(f))
     assert [int(r["env_steps"]) for r in table] == [208, 416, 520]
+    assert [float(r["coverage"]) for r in table] == [c["coverage"] for c in first["checkpoints"]]
+    assert [float(r["median_speed"]) for r in table] == [c["median_speed"] for c in first["checkpoints"]]
     assert {r["result"] for r in table} == {"dense/planner"}
     assert (out / "curve.png").stat().st_size > 1000 and (out / "curve.json").is_file()
     episodes = out / "kept_ckpt_000001" / "episodes.csv"

@@ -121,8 +121,10 @@ def test_cli_trains_plans_and_refuses_what_it_cannot(tmp_path, capsys):
                  "--total-env-steps", "400", "--initial-collect-steps", "200", "--collect-steps", "200",
                  "--hidden", "32", "--plan-candidates", "8", "--plan-refinements", "1", "--plan-horizon", "5",
                  "--dynamics-steps", "5", "--episode-length", "20", "--run-dir", str(run),
-                 "--no-progress"]) == 0  # fmt: skip
+                 "--plan-dtype", "bfloat16", "--no-progress"]) == 0  # fmt: skip
     assert json.loads(capsys.readouterr().out)["variant"] == "strong-oracle"
+    assert json.loads((run / "config.json").read_text())["plan_dtype"] == "bfloat16"  # the opt-in, kept
+    assert load_run(run).models.skill_model.plan_dtype == "bfloat16"  # and what plans with it
     r = dads("plan", "--run", run, "--goal", "2,1", "--steps", "10")
     assert r.returncode == 0, r.stderr
     assert "delta" in json.loads(r.stdout)
@@ -138,6 +140,7 @@ def test_cli_trains_plans_and_refuses_what_it_cannot(tmp_path, capsys):
     (["mbrl", "--env", "point-mass", "--variant", "strong-oracle", "--goal", "1"], "two finite numbers"),
     (["mbrl", "--env", "humanoid"], "point-mass or ant"),
     (["mbrl", "--env", "point-mass", "--plan-horizon", "0"], "--plan-horizon"),
+    (["mbrl", "--env", "point-mass", "--plan-dtype", "float16"], "--plan-dtype must be 'float32'"),
     (["train", "--algorithm", "mbrl"], "dads mbrl"),
     (["mbrl", "--resume", "{tmp}", "--variant", "random"], "--variant"),
 ])  # fmt: skip

@@ -74,7 +74,7 @@ _COMMON_FLAGS = ("total_env_steps", "run_dir", "seed", "episode_length", "num_en
 GCRL_FLAGS = _COMMON_FLAGS + ("goal_range", "agent_steps", "reward_scale", "gamma", "actor_lr", "critic_lr")
 """The TrainConfig fields ``dads gcrl`` takes as flags (the rest: ``dads.methods.gcrl``)."""
 MBRL_FLAGS = _COMMON_FLAGS + ("goal_range", "ensemble_size", "dynamics_lr", "dynamics_steps", "plan_horizon",
-                              "plan_candidates", "plan_refinements")  # fmt: skip
+                              "plan_candidates", "plan_refinements", "plan_dtype")  # fmt: skip
 """The TrainConfig fields ``dads mbrl`` takes as flags (the rest: ``dads.methods.mbrl``)."""
 
 

@@ -57,6 +57,10 @@ class TrainConfig:
     """MBRL only: action sequences sampled per MPPI refinement."""
     plan_refinements: int = 2
     """MBRL only: MPPI refinements per decision (one decision per environment step)."""
+    plan_dtype: str = "float32"
+    """MBRL only: matmul dtype of the action planner's ensemble rollouts: 'float32' (exact) or
+    'bfloat16' (opt-in approximation, float32 accumulation; training stays float32; measured in
+    docs/benchmarks.md)."""
 
     # ---- environment -------------------------------------------------------------------------
     env: str = "point-mass"
@@ -214,7 +218,7 @@ class TrainConfig:
             )
         if self.skill_type == "discrete" and self.skill_dim > 128:
             raise ConfigError(f"--skill-dim must be <= 128 for discrete skills, got {self.skill_dim}")
-        for name in ("reward_dtype", "sac_dtype"):
+        for name in ("reward_dtype", "sac_dtype", "plan_dtype"):
             if getattr(self, name) not in ("float32", "bfloat16"):
                 flag = "--" + name.replace("_", "-")
                 raise ConfigError(f"{flag} must be 'float32' or 'bfloat16', got {getattr(self, name)!r}")

@@ -12,8 +12,9 @@ Each protocol runs with dense and/or sparse rewards over several seeds. Outputs,
 
 For a run with skills, every episode row and every result also has ``delta_floor``: the Delta of
 a straight run to the goal at the skills' median speed (``dads.tasks.speed_floor_delta``; the
-speed measured once per evaluation with the checkpoint evaluated, ``dads.zero_shot.skills_speed``,
-and reported as ``median_speed``), what these skills could do at best.
+speed measured once per evaluation with the checkpoint evaluated, ``dads.zero_shot.skills_reach``,
+and reported as ``median_speed``), what these skills could do at best; the same rollout gives the
+summary's ``coverage`` (the fraction of 16 heading sectors the coverage grid's skills reach).
 
 ``evaluate_along`` (``dads evaluate --along``) runs a protocol on every checkpoint kept along a
 run (``--keep-every``) and the newest one, and writes the curve in ``RUN/eval/along-<protocol>/``.
@@ -34,7 +35,7 @@ from dads.method import method_for
 from dads.plots import plot_along_curve, plot_navigation, plot_points
 from dads.runs import CKPT_RE, LoadedRun, checkpoint_dir, list_checkpoints, list_kept, load_run
 from dads.tasks import REACH_RADIUS, speed_floor_delta
-from dads.zero_shot import navigate, skills_speed
+from dads.zero_shot import navigate, skills_reach
 
 PAPER_GOALS = np.array([[10, 10], [-10, 10], [-10, -10], [10, -10], [0, -10], [5, 10]], float)
 PROTOCOLS = ("paper-goals", "random-goals", "distance-sweep")
@@ -106,7 +107,8 @@ def evaluate_protocol(run: LoadedRun, protocol: str, out_dir: Path,
                     plot_navigation(res.positions, goals, out_dir / f"trajectories_{reward}_{mode}.png",
                                     f"{protocol}, {reward} reward, {mode} (seed {seed})",
                                     REACH_RADIUS, arena=arena)  # fmt: skip
-    speed = skills_speed(run, steps, seed=seeds[0])  # None: a run with no skills
+    reach = skills_reach(run, steps, seed=seeds[0])  # None: a run with no skills
+    speed = None if reach is None else reach["median_speed"]
     if speed is not None:
         for r in rows:
             r["delta_floor"] = speed_floor_delta(r["goal_distance"], speed, steps)
@@ -116,8 +118,8 @@ def evaluate_protocol(run: LoadedRun, protocol: str, out_dir: Path,
         w.writerows(rows)
     summary = {"protocol": protocol, "steps": steps, "scale": scale, "seeds": list(seeds),
                "goals": goals.tolist(), "results": {}}  # fmt: skip
-    if speed is not None:
-        summary["median_speed"] = speed
+    if reach is not None:
+        summary.update(reach)  # median_speed, coverage
     for reward in rewards:
         for mode in modes:
             sel = [r for r in rows if r["reward"] == reward and r["mode"] == mode]
@@ -210,7 +212,8 @@ def evaluate_along(run_dir: Path, protocol: str, out_dir: Path | None = None,
     ``checkpoints`` files of that run), and the curve: in ``OUT = RUN/eval/along-<protocol>/``,
 
     - ``curve.csv``: one row per checkpoint and result (reward/mode): iteration, env_steps,
-      train_hours, delta_mean, delta_std, reached (fraction of episodes), delta_floor, episodes;
+      train_hours, delta_mean, delta_std, reached (fraction of episodes), delta_floor, episodes,
+      and the checkpoint's median_speed and coverage (``dads.zero_shot.skills_reach``);
     - ``curve.json``: the same per checkpoint, with its cache key and the protocol options;
     - ``curve.png``: Delta (with the speed floor) and reached against env steps, and against
       training hours when metrics.csv gives them (``training_seconds``: an estimate from its
@@ -252,7 +255,7 @@ def evaluate_along(run_dir: Path, protocol: str, out_dir: Path | None = None,
                        for k, v in summary["results"].items()}  # fmt: skip
             entry = {"key": key, "checkpoint": name, "iteration": int(run.meta["iteration"]),
                      "env_steps": int(run.meta["env_steps"]), "median_speed": summary.get("median_speed"),
-                     "results": results}  # fmt: skip
+                     "coverage": summary.get("coverage"), "results": results}  # fmt: skip
             evaluated += 1
             if log:
                 log(f"{name}: {run.meta['env_steps']} env steps, "
@@ -260,11 +263,13 @@ def evaluate_along(run_dir: Path, protocol: str, out_dir: Path | None = None,
         entries.append({**entry, "train_hours": _hours_at(seconds, entry["env_steps"])})
     entries.sort(key=lambda e: (e["env_steps"], e["iteration"]))
     table = [{"checkpoint": e["checkpoint"], "iteration": e["iteration"], "env_steps": e["env_steps"],
-              "train_hours": e["train_hours"], "result": k, **v}
+              "train_hours": e["train_hours"], "result": k, **v, "median_speed": e.get("median_speed"),
+              "coverage": e.get("coverage")}
              for e in entries for k, v in e["results"].items()]  # fmt: skip
     with open(out / "curve.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=["checkpoint", "iteration", "env_steps", "train_hours", "result",
-                                          "delta_mean", "delta_std", "reached", "delta_floor", "episodes"])
+                                          "delta_mean", "delta_std", "reached", "delta_floor", "episodes",
+                                          "median_speed", "coverage"])
         w.writeheader()
         w.writerows(table)
     curve = {"run": str(run_dir), "options": options, "checkpoints": entries, "evaluated": evaluated,

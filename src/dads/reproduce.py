@@ -103,11 +103,11 @@ paper's 200k meta-controller steps per goal; MBRL and GCRL budgets are ours (the
 none)."""
 
 HOURS = {
-    "fig5-skill-space": 14, "fig6-variance": 28, "fig7-mbrl": 60, "fig8-hierarchical": 20, "fig8-gcrl": 16,
+    "fig5-skill-space": 14, "fig6-variance": 28, "fig7-mbrl": 34, "fig8-hierarchical": 20, "fig8-gcrl": 16,
 }  # fmt: skip
 """Estimated hours per seed at ``--scale paper`` on 2 CPU cores, from measured throughputs
-(DADS/DIAYN Ant ~230 env steps/s, meta-controller ~600, GCRL ~300, MBRL planner variants ~30 with
-K = 64, R = 2; docs/reproduction.md)."""
+(DADS/DIAYN Ant ~230 env steps/s, meta-controller ~600, GCRL ~300, MBRL planner variants ~60 with
+K = 64, R = 2 (~30 before the member-grouped rollouts); docs/reproduction.md)."""
 
 
 class Reproduction:

@@ -16,7 +16,7 @@ import numpy as np
 
 from dads.config import ConfigError
 from dads.envs import make_env, render_frame, true_next_obs
-from dads.evaluation import coverage_grid, env_policy, rollout, skill_speed
+from dads.evaluation import coverage_grid, env_policy, rollout, sector_coverage, skill_speed
 from dads.method import method_for
 from dads.planning import DENSE, SPARSE, MPPIConfig, enumerate_plan, mppi, shift_plan
 from dads.runs import LoadedRun
@@ -37,19 +37,31 @@ def rollout_run(run: LoadedRun, skills: np.ndarray, steps: int, seed: int = 0,
         venv.close()
 
 
-def skills_speed(run: LoadedRun, steps: int, seed: int = 0, deterministic: bool = False) -> float | None:
-    """The median speed of the run's skills (``dads.evaluation.skill_speed``: straight-line m per
-    step), measured on one ``steps``-step episode of each skill of the coverage grid with the
-    loaded checkpoint; None for a run with no skills (``Method.no_skills``). This is the speed
-    behind ``delta_floor`` (``dads.tasks.speed_floor_delta``): measured here, not read from
-    metrics.csv, because a kept or exported checkpoint has no eval_speed of its own (its iteration
-    need not be an evaluation one, older runs lack the column) and a training evaluation runs the
-    run's episode length, not the planning one; the cost is one episode of 25 skills."""
+def skills_reach(run: LoadedRun, steps: int, seed: int = 0, deterministic: bool = False
+                 ) -> dict[str, float] | None:  # fmt: skip
+    """Where the run's skills go in one ``steps``-step episode of each skill of the coverage grid
+    with the loaded checkpoint: ``median_speed`` (``dads.evaluation.skill_speed``, straight-line
+    m per step) and, with two x-y dims, ``coverage`` (``sector_coverage``: the fraction of the 16
+    heading sectors some of these skills end in at least 5 m from their start); None for a run
+    with no skills (``Method.no_skills``). The speed is the one behind ``delta_floor``
+    (``dads.tasks.speed_floor_delta``): measured here, not read from metrics.csv, because a kept
+    or exported checkpoint has no eval_speed of its own (its iteration need not be an evaluation
+    one, older runs lack the column) and a training evaluation runs the run's episode length, not
+    the planning one; the cost is one episode of 25 skills."""
     if method_for(run.models.cfg).no_skills or run.sac_state is None:
         return None
     traj, alive = rollout_run(run, coverage_grid(run.models.prior), steps, seed, deterministic)
     xy = list(run.models.spec.xy_dims)
-    return skill_speed(traj[0][:, xy], traj[-1][:, xy], alive[1:].sum(0))
+    out = {"median_speed": skill_speed(traj[0][:, xy], traj[-1][:, xy], alive[1:].sum(0))}
+    if len(xy) >= 2:
+        out["coverage"] = sector_coverage(traj[0][:, xy[:2]], traj[-1][:, xy[:2]])
+    return out
+
+
+def skills_speed(run: LoadedRun, steps: int, seed: int = 0, deterministic: bool = False) -> float | None:
+    """``skills_reach``'s median speed (m per step), or None for a run with no skills."""
+    reach = skills_reach(run, steps, seed, deterministic)
+    return None if reach is None else reach["median_speed"]
 
 
 def planner_defaults(sparse: bool) -> MPPIConfig:

@@ -14,11 +14,15 @@ paper's model-based RL baselines (appendix: an ensemble of 3, two hidden layers 
 - trajectory sampling: ``sample_next(state, obs, action, member, key)`` draws s' from one member
   (TS-infinity: a particle keeps its member for the whole rollout; TS-1: a fresh member each
   step). ``mean_next`` is a member's mean prediction.
+- the planner's rollouts (``action_returns``) run each member on its own candidates only
+  (``sample_own``): a third of the arithmetic of evaluating every member on every candidate and
+  keeping one, the same draws; ``plan_dtype`` (opt-in ``bfloat16``) sets their matmul dtype.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import flax.linen as nn
 import jax
@@ -39,21 +43,24 @@ class EnsembleNet(nn.Module):
     members: int
     hidden: int
     out_dim: int
+    dtype: Any = None
+    """Matmul dtype of the hidden layers (None: float32; the output heads stay float32)."""
 
     @nn.compact
     def __call__(self, x: jax.Array) -> tuple[jax.Array, jax.Array]:
         member = nn.vmap(_Member, variable_axes={"params": 0}, split_rngs={"params": True},
                          in_axes=0, out_axes=0, axis_size=self.members)  # fmt: skip
-        return member(self.hidden, self.out_dim)(x)
+        return member(self.hidden, self.out_dim, self.dtype)(x)
 
 
 class _Member(nn.Module):
     hidden: int
     out_dim: int
+    dtype: Any = None
 
     @nn.compact
     def __call__(self, x: jax.Array) -> tuple[jax.Array, jax.Array]:
-        h = MLP((self.hidden, self.hidden))(x)
+        h = MLP((self.hidden, self.hidden), self.dtype)(x)
         return nn.Dense(self.out_dim)(h), nn.Dense(self.out_dim)(h)
 
 
@@ -84,6 +91,9 @@ class Ensemble:
     members: int = 3
     hidden: int = 400
     lr: float = 1e-3
+    plan_dtype: str = "float32"
+    """Matmul dtype of the planner's rollouts (``sample_own``): 'float32' (exact) or 'bfloat16'
+    (opt-in: bf16 inputs, float32 accumulation; parameters, training and the NLL stay float32)."""
 
     @property
     def net(self) -> EnsembleNet:
@@ -112,9 +122,11 @@ class Ensemble:
     def _inputs(self, obs, action):
         return jnp.concatenate([obs[..., jnp.asarray(self.input_dims, int)], action], -1)
 
-    def _forward(self, params, lo, hi, x):
-        """Normalised-delta mean and bounded log-std for normalised inputs x (members, B, in)."""
-        mean, raw = self.net.apply({"params": params}, x)
+    def _forward(self, params, lo, hi, x, dtype: Any = None):
+        """Normalised-delta mean and bounded log-std for normalised inputs x (members, B, in);
+        ``dtype``: the hidden layers' matmul dtype (None: float32)."""
+        net = self.net if dtype is None else EnsembleNet(self.members, self.hidden, self.obs_dim, dtype)
+        mean, raw = net.apply({"params": params}, x)
         log_std = hi - jax.nn.softplus(hi - raw)
         return mean, lo + jax.nn.softplus(log_std - lo)
 
@@ -160,28 +172,53 @@ class Ensemble:
         pick = lambda a: jnp.take_along_axis(a, member[None, :, None], 0)[0]  # noqa: E731
         return pick(mean) + pick(std) * jax.random.normal(key, obs.shape)
 
+    def sample_own(self, state: EnsembleState, obs, action, noise) -> jax.Array:
+        """Member-major rows (members, J, ...): row [m, j]'s s' from member m alone, its mean plus
+        its std times ``noise`` (standard normal, (members, J, obs_dim)); matmuls in
+        ``plan_dtype``. The draw ``sample_next`` makes for a row of member m, at a third of the
+        arithmetic (no member runs on another's rows)."""
+        n = state.norm
+        x = (self._inputs(obs, action) - n.in_mean) / n.in_std
+        dtype = None if self.plan_dtype == "float32" else jnp.dtype(self.plan_dtype)
+        mean, log_std = self._forward(state.params, state.log_std_min, state.log_std_max, x, dtype)
+        return obs + n.out_mean + n.out_std * (mean + jnp.exp(log_std) * noise)
+
 
 def ensemble_for(cfg, spec) -> Ensemble:
     """The ensemble a config asks for (MBRL: ``ensemble_size`` members of ``hidden`` x 2, Adam at
     ``dynamics_lr``), on the state without its global coordinates plus the action."""
     return Ensemble(spec.obs_dim, spec.act_dim, tuple(spec.local_dims), cfg.ensemble_size, cfg.hidden,
-                    cfg.dynamics_lr)  # fmt: skip
+                    cfg.dynamics_lr, cfg.plan_dtype)  # fmt: skip
 
 
 def action_returns(ens: Ensemble, state: EnsembleState, plans: jax.Array, obs0: jax.Array, reward,
                    key: jax.Array) -> jax.Array:  # fmt: skip
     """Return of each action sequence (K, H, A) from obs0 under trajectory sampling (TS-infinity:
     candidate k keeps member k mod members and samples s' from it at every step); ``reward`` maps
-    states (..., obs_dim) to (...). Scores candidates for ``planning.mppi_refine``."""
-    k = plans.shape[0]
-    member = jnp.arange(k) % ens.members
-    start = jnp.broadcast_to(obs0, (k,) + obs0.shape)
+    states (..., obs_dim) to (...). Scores candidates for ``planning.mppi_refine``.
+
+    The candidates are grouped by member (K padded to a multiple of the members with copies of
+    candidate 0, whose returns are dropped) so that each member runs on its own candidates only
+    (``Ensemble.sample_own``); step t's noise is ``normal(split(key, H)[t], (K, obs_dim))``, all H
+    drawn before the rollout: the returns of evaluating every member on every candidate and
+    keeping candidate k's (``sample_next``), at a third of the matmuls."""
+    k, horizon = plans.shape[:2]
+    m = ens.members
+    j = -(-k // m)
+
+    def group(x):  # (K, ...) -> (M, J, ...): row [m, j] is candidate j * M + m, a row of member m
+        x = jnp.concatenate([x, jnp.repeat(x[:1], j * m - k, 0)], 0)
+        return jnp.swapaxes(x.reshape(j, m, *x.shape[1:]), 0, 1)
+
+    keys = jax.random.split(key, horizon)
+    noise = jax.vmap(lambda kk: group(jax.random.normal(kk, (k, obs0.shape[-1]))))(keys)  # (H, M, J, D)
+    actions = jnp.moveaxis(group(plans), 2, 0)  # (H, M, J, A)
+    start = jnp.broadcast_to(obs0, (m, j) + obs0.shape)
 
     def step(obs, xs):
-        a, kk = xs
-        nxt = ens.sample_next(state, obs, a, member, kk)
+        a, e = xs
+        nxt = ens.sample_own(state, obs, a, e)
         return nxt, reward(nxt)
 
-    keys = jax.random.split(key, plans.shape[1])
-    _, rewards = jax.lax.scan(step, start, (jnp.moveaxis(plans, 1, 0), keys))
-    return jnp.sum(rewards, 0)
+    _, rewards = jax.lax.scan(step, start, (actions, noise))
+    return jnp.swapaxes(jnp.sum(rewards, 0), 0, 1).reshape(-1)[:k]

@@ -64,7 +64,7 @@ def trained(tmp_path_factory):
     """A dense GCRL run on the point-mass, goals in [-3, 3]^2 (20k steps, ~30 s)."""
     run_dir = tmp_path_factory.mktemp("gcrl") / "dense"
     cfg = gcrl_config("point-mass", "dense", goal_range=3.0, total_env_steps=20_000, eval_every=25,
-                      run_dir=str(run_dir), progress=False, seed=0)  # fmt: skip
+                      keep_every=10_000, run_dir=str(run_dir), progress=False, seed=0)  # fmt: skip
     summary = train(cfg.validate())
     return run_dir, summary
 
@@ -75,6 +75,8 @@ def test_gcrl_learns_to_reach_goals_in_its_training_box(trained):
     assert summary["eval_delta"] < 0.45, summary  # measured 0.27; random actions stay near 1
     header = (run_dir / "metrics.csv").read_text().splitlines()[0].split(",")
     assert "task_reward" in header and "eval_delta" in header and "intrinsic_reward" not in header
+    kept = sorted(p.name for p in (run_dir / "checkpoints" / "kept").glob("ckpt_*.npz"))
+    assert len(kept) == 2, kept  # --keep-every 10000: at 10k and 20k env steps
 
 
 def test_gcrl_is_measured_by_the_shared_protocols(trained, tmp_path):
@@ -106,6 +108,7 @@ def test_gcrl_resumes(trained, tmp_path):
 @pytest.mark.parametrize("argv,needle", [
     (["gcrl", "--env", "humanoid"], "point-mass or ant"),
     (["gcrl", "--env", "point-mass", "--goal-range", "0"], "--goal-range"),
+    (["gcrl", "--env", "point-mass", "--keep-every", "-1"], "--keep-every"),
     (["train", "--algorithm", "gcrl"], "dads gcrl"),
     (["gcrl", "--resume", "{tmp}", "--reward", "sparse"], "--reward"),
     (["gcrl", "--resume", "{tmp}"], "not a dads run directory"),

@@ -121,10 +121,19 @@ def test_cli_trains_plans_and_refuses_what_it_cannot(tmp_path, capsys):
                  "--total-env-steps", "400", "--initial-collect-steps", "200", "--collect-steps", "200",
                  "--hidden", "32", "--plan-candidates", "8", "--plan-refinements", "1", "--plan-horizon", "5",
                  "--dynamics-steps", "5", "--episode-length", "20", "--run-dir", str(run),
-                 "--plan-dtype", "bfloat16", "--no-progress"]) == 0  # fmt: skip
+                 "--plan-dtype", "bfloat16", "--keep-every", "300", "--no-progress"]) == 0  # fmt: skip
     assert json.loads(capsys.readouterr().out)["variant"] == "strong-oracle"
     assert json.loads((run / "config.json").read_text())["plan_dtype"] == "bfloat16"  # the opt-in, kept
     assert load_run(run).models.skill_model.plan_dtype == "bfloat16"  # and what plans with it
+    kept = run / "checkpoints" / "kept" / "ckpt_000001.npz"  # 200 -> 400 steps passed 300
+    with np.load(kept) as f:
+        assert not any(k.startswith("extra/replay/") for k in f.files)  # the model, not the replay
+    r = dads("evaluate", "--run", run, "--along", "--protocol", "paper-goals", "--reward", "dense",
+             "--seeds", "1", "--steps", "5")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    curve = json.loads(r.stdout)
+    assert [c["checkpoint"] for c in curve["checkpoints"]] == ["kept/ckpt_000001.npz"]  # also the newest
+    assert curve["checkpoints"][0]["coverage"] is None  # no skills: no coverage, no speed floor
     r = dads("plan", "--run", run, "--goal", "2,1", "--steps", "10")
     assert r.returncode == 0, r.stderr
     assert "delta" in json.loads(r.stdout)
@@ -141,6 +150,7 @@ def test_cli_trains_plans_and_refuses_what_it_cannot(tmp_path, capsys):
     (["mbrl", "--env", "humanoid"], "point-mass or ant"),
     (["mbrl", "--env", "point-mass", "--plan-horizon", "0"], "--plan-horizon"),
     (["mbrl", "--env", "point-mass", "--plan-dtype", "float16"], "--plan-dtype must be 'float32'"),
+    (["mbrl", "--env", "point-mass", "--keep-every", "-1"], "--keep-every"),
     (["train", "--algorithm", "mbrl"], "dads mbrl"),
     (["mbrl", "--resume", "{tmp}", "--variant", "random"], "--variant"),
 ])  # fmt: skip

@@ -70,7 +70,7 @@ HIERARCHICAL_FLAGS = ("total_env_steps", "run_dir", "seed", "hold_steps", "episo
 
 _COMMON_FLAGS = ("total_env_steps", "run_dir", "seed", "episode_length", "num_envs", "hidden",
                  "batch_size", "collect_steps", "initial_collect_steps", "buffer_size", "eval_every",
-                 "checkpoint_every", "arena_size", "progress")  # fmt: skip
+                 "checkpoint_every", "keep_every", "arena_size", "progress")  # fmt: skip
 GCRL_FLAGS = _COMMON_FLAGS + ("goal_range", "agent_steps", "reward_scale", "gamma", "actor_lr", "critic_lr")
 """The TrainConfig fields ``dads gcrl`` takes as flags (the rest: ``dads.methods.gcrl``)."""
 MBRL_FLAGS = _COMMON_FLAGS + ("goal_range", "ensemble_size", "dynamics_lr", "dynamics_steps", "plan_horizon",

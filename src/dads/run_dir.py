@@ -32,7 +32,7 @@ from dads.errors import Interrupted, NumericsError
 from dads.jsonio import dumps
 from dads.metrics import truncate_metrics
 from dads.run_files import load_config_file, set_aside_corrupt
-from dads.runs import CKPT_RE, MODEL_FILE, checkpoint_dir, checkpoint_path, list_checkpoints
+from dads.runs import CKPT_RE, MODEL_FILE, checkpoint_dir, checkpoint_path, kept_dir, list_checkpoints
 
 KEEP_CHECKPOINTS = 3
 """Checkpoints kept by the rotation (the newest ones)."""
@@ -201,6 +201,19 @@ def save_rotating(run_dir: Path, iteration: int, tree, meta: dict, extra: dict) 
     checkpoint.save(checkpoint_path(run_dir, iteration), tree, meta, extra)
     for old in list_checkpoints(run_dir)[KEEP_CHECKPOINTS:]:
         old.unlink(missing_ok=True)
+
+
+def save_kept(run_dir: Path, iteration: int, tree, meta: dict) -> None:
+    """``--keep-every``: the checkpoint of ``iteration`` in checkpoints/kept/, outside the rotation and
+    without the replay buffer (what evaluation and a warm restart need, not an exact resume)."""
+    kept_dir(run_dir).mkdir(parents=True, exist_ok=True)
+    checkpoint.save(kept_dir(run_dir) / checkpoint_path(run_dir, iteration).name, tree, meta)
+
+
+def passes_keep(cfg: TrainConfig, steps_before: int, steps_now: int) -> bool:
+    """Whether an iteration that took the run from ``steps_before`` to ``steps_now`` env steps
+    passed a multiple of ``cfg.keep_every`` (never with keep_every 0)."""
+    return bool(cfg.keep_every) and steps_now // cfg.keep_every > steps_before // cfg.keep_every
 
 
 @jax.jit

@@ -51,15 +51,17 @@ from dads.replay import ReplayBuffer
 from dads.run_dir import (
     check_finite,
     finish,
+    passes_keep,
     prepare_run_dir,
     record_resume,
     resume_at,
+    save_kept,
     save_rotating,
     stop_on_signals,
     write_json,
 )
 from dads.run_files import load_config_file
-from dads.runs import Models, checkpoint_path, kept_dir, list_checkpoints, load_latest, spec_to_json
+from dads.runs import Models, list_checkpoints, load_latest, spec_to_json
 from dads.sac import SACBatch
 from dads.skill_dynamics import importance_weights
 
@@ -246,8 +248,7 @@ def _train(cfg: TrainConfig, method: Method, resume: bool, stack: contextlib.Exi
                 "rng": {"collector": collector.rng.bit_generator.state,
                         "sample": sample_rng.bit_generator.state}}  # fmt: skip
         if kept:  # --keep-every: outside the rotation, without the replay buffer
-            kept_dir(run_dir).mkdir(parents=True, exist_ok=True)
-            checkpoint.save(kept_dir(run_dir) / checkpoint_path(run_dir, iteration).name, tree, meta)
+            save_kept(run_dir, iteration, tree, meta)
             return
         extra = {f"replay/{k}": v for k, v in buffer.state_dict().items()} if not cfg.on_policy else {}
         save_rotating(run_dir, iteration, tree, meta, extra)
@@ -320,7 +321,7 @@ def _train(cfg: TrainConfig, method: Method, resume: bool, stack: contextlib.Exi
             saved = iteration % cfg.checkpoint_every == 0 or last
             if saved:  # 6. checkpoint
                 save_checkpoint(iteration)
-            if cfg.keep_every and env_steps // cfg.keep_every > steps_before // cfg.keep_every:
+            if passes_keep(cfg, steps_before, env_steps):
                 save_checkpoint(iteration, kept=True)
             last_eval.update({k: v for k, v in row.items() if k.startswith("eval_")})
             bar.set_postfix(method.progress({**last_eval, **row}))

@@ -57,9 +57,11 @@ from dads.replay import ReplayBuffer
 from dads.run_dir import (
     check_finite,
     finish,
+    passes_keep,
     prepare_run_dir,
     record_resume,
     resume_at,
+    save_kept,
     save_rotating,
     stop_on_signals,
     write_json,
@@ -300,11 +302,14 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], 
         checkpoint.atomic_write_bytes(run_dir / "config.json", lambda f: f.write(cfg.to_json().encode()))
         write_json(run_dir / "env_spec.json", spec_to_json(spec))
 
-        def save_checkpoint(it: int) -> None:
+        def save_checkpoint(it: int, kept: bool = False) -> None:
             logger.sync()  # the rows on disk are never older than a checkpoint
             rng = {"collector": collector.rng.bit_generator.state, "sample": sample_rng.bit_generator.state}
             meta = {"config": asdict(cfg), "iteration": it, "env_steps": env_steps, "episodes": episodes,
                     "env_spec": spec_to_json(spec), "rng": rng}
+            if kept:  # --keep-every: the model along the run, without the replay
+                save_kept(run_dir, it, {"model": state, "key": key}, meta)
+                return
             extra = {f"replay/{k}": v for k, v in buffer.state_dict().items()}
             save_rotating(run_dir, it, {"model": state, "key": key}, meta, extra)
 
@@ -326,6 +331,7 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], 
         while iteration == 0 or env_steps < cfg.total_env_steps:
             t0 = time.time()
             iteration += 1
+            steps_before = env_steps
             key, k_col, k_eval = jax.random.split(key, 3)
             traj = collector.collect(state, per_iter, k_col)
             error = (_model_error(ens, state, traj.obs, traj.action, traj.next_obs, xy) if iteration > 1
@@ -352,6 +358,8 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], 
             saved = iteration % cfg.checkpoint_every == 0 or last
             if saved:
                 save_checkpoint(iteration)
+            if passes_keep(cfg, steps_before, env_steps):
+                save_checkpoint(iteration, kept=True)
             if not last:  # a signal in the last iteration lets the run finish
                 stop.check(cfg.run_dir, iteration, None if saved else lambda i=iteration: save_checkpoint(i))
 

@@ -9,6 +9,11 @@ its data in a CSV of the same name, in ``RUN/analysis/``:
   start, the 16 heading sectors and the 5 m circle of ``eval_coverage``, so a direction no skill
   reaches shows as a hole; the JSON reports ``coverage_16_sectors`` (``sector_coverage`` of that
   grid) and ``median_speed`` (``skill_speed``, m per step);
+- ``x_velocity``: for an env with one x-y dim (HalfCheetah: running forward and backward), the
+  mean x-velocity of each skill of a z grid (15 x 15 for 2-D continuous skills, a heatmap; else
+  the prior's grid) over one episode, in m/s (m/step when the env gives no time step); the JSON
+  reports its range and median and ``running_forward``/``running_backward``, the fractions of
+  those skills at least ``RUNNING_SPEED`` forward or backward;
 - ``skill_variance``: std of the x-y position over repeated rollouts of the same skill against
   time, normalised by the position norm (fig. 6): the median over skills with its interquartile
   band (a skill whose mean position is still near the origin makes the ratio spike), on the
@@ -40,6 +45,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dads.config import ConfigError, TrainConfig
+from dads.envs import env_dt
 from dads.evaluation import (
     COVERAGE_RADIUS,
     COVERAGE_SECTORS,
@@ -52,6 +58,7 @@ from dads.method import method_for
 from dads.plots import (
     plot_bands,
     plot_heatmap,
+    plot_points,
     plot_skill_ends_polar,
     plot_traces,
     plot_traces_side_by_side,
@@ -124,6 +131,10 @@ def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int =
         _write_csv(out / "orientation.csv", ["z0", "z1", "angle_deg", "distance"],
                    [[*zz[i], angle[i], np.linalg.norm(disp[i])] for i in range(len(zz))])  # fmt: skip
 
+    # forward speed per skill (one x dim: HalfCheetah runs forward and backward)
+    if len(xy) == 1:
+        results.update(_x_velocity(run, out, steps, seed, xy[0], heatmap_side))
+
     # where the skills of a fine z grid end, seen from their start (polar plot)
     if len(xy) >= 2:
         results.update(_skill_ends(run, out, steps, seed, xy[:2], polar_grid))
@@ -172,6 +183,43 @@ def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int =
     _write_csv(out / "coverage.csv", [f"cell_{c}" for c in pos_cols], cells.tolist())
     (out / "analysis.json").write_text(dumps(results, indent=2))
     return results
+
+
+RUNNING_SPEED = 1.0
+"""m/s: a skill whose mean x-velocity is at least this (or at most minus this) runs forward (backward)."""
+
+
+def _x_velocity(run: LoadedRun, out: Path, steps: int, seed: int, x: int, side: int) -> dict:
+    """The ``x_velocity`` figure, CSV and results (module docstring)."""
+    prior = run.models.prior
+    two_d = not prior.discrete and prior.dim == 2
+    if two_d:
+        g = np.linspace(-1, 1, side, dtype=np.float32)
+        zz = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)  # row-major over (z1, z0), as orientation
+    else:
+        zz = prior.grid(side * side)
+    tr, al = rollout_skills(run, zz, steps, seed)
+    dt = env_dt(run.models.cfg)
+    taken = np.maximum(al[1:].sum(0), 1)
+    velocity = (tr[-1][:, x] - tr[0][:, x]) / (taken * (dt or 1.0))
+    unit = "m/s" if dt else "m/step"
+    label, title = f"mean x-velocity ({unit})", f"x-velocity per skill, {steps} steps"
+    png = out / "x_velocity.png"
+    if two_d:
+        plot_heatmap(velocity.reshape(side, side), (-1, 1, -1, 1), png, "z0", "z1", label, title,
+                     cmap="coolwarm")  # fmt: skip
+    else:
+        plot_points(np.arange(len(zz)), {"skills": (velocity, np.zeros_like(velocity))}, png, "skill",
+                    label, title)  # fmt: skip
+    zcols = [f"z{j}" for j in range(prior.dim)]
+    _write_csv(out / "x_velocity.csv", [*zcols, "x_velocity", "x_start", "x_end", "steps", "dt"],
+               [[*zz[i], velocity[i], tr[0][i, x], tr[-1][i, x], int(taken[i]), dt or ""]
+                for i in range(len(zz))])  # fmt: skip
+    return {"x_velocity_unit": unit, "x_velocity_min": float(velocity.min()),
+            "x_velocity_max": float(velocity.max()), "x_velocity_median": float(np.median(velocity)),
+            "x_velocity_skills": len(zz),  # running: only in m/s (an env with a time step)
+            "running_forward": float(np.mean(velocity >= RUNNING_SPEED)) if dt else None,
+            "running_backward": float(np.mean(velocity <= -RUNNING_SPEED)) if dt else None}  # fmt: skip
 
 
 def coverage_title(skills: int, rollouts: int) -> str:

@@ -182,6 +182,18 @@ def make_env(
     return venv, spec
 
 
+def env_dt(cfg: TrainConfig) -> float | None:
+    """Seconds of simulated time per environment step of ``cfg.env`` (MuJoCo: ``unwrapped.dt``,
+    HalfCheetah 0.05), or None for an env that does not say."""
+    factory, _, _ = env_factory(cfg)
+    env = factory()
+    try:
+        dt = getattr(env.unwrapped, "dt", None)
+        return float(dt) if dt else None
+    finally:
+        env.close()
+
+
 def env_spec(cfg: TrainConfig, obs_space, act_space, gdims, xdims) -> EnvSpec:
     """The EnvSpec of an env of ``cfg.env`` with these spaces and dims (ConfigError, one line, for
     spaces the learner cannot use or dims out of range)."""

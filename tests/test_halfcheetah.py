@@ -5,9 +5,10 @@ mean x-velocity of each skill of a z grid, in m/s from the env's own time step."
 import csv
 import json
 
+import imageio.v2 as imageio
 import numpy as np
 import pytest
-from cli_helpers import TINY, dads
+from cli_helpers import TINY, dads, refused
 
 
 def test_analyze_reports_each_skills_x_velocity_in_metres_per_second(tmp_path):
@@ -15,7 +16,7 @@ def test_analyze_reports_each_skills_x_velocity_in_metres_per_second(tmp_path):
     r = dads("train", "--preset", "halfcheetah", *TINY, "--num-envs", "2", "--hidden", "16",
              "--run-dir", run)  # fmt: skip
     assert r.returncode == 0, r.stderr[-2000:]
-    r = dads("analyze", "--run", run, "--steps", "12")
+    r = dads("analyze", "--run", run, "--steps", "12", "--video-skills", "0.9,0;-0.9,0")
     assert r.returncode == 0, r.stderr[-2000:]
     result = json.loads(r.stdout)
     out = run / "analysis"
@@ -33,3 +34,37 @@ def test_analyze_reports_each_skills_x_velocity_in_metres_per_second(tmp_path):
     assert result["running_forward"] == pytest.approx(np.mean(v >= 1.0))
     assert result["running_backward"] == pytest.approx(np.mean(v <= -1.0))
     assert not (out / "skill_ends_polar.png").exists()  # one x dim: no headings to plot
+    # the video: one 12-step episode per skill, one after another
+    assert result["video"] == str(out / "skills.mp4")
+    frames = list(imageio.get_reader(out / "skills.mp4", format="FFMPEG").iter_data())
+    assert len(frames) == 2 * 12 and frames[0].shape[2] == 3 and frames[0].std() > 1  # rendered, not blank
+
+
+@pytest.mark.parametrize("skills,needle", [
+    ("0.9", "skills of 2 numbers in [-1, 1]"),
+    ("0.9,0;2,0", "skills of 2 numbers in [-1, 1]"),
+    ("a,b", "skills of 2 numbers in [-1, 1]"),
+    ("0.9,0,0", "skills of 2 numbers in [-1, 1]"),
+])  # fmt: skip
+def test_video_skills_are_refused_in_one_line_before_the_run_loads(skills, needle, capsys, tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({"env": "halfcheetah", "skill_dim": 2}))  # no checkpoint
+    assert refused(capsys, needle, "analyze", "--run", run, "--video-skills", skills)
+
+
+def test_video_skills_need_one_run(capsys, tmp_path):
+    assert refused(capsys, "--video-skills needs --run", "analyze", "--compare", tmp_path, tmp_path,
+                   "--video-skills", "0,0")  # fmt: skip
+
+
+def test_parse_skills_reads_continuous_vectors_and_discrete_indices():
+    from dads.analysis import parse_skills
+    from dads.config import ConfigError
+    from dads.skills import SkillPrior
+
+    np.testing.assert_array_equal(parse_skills("0.5,-1; 0,1", SkillPrior("continuous", 2)), [[0.5, -1], [0, 1]])
+    np.testing.assert_array_equal(parse_skills("3;0", SkillPrior("discrete", 4)), np.eye(4)[[3, 0]])
+    for bad in ("4", "-1", "1.5", "0,1"):
+        with pytest.raises(ConfigError, match="indices 0..3"):
+            parse_skills(bad, SkillPrior("discrete", 4))

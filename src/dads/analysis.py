@@ -27,6 +27,10 @@ its data in a CSV of the same name, in ``RUN/analysis/``:
 - ``coverage``: distinct 1x1 x-y cells visited by 48 rollouts of skills drawn from the prior
   (48 skills when continuous; D discrete skills, each several times).
 
+``skills_video`` (``dads analyze --run RUN --video-skills "Z;Z;..."``): an MP4 of one episode
+per given skill, one after another, the camera following the agent, each frame labelled with its
+skill and how far it has gone.
+
 ``compare`` (``dads analyze --compare RUN ...``) puts several runs side by side (paper fig. 6:
 DADS against DIAYN): the skill variance of each, on the same skills, and their x-y traces.
 
@@ -220,6 +224,59 @@ def _x_velocity(run: LoadedRun, out: Path, steps: int, seed: int, x: int, side: 
             "x_velocity_skills": len(zz),  # running: only in m/s (an env with a time step)
             "running_forward": float(np.mean(velocity >= RUNNING_SPEED)) if dt else None,
             "running_backward": float(np.mean(velocity <= -RUNNING_SPEED)) if dt else None}  # fmt: skip
+
+
+def parse_skills(text: str, prior) -> np.ndarray:
+    """'0.9,0.9;-0.9,-0.9' -> (n, D) skills of ``prior``: continuous ones in [-1, 1]^D, discrete
+    ones by index ('3;7'). ConfigError (one line) otherwise."""
+    parts = [p.strip() for p in text.split(";")]
+    try:
+        if prior.discrete:
+            idx = [int(p) for p in parts]
+            if any(not 0 <= i < prior.dim for i in idx):
+                raise ValueError
+            return np.eye(prior.dim, dtype=np.float32)[idx]
+        zs = np.array([[float(v) for v in p.split(",")] for p in parts], np.float64)
+    except ValueError:
+        zs = None
+    if prior.discrete:
+        raise ConfigError(f"--video-skills: discrete skills are indices 0..{prior.dim - 1} separated by ';', "
+                          f"got {text!r}")  # fmt: skip
+    shaped = zs is not None and zs.ndim == 2 and zs.shape[1] == prior.dim
+    if not shaped or not np.isfinite(zs).all() or np.abs(zs).max() > 1:
+        raise ConfigError(f"--video-skills: skills of {prior.dim} numbers in [-1, 1], each 'z0,z1,...', "
+                          f"separated by ';', got {text!r}")  # fmt: skip
+    return zs.astype(np.float32)
+
+
+def skills_video(run: LoadedRun, skills: np.ndarray, steps: int, path: Path, seed: int = 0) -> Path:
+    """``path`` (MP4): one ``steps``-step episode per skill with the run's (stochastic) policy, one
+    after another, the camera following the agent (``envs.render_frame``), each frame labelled
+    with its skill and the distance along x (and y) from the episode's start."""
+    from dataclasses import replace
+
+    from dads.envs import make_env, render_frame
+    from dads.evaluation import env_policy
+    from dads.video import labelled, skill_label, write_mp4
+
+    cfg = replace(run.models.cfg, episode_length=steps)
+    xy = list(run.models.spec.xy_dims[:2])
+    frames = []
+    for i, z in enumerate(np.asarray(skills, np.float32)):
+        venv, spec = make_env(cfg, num_envs=1, render_mode="rgb_array")
+        try:
+            policy = env_policy(run.models.sac, run.sac_state.actor, spec, venv.single_action_space)
+            obs, _ = venv.reset(seed=seed + i)
+            start = obs[0, xy].copy()
+            for k in jax.random.split(jax.random.PRNGKey(seed + i), steps):
+                moved = ", ".join(f"{'xy'[j]} {v:+.1f} m" for j, v in enumerate(obs[0, xy] - start))
+                frames.append(labelled(render_frame(venv.envs[0]), f"{skill_label(z)}: {moved}"))
+                obs, _, term, trunc, _ = venv.step(np.asarray(policy(obs, z[None], k)))
+                if term[0] or trunc[0]:
+                    break
+        finally:
+            venv.close()
+    return write_mp4(frames, path)
 
 
 def coverage_title(skills: int, rollouts: int) -> str:

@@ -167,6 +167,10 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--steps", type=int, default=None, help="rollout length (default: episode length)")
     an.add_argument("--seed", type=int, default=0)
     an.add_argument("--out", default=None, help="output directory (default RUN/analysis)")
+    an.add_argument("--video-skills", default=None, metavar="Z;Z;...",
+                    help="with --run: also an MP4 (OUT/skills.mp4) of one episode per skill, one after "
+                         "another: continuous skills as 'z0,z1' separated by ';' (e.g. '0.9,0.9;-0.9,-0.9'), "
+                         "discrete ones by index ('3;7')")  # fmt: skip
     h = sub.add_parser("hierarchical", help="train a meta-controller that composes a run's frozen "
                        "skills to reach a goal (paper fig. 8 left)")
     h.add_argument("--run", default=None, help="the skills run (DADS or DIAYN) whose policy is frozen")
@@ -529,14 +533,31 @@ def cmd_analyze(ns: argparse.Namespace) -> int:
     if ns.figure is not None and ns.compare is None:
         raise ConfigError("--figure needs --compare RUN [RUN ...]")
     if ns.compare is not None:
+        if ns.video_skills is not None:
+            raise ConfigError("--video-skills needs --run RUN (one run's skills)")
         return _compare(ns)
-    _skills_run_only(ns.run, _peek(ns.run).get("algorithm", "dads"))
+    saved = _peek(ns.run)
+    _skills_run_only(ns.run, saved.get("algorithm", "dads"))
+    from dads.analysis import analyze, parse_skills, skills_video
+    from dads.skills import SkillPrior
+
+    video_skills = None  # settled by config.json alone, before the run loads
+    if ns.video_skills is not None:
+        try:
+            prior = SkillPrior(str(saved.get("skill_type", "continuous")), int(saved.get("skill_dim", 2)))
+        except (TypeError, ValueError):
+            prior = None  # a config.json that loading refuses below, in one line
+        video_skills = None if prior is None else parse_skills(ns.video_skills, prior)
     out = Path(ns.out or Path(ns.run) / "analysis")
     _writable(out)
     run = _load(ns.run)
-    from dads.analysis import analyze
-
-    print(dumps({"out": str(out), **analyze(run, out, ns.steps, ns.seed)}, indent=2))
+    if ns.video_skills is not None and video_skills is None:
+        video_skills = parse_skills(ns.video_skills, run.models.prior)
+    report = {"out": str(out), **analyze(run, out, ns.steps, ns.seed)}
+    if video_skills is not None:
+        steps = ns.steps or run.models.cfg.episode_length
+        report["video"] = str(skills_video(run, video_skills, steps, out / "skills.mp4", ns.seed))
+    print(dumps(report, indent=2))
     return 0
 
 

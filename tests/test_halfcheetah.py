@@ -63,7 +63,8 @@ def test_parse_skills_reads_continuous_vectors_and_discrete_indices():
     from dads.config import ConfigError
     from dads.skills import SkillPrior
 
-    np.testing.assert_array_equal(parse_skills("0.5,-1; 0,1", SkillPrior("continuous", 2)), [[0.5, -1], [0, 1]])
+    continuous = parse_skills("0.5,-1; 0,1", SkillPrior("continuous", 2))
+    np.testing.assert_array_equal(continuous, [[0.5, -1], [0, 1]])
     np.testing.assert_array_equal(parse_skills("3;0", SkillPrior("discrete", 4)), np.eye(4)[[3, 0]])
     for bad in ("4", "-1", "1.5", "0,1"):
         with pytest.raises(ConfigError, match="indices 0..3"):

@@ -116,3 +116,20 @@ def test_use_stands_a_given_run_in_for_seed_0(tmp_path):
     assert r.skills("dads", 0) == given and logs[0].startswith("use ")
     assert r.trained[str(given)] == {"env_steps": 40_200, "given": True}  # its model's
     assert not (tmp_path / "runs").exists()  # nothing trained
+
+
+def test_paper_scale_keeps_checkpoints_along_its_long_runs(tmp_path):
+    """--scale paper: the Ant skills, GCRL (2M steps) and MBRL runs keep checkpoints along the way
+    for `dads evaluate --along`; --scale quick keeps none (its runs take minutes)."""
+    from dads.reproduce import Reproduction
+
+    kept = {}
+    for scale in ("paper", "quick"):
+        r = Reproduction("fig8-gcrl", scale, 1, tmp_path / scale)
+        configs = []
+        r._finish = configs.append  # the configs the runs would train with, nothing trained
+        r.skills("dads", 0), r.gcrl("dense", 0), r.mbrl("weak-oracle", 0)
+        kept[scale] = [(c.algorithm, c.total_env_steps, c.keep_every) for c in configs]
+    want = [("dads", 1_500_000, 500_000), ("gcrl", 2_000_000, 250_000), ("mbrl", 300_000, 25_000)]
+    assert kept["paper"] == want
+    assert [k for *_, k in kept["quick"]] == [0, 0, 0]

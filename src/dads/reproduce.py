@@ -81,6 +81,9 @@ class Scale:
     """Episode length of every evaluation (the paper: 200)."""
     overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
     """Per method config overrides (the point-mass planners are made cheaper)."""
+    keep_every: dict[str, int] = field(default_factory=dict)
+    """``--keep-every`` of the skills, gcrl and mbrl runs (0 or absent: none), so that a long run
+    can be evaluated along the way (``dads evaluate --run RUN --along``)."""
 
 
 SCALES = {
@@ -96,6 +99,7 @@ SCALES = {
                             "diayn": "ant-xy-diayn-offpolicy"},
         skills_steps=1_500_000, mbrl_steps=300_000, gcrl_steps=2_000_000, meta_steps=200_000, goals=6,
         goal_scale=1.0, meta_goal_scale=1.0, sweep_scale=1.0, eval_steps=200,
+        keep_every={"skills": 500_000, "gcrl": 250_000, "mbrl": 25_000},
     ),
 }  # fmt: skip
 """``paper``: the skills budget of pretrained/ant-xy (1.5M steps; the paper trained longer), the
@@ -179,6 +183,7 @@ class Reproduction:
             return path
         values = self._cap({**preset_config(s.presets[method]).__dict__, "seed": seed, "progress": False,
                             "total_env_steps": self._budget(s.skills_steps),
+                            "keep_every": s.keep_every.get("skills", 0),
                             "run_dir": str(self.out / "runs" / f"{name}-s{seed}"), **overrides})  # fmt: skip
         return self._finish(TrainConfig.from_dict(values))
 
@@ -188,7 +193,7 @@ class Reproduction:
         run_dir = self.out / "runs" / f"mbrl-{variant}{tag}-s{seed}"
         values = {**mbrl_config(s.env, variant, goal).__dict__, **s.overrides.get("mbrl", {}), "seed": seed,
                   "total_env_steps": self._budget(s.mbrl_steps), "run_dir": str(run_dir),
-                  "progress": False}  # fmt: skip
+                  "keep_every": s.keep_every.get("mbrl", 0), "progress": False}  # fmt: skip
         values = self._cap(values)
         if variant == "strong-oracle":  # its learning curve (fig. 7 right): ~10 evaluations on its goal
             rest = values["total_env_steps"] - values["initial_collect_steps"]
@@ -200,6 +205,7 @@ class Reproduction:
         s = self.scale
         values = {**gcrl_config(s.env, reward).__dict__, **s.overrides.get("gcrl", {}), "seed": seed,
                   "total_env_steps": self._budget(s.gcrl_steps), "progress": False,
+                  "keep_every": s.keep_every.get("gcrl", 0),
                   "run_dir": str(self.out / "runs" / f"gcrl-{reward}-s{seed}")}  # fmt: skip
         return self._finish(TrainConfig.from_dict(self._cap(values)))
 

@@ -86,3 +86,25 @@ def test_ant_video_follows_the_ant_to_a_goal_10_m_away(tmp_path):
     assert report["final_distance"] < 3
     assert (follow[-1, ..., 1].astype(int) - follow[-1, ..., 0] > 60).sum() > 100
     assert (follow[0, ..., 1].astype(int) - follow[0, ..., 0] > 60).sum() == 0
+
+
+CHEETAH = Path(__file__).parents[1] / "pretrained" / "halfcheetah"
+
+
+def test_pretrained_halfcheetah_runs_backward_and_flips_forward():
+    """The shipped HalfCheetah skills (README "HalfCheetah"), 200-step episodes (10 s): skills with
+    z0 < -0.3 run backward upright (measured -2.97 and -2.73 m/s for these two), the forward ones
+    flip onto their backs and shuffle at ~0.2 m/s (measured +0.19 and +0.22, upside down 94% of the
+    time). Thresholds with margin for the stochastic policy."""
+    from dads.zero_shot import rollout_run
+
+    run = load_run(CHEETAH)
+    assert (CHEETAH / "model.npz").stat().st_size < 2**20 and run.models.cfg.xy_prior
+    skills = np.array([[-0.9, 0.5], [-0.6, -0.6], [0.5, 0.0], [0.9, -0.5]], np.float32)
+    traj, _ = rollout_run(run, skills, 200, seed=1)
+    velocity = (traj[-1][:, 0] - traj[0][:, 0]) / (200 * 0.05)  # x is obs 0; dt 0.05 s
+    upside_down = (np.abs(traj[1:, :, 2]) > np.pi / 2).mean(0)  # obs 2: the torso's pitch
+    assert np.all(velocity[:2] < -1.5), velocity  # running backward
+    assert np.all(upside_down[:2] < 0.1), upside_down  # on its feet
+    assert np.all((velocity[2:] > 0) & (velocity[2:] < 1.0)), velocity  # forward, but not running
+    assert np.all(upside_down[2:] > 0.5), upside_down

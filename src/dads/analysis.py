@@ -251,8 +251,9 @@ def parse_skills(text: str, prior) -> np.ndarray:
 
 def skills_video(run: LoadedRun, skills: np.ndarray, steps: int, path: Path, seed: int = 0) -> Path:
     """``path`` (MP4): one ``steps``-step episode per skill with the run's (stochastic) policy, one
-    after another, the camera following the agent (``envs.render_frame``), each frame labelled
-    with its skill and the distance along x (and y) from the episode's start."""
+    after another, the camera following the agent (``envs.render_frame``; from the side for an env
+    with one x dim), each frame labelled with its skill and the distance along x (and y) from the
+    episode's start."""
     from dataclasses import replace
 
     from dads.envs import make_env, render_frame
@@ -270,7 +271,8 @@ def skills_video(run: LoadedRun, skills: np.ndarray, steps: int, path: Path, see
             start = obs[0, xy].copy()
             for k in jax.random.split(jax.random.PRNGKey(seed + i), steps):
                 moved = ", ".join(f"{'xy'[j]} {v:+.1f} m" for j, v in enumerate(obs[0, xy] - start))
-                frames.append(labelled(render_frame(venv.envs[0]), f"{skill_label(z)}: {moved}"))
+                frame = render_frame(venv.envs[0], side=len(xy) == 1)  # one x dim: seen from the side
+                frames.append(labelled(frame, f"{skill_label(z)}: {moved}"))
                 obs, _, term, trunc, _ = venv.step(np.asarray(policy(obs, z[None], k)))
                 if term[0] or trunc[0]:
                     break

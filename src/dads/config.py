@@ -346,9 +346,10 @@ PRESETS: dict[str, dict[str, Any]] = {
         importance_sampling=False, total_env_steps=50_000_000,
     ),
     # The released HalfCheetah env is broken; these values are ours (see README): 200-step
-    # episodes, 2-D continuous skills, full-observation dynamics, paper's 128 hidden units.
+    # episodes, 2-D continuous skills, the x prior (q(dx | z); full-observation dynamics learned
+    # no running in 1.9M steps), paper's 128 hidden units.
     "halfcheetah": dict(
-        env="halfcheetah", episode_length=200, skill_dim=2, xy_prior=False, hidden=128,
+        env="halfcheetah", episode_length=200, skill_dim=2, xy_prior=True, hidden=128,
         num_envs=10, on_policy=True, collect_steps=2000, dynamics_steps=32, agent_steps=64,
         batch_size=256, gamma=0.995, total_env_steps=5_000_000,
     ),

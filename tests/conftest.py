@@ -32,8 +32,8 @@ def pytest_unconfigure(config):
 LONG_FILES = ("test_sweep", "test_cli_planning", "test_cli_presets", "test_reliability", "test_sac",
               "test_diayn", "test_training", "test_reliability_windows", "test_reward_schedule", "test_cli",
               "test_intrinsic_reward", "test_reproduce", "test_outputs", "test_hierarchical",
-              "test_reliability_files", "test_mbrl", "test_ensemble", "test_pretrained", "test_evaluation",
-              "test_skill_dynamics", "test_gcrl", "test_jax_cache")  # fmt: skip
+              "test_reliability_files", "test_mbrl", "test_ensemble", "test_halfcheetah", "test_pretrained",
+              "test_evaluation", "test_skill_dynamics", "test_gcrl", "test_jax_cache")  # fmt: skip
 
 
 def pytest_collection_modifyitems(session, config, items):

@@ -12,10 +12,11 @@ from cli_helpers import TINY, dads, refused
 
 
 def test_analyze_reports_each_skills_x_velocity_in_metres_per_second(tmp_path):
-    run = tmp_path / "cheetah"
-    r = dads("train", "--preset", "halfcheetah", *TINY, "--num-envs", "2", "--hidden", "16",
-             "--run-dir", run)  # fmt: skip
-    assert r.returncode == 0, r.stderr[-2000:]
+    from dads.cli import main
+
+    run = tmp_path / "cheetah"  # trained in-process (the CLI test is analyze's, below)
+    assert main(["train", "--preset", "halfcheetah", *TINY, "--num-envs", "2", "--hidden", "16",
+                 "--run-dir", str(run)]) == 0  # fmt: skip
     r = dads("analyze", "--run", run, "--steps", "12", "--video-skills", "0.9,0;-0.9,0")
     assert r.returncode == 0, r.stderr[-2000:]
     result = json.loads(r.stdout)

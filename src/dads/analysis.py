@@ -124,8 +124,7 @@ def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int =
 
     # orientation heatmap (2-D continuous skills)
     if not prior.discrete and prior.dim == 2 and len(xy) >= 2:
-        g = np.linspace(-1, 1, heatmap_side, dtype=np.float32)
-        zz = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)  # row-major over (z1 = y, z0 = x)
+        zz = heatmap_skills(heatmap_side)
         tr, _ = rollout_skills(run, zz, steps, seed)
         disp = tr[-1][:, xy[:2]] - tr[0][:, xy[:2]]
         angle = np.degrees(np.arctan2(disp[:, 1], disp[:, 0]))
@@ -189,6 +188,13 @@ def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int =
     return results
 
 
+def heatmap_skills(side: int) -> np.ndarray:
+    """The 2-D skills of a ``side`` x ``side`` heatmap over [-1, 1]^2, row-major over (z1 = y,
+    z0 = x): ``values.reshape(side, side)`` is the image ``plot_heatmap`` draws."""
+    g = np.linspace(-1, 1, side, dtype=np.float32)
+    return np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+
+
 RUNNING_SPEED = 1.0
 """m/s: a skill whose mean x-velocity is at least this (or at most minus this) runs forward (backward)."""
 
@@ -197,11 +203,7 @@ def _x_velocity(run: LoadedRun, out: Path, steps: int, seed: int, x: int, side: 
     """The ``x_velocity`` figure, CSV and results (module docstring)."""
     prior = run.models.prior
     two_d = not prior.discrete and prior.dim == 2
-    if two_d:
-        g = np.linspace(-1, 1, side, dtype=np.float32)
-        zz = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)  # row-major over (z1, z0), as orientation
-    else:
-        zz = prior.grid(side * side)
+    zz = heatmap_skills(side) if two_d else prior.grid(side * side)
     tr, al = rollout_skills(run, zz, steps, seed)
     dt = env_dt(run.models.cfg)
     taken = np.maximum(al[1:].sum(0), 1)
@@ -251,14 +253,15 @@ def parse_skills(text: str, prior) -> np.ndarray:
 
 def skills_video(run: LoadedRun, skills: np.ndarray, steps: int, path: Path, seed: int = 0) -> Path:
     """``path`` (MP4): one ``steps``-step episode per skill with the run's (stochastic) policy, one
-    after another, the camera following the agent (``envs.render_frame``; from the side for an env
-    with one x dim), each frame labelled with its skill and the distance along x (and y) from the
-    episode's start."""
+    after another (``zero_shot.record_episodes``), the camera following the agent
+    (``envs.render_frame``: from the side for a planar body), each frame labelled with its skill and
+    the distance along x (and y) from the episode's start."""
     from dataclasses import replace
 
-    from dads.envs import make_env, render_frame
+    from dads.envs import make_env
     from dads.evaluation import env_policy
     from dads.video import labelled, skill_label, write_mp4
+    from dads.zero_shot import record_episodes, xy_reached
 
     cfg = replace(run.models.cfg, episode_length=steps)
     xy = list(run.models.spec.xy_dims[:2])
@@ -267,17 +270,16 @@ def skills_video(run: LoadedRun, skills: np.ndarray, steps: int, path: Path, see
         venv, spec = make_env(cfg, num_envs=1, render_mode="rgb_array")
         try:
             policy = env_policy(run.models.sac, run.sac_state.actor, spec, venv.single_action_space)
+            keys = jax.random.split(jax.random.PRNGKey(seed + i), steps)
             obs, _ = venv.reset(seed=seed + i)
-            start = obs[0, xy].copy()
-            for k in jax.random.split(jax.random.PRNGKey(seed + i), steps):
-                moved = ", ".join(f"{'xy'[j]} {v:+.1f} m" for j, v in enumerate(obs[0, xy] - start))
-                frame = render_frame(venv.envs[0], side=len(xy) == 1)  # one x dim: seen from the side
-                frames.append(labelled(frame, f"{skill_label(z)}: {moved}"))
-                obs, _, term, trunc, _ = venv.step(np.asarray(policy(obs, z[None], k)))
-                if term[0] or trunc[0]:
-                    break
+            act = lambda t, o, p=policy, k=keys, z=z: np.asarray(p(o, z[None], k[t]))  # noqa: E731
+            positions, shot = record_episodes(venv, obs, obs[:, xy].copy(), act, steps,
+                                              xy_reached(spec.xy_dims), render=True)  # fmt: skip
         finally:
             venv.close()
+        for frame, u in zip(shot, positions, strict=False):  # frame t shows u_t
+            moved = ", ".join(f"{'xy'[j]} {v:+.1f} m" for j, v in enumerate(u[0] - positions[0, 0]))
+            frames.append(labelled(frame, f"{skill_label(z)}: {moved}"))
     return write_mp4(frames, path)
 
 

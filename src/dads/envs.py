@@ -210,15 +210,16 @@ FOLLOW_DISTANCE = 9.0
 """The follow camera's distance from the point it looks at (m): about 7 m of floor across."""
 
 
-def render_frame(env: gym.Env, goal=None, trail=None, side: bool = False) -> np.ndarray:
+def render_frame(env: gym.Env, goal=None, trail=None) -> np.ndarray:
     """One RGB frame of ``env`` (made with ``render_mode="rgb_array"``) that follows the agent.
 
     A MuJoCo env is seen by a camera that follows its root body (the Ant's torso) from above and
     behind, looking at a point between the body and the ``goal`` (x, y) when the goal is near (at
     most 2 m from the body, so the body stays in frame); the goal is drawn in the scene as a green
     post in a disc of the reach radius. The point-mass draws its arena with the goal and the
-    ``trail`` of positions so far. Other envs render as they do. ``side``: a MuJoCo body that
-    moves along x only (HalfCheetah) is seen from the side instead, level with it."""
+    ``trail`` of positions so far. Other envs render as they do. A MuJoCo body whose root is not a
+    free joint moves in a plane (HalfCheetah: slide x, slide z, hinge pitch) and is seen from the
+    side instead, level with it."""
     base = env.unwrapped
     if isinstance(base, PointMass):
         return base.render(goal=goal, trail=trail)
@@ -248,7 +249,7 @@ def render_frame(env: gym.Env, goal=None, trail=None, side: bool = False) -> np.
     cam = viewer.cam
     cam.lookat[:] = look
     cam.distance, cam.elevation, cam.azimuth = FOLLOW_DISTANCE, -55.0, 90.0
-    if side:  # from the -y side, a little above the body, which runs across the picture
+    if base.model.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE:  # planar: from the -y side, a little above
         cam.lookat[2] = 0.5
         cam.distance, cam.elevation = 4.0, -10.0
     return env.render()

@@ -7,9 +7,10 @@ from cli_helpers import TINY, dads
 
 from dads.config import PRESETS
 
-SKILL_PRIOR_VARIANTS = ("ant-xy-discrete-offpolicy", "point-mass-discrete")
-"""Presets that only swap the skill prior of a preset trained here (discrete skills are trained
-on the point-mass in test_cli_planning); their configs are validated in test_config."""
+SKILL_PRIOR_VARIANTS = ("ant-xy-discrete-offpolicy", "point-mass-discrete", "ant-xy-fast")
+"""Presets that only swap the skill prior (discrete skills are trained on the point-mass in
+test_cli_planning) or the width and alternative sharing of a preset trained here; their configs
+are validated in test_config."""
 
 
 @pytest.mark.parametrize("preset", [p for p in PRESETS if p not in SKILL_PRIOR_VARIANTS])

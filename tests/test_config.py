@@ -31,6 +31,13 @@ def test_off_policy_presets():
     assert preset_config("ant-xy-onpolicy").on_policy
 
 
+def test_the_fast_ant_preset_changes_only_sharing_width_and_budget():
+    fast, released = preset_config("ant-xy-fast").validate(), preset_config("ant-xy-offpolicy").validate()
+    differ = {f.name for f in dataclasses.fields(TrainConfig) if getattr(fast, f.name) != getattr(released, f.name)}
+    assert differ == {"alt_sharing", "hidden", "total_env_steps"}
+    assert (fast.alt_sharing, fast.hidden, fast.total_env_steps) == ("batch", 256, 2_002_000)
+
+
 def test_every_field_has_a_docstring():
     docs = field_docs()
     for f in dataclasses.fields(TrainConfig):

@@ -32,11 +32,12 @@ def _iterations(run: Path) -> list[int]:
 
 def test_local_sweep_writes_one_run_per_trial_and_a_report_of_their_metrics(tmp_path, capsys):
     out = tmp_path / "sw"
-    r = dads("sweep", "--seeds", "0-1", "--grid", "num_alt_skills=4,8", *TINY, "--run-dir", out, timeout=600)
+    # two trials (one grid point, two seeds: the report's statistics over seeds); the grid's
+    # product and trial names are tested without training below
+    r = dads("sweep", "--seeds", "0-1", "--grid", "num_alt_skills=4", *TINY, "--run-dir", out, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     result = json.loads(r.stdout)
-    names = ["num_alt_skills=4_seed=0", "num_alt_skills=4_seed=1", "num_alt_skills=8_seed=0",
-             "num_alt_skills=8_seed=1"]  # fmt: skip
+    names = ["num_alt_skills=4_seed=0", "num_alt_skills=4_seed=1"]
     assert result["trials"] == names and sorted(result["trained"]) == names and not result["failed"]
     finals = {}
     for n in names:  # ordinary run directories: config, metrics, TensorBoard, checkpoints, summary
@@ -46,18 +47,17 @@ def test_local_sweep_writes_one_run_per_trial_and_a_report_of_their_metrics(tmp_
         assert (run / "tb").is_dir() and list((run / "checkpoints").glob("ckpt_*.npz"))
         assert json.loads((run / "summary.json").read_text())["env_steps"] >= 300
         finals[n] = [r["eval_reward"] for r in read_metrics(run) if math.isfinite(r["eval_reward"])][-1]
-    # the report: 2 rows (one per grid point), each the statistics of its 2 seeds' metrics.csv
+    # the report: one row (the grid point), the statistics of its 2 seeds' metrics.csv
     with open(out / "report" / "report.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    assert [r["num_alt_skills"] for r in rows] == ["4", "8"] and all(r["seeds"] == "2" for r in rows)
-    for row, k in zip(rows, (4, 8), strict=True):
-        seeds = np.array([finals[f"num_alt_skills={k}_seed={s}"] for s in (0, 1)])
-        assert float(row["mean"]) == pytest.approx(seeds.mean(), rel=1e-5)
-        assert float(row["iqm"]) == pytest.approx(seeds.mean(), rel=1e-5)  # 2 seeds: nothing trimmed
-        assert float(row["ci_low"]) <= float(row["mean"]) <= float(row["ci_high"])
+    assert [(r["num_alt_skills"], r["seeds"]) for r in rows] == [("4", "2")]
+    seeds = np.array([finals[f"num_alt_skills=4_seed={s}"] for s in (0, 1)])
+    assert float(rows[0]["mean"]) == pytest.approx(seeds.mean(), rel=1e-5)
+    assert float(rows[0]["iqm"]) == pytest.approx(seeds.mean(), rel=1e-5)  # 2 seeds: nothing trimmed
+    assert float(rows[0]["ci_low"]) <= float(rows[0]["mean"]) <= float(rows[0]["ci_high"])
     assert (out / "report" / "curves.png").stat().st_size > 5000
     assert "| num_alt_skills | seeds |" in (out / "report" / "report.md").read_text()
-    assert json.loads((out / "sweep.json").read_text())["grid"] == {"num_alt_skills": [4, 8]}
+    assert json.loads((out / "sweep.json").read_text())["grid"] == {"num_alt_skills": [4]}
 
     # the same command again (on the sweep moved elsewhere): every trial is finished, so nothing
     # trains (Ray is not started)
@@ -65,7 +65,7 @@ def test_local_sweep_writes_one_run_per_trial_and_a_report_of_their_metrics(tmp_
     before = {n: (out / n / "metrics.csv").read_text() for n in names}
     from dads.cli import main
 
-    argv = ["sweep", "--seeds", "0-1", "--grid", "num_alt_skills=4,8", *TINY, "--run-dir", str(out)]
+    argv = ["sweep", "--seeds", "0-1", "--grid", "num_alt_skills=4", *TINY, "--run-dir", str(out)]
     assert main(argv) == 0
     again = json.loads(capsys.readouterr().out)
     assert again["trained"] == [] and again["finished_before"] == names

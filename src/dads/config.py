@@ -367,6 +367,13 @@ PRESETS: dict[str, dict[str, Any]] = {
 PRESETS["ant-xy-discrete-offpolicy"] = dict(PRESETS["ant-xy-offpolicy"], skill_type="discrete", skill_dim=20)
 PRESETS["point-mass-discrete"] = dict(PRESETS["point-mass"], skill_type="discrete", skill_dim=8)
 
+# Opt-in, beyond the released configs (issue 18 part 4): the off-policy Ant schedule with one
+# set of L alternatives per batch and 256-wide networks (a quarter of the 512-wide arithmetic),
+# 2M env steps. Measured against the released schedules in docs/benchmarks.md section 10.
+PRESETS["ant-xy-fast"] = dict(
+    PRESETS["ant-xy-offpolicy"], alt_sharing="batch", hidden=256, total_env_steps=2_002_000
+)
+
 # DIAYN baselines (paper section 6): the DADS presets' schedules, networks and SAC,
 # with the skill discriminator in the skill dynamics' place.
 PRESETS["ant-xy-diayn-offpolicy"] = dict(PRESETS["ant-xy-offpolicy"], algorithm="diayn")

@@ -33,7 +33,8 @@ def test_off_policy_presets():
 
 def test_the_fast_ant_preset_changes_only_sharing_width_and_budget():
     fast, released = preset_config("ant-xy-fast").validate(), preset_config("ant-xy-offpolicy").validate()
-    differ = {f.name for f in dataclasses.fields(TrainConfig) if getattr(fast, f.name) != getattr(released, f.name)}
+    names = [f.name for f in dataclasses.fields(TrainConfig)]
+    differ = {n for n in names if getattr(fast, n) != getattr(released, n)}
     assert differ == {"alt_sharing", "hidden", "total_env_steps"}
     assert (fast.alt_sharing, fast.hidden, fast.total_env_steps) == ("batch", 256, 2_002_000)
 

@@ -7,13 +7,13 @@ from cli_helpers import TINY, dads
 
 from dads.config import PRESETS
 
-SKILL_PRIOR_VARIANTS = ("ant-xy-discrete-offpolicy", "point-mass-discrete", "ant-xy-fast")
+VARIANTS_OF_TRAINED_PRESETS = ("ant-xy-discrete-offpolicy", "point-mass-discrete", "ant-xy-fast")
 """Presets that only swap the skill prior (discrete skills are trained on the point-mass in
 test_cli_planning) or the width and alternative sharing of a preset trained here; their configs
 are validated in test_config."""
 
 
-@pytest.mark.parametrize("preset", [p for p in PRESETS if p not in SKILL_PRIOR_VARIANTS])
+@pytest.mark.parametrize("preset", [p for p in PRESETS if p not in VARIANTS_OF_TRAINED_PRESETS])
 def test_every_preset_trains_a_few_hundred_steps(preset, tmp_path):
     run = tmp_path / "run"
     r = dads("train", "--preset", preset, "--run-dir", str(run), *TINY)

@@ -7,7 +7,15 @@ the skills' median speed. Prints, per run, each checkpoint's row and the first c
 meets the dense target (at least 17 of 18 episodes reached, Delta at most 0.40) and the first
 below Delta 0.5.
 
-    python bench/ant_schedules.py LABEL=RUN [LABEL=RUN ...] [--out docs/ant/schedules.png]
+    python bench/ant_schedules.py LABEL=RUN[,RUN...] [LABEL=RUN ...] [--out docs/ant/schedules.png]
+        [--markdown]
+
+Several runs under one label are training seeds of one schedule: each seed is drawn thin, and
+their mean at the env steps every seed kept a checkpoint at (``--keep-every``) bold; the report
+adds, per such env step, the mean over seeds with its 95% bootstrap interval
+(``dads.statistics.mean_ci``, from 3 seeds on) and names the best seed (lowest dense Delta at a
+kept checkpoint: the one to ship). ``--markdown`` prints docs/benchmarks.md section 10's table
+rows (one per checkpoint and seed) instead of the JSON report.
 
 Training hours are ``dads.protocols.training_seconds``' estimate (collection and updates from the
 run's env_steps_per_s; evaluation and checkpoints not counted), as run: runs that shared the
@@ -27,13 +35,21 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from dads.statistics import MIN_CI_SEEDS, mean_ci  # noqa: E402
+
 TARGET_REACHED, TARGET_DELTA = 17 / 18, 0.40
+
+
+def die(message: str) -> None:
+    """Bad input: one line on stderr, exit 2 (as the CLI's)."""
+    print(f"ant_schedules: {message}", file=sys.stderr)
+    sys.exit(2)
 
 
 def load(run: Path) -> list[dict]:
     path = run / "eval" / "along-paper-goals" / "curve.json"
     if not path.is_file():
-        sys.exit(f"ant_schedules: {path} is missing: run `dads evaluate --run {run} --along "
+        die(f"{path} is missing: run `dads evaluate --run {run} --along "
                  "--protocol paper-goals --seeds 3` first")  # fmt: skip
     return json.loads(path.read_text())["checkpoints"]
 
@@ -58,50 +74,133 @@ def first(entries: list[dict], ok) -> dict | None:
     return None if hit is None else {"env_steps": hit["env_steps"], "train_hours": hit["train_hours"]}
 
 
+def kept(entries: list[dict]) -> dict[int, dict]:
+    """The kept checkpoints (``--keep-every``) by env steps: the ones every seed has at the same
+    env steps (rotating checkpoints land wherever a seed was when it was evaluated)."""
+    return {e["env_steps"]: e for e in entries if e["checkpoint"].startswith("kept/")}
+
+
+def seed_mean(seeds: list[list[dict]]) -> list[dict]:
+    """Per env step at which every seed kept a checkpoint: the mean over seeds (and its 95%
+    interval from ``MIN_CI_SEEDS`` seeds on, else null) of dense Delta, and the means of dense and
+    sparse reached, coverage, median speed and training hours."""
+    by_seed = [kept(entries) for entries in seeds]
+    steps = sorted(set.intersection(*(set(k) for k in by_seed)))
+    rows = []
+    for es in steps:
+        es_rows = [k[es] for k in by_seed]
+        delta = np.array([dense(e).get("delta_mean", np.nan) for e in es_rows])
+        mean, lo, hi = mean_ci(delta[:, None], min_seeds=MIN_CI_SEEDS)
+        avg = lambda vals: float(np.mean([np.nan if v is None else v for v in vals]))  # noqa: E731
+        rows.append({
+            "env_steps": es, "seeds": len(es_rows),
+            "delta_mean": float(mean[0]),
+            "delta_ci": None if np.isnan(lo[0]) else [float(lo[0]), float(hi[0])],
+            "delta_per_seed": [float(d) for d in delta],
+            "reached": avg(dense(e).get("reached") for e in es_rows),
+            "sparse_reached": avg(e["results"].get("sparse/planner", {}).get("reached") for e in es_rows),
+            "coverage": avg(e.get("coverage") for e in es_rows),
+            "median_speed": avg(e.get("median_speed") for e in es_rows),
+            "train_hours": avg(e.get("train_hours") for e in es_rows),
+        })  # fmt: skip
+    return rows
+
+
+def best_seed(runs: list[Path], seeds: list[list[dict]]) -> dict | None:
+    """The seed and kept checkpoint with the lowest dense Delta (ties: the earlier checkpoint)."""
+    cands = [(dense(e)["delta_mean"], e["env_steps"], str(run), e["checkpoint"])
+             for run, entries in zip(runs, seeds, strict=True)
+             for e in kept(entries).values() if "delta_mean" in dense(e)]  # fmt: skip
+    if not cands:
+        return None
+    delta, es, run, ckpt = min(cands)
+    return {"run": run, "checkpoint": ckpt, "env_steps": es, "delta_mean": delta}
+
+
+def markdown_row(label: str, e: dict) -> str:
+    """One row of docs/benchmarks.md section 10's table."""
+    d, sp = dense(e), e["results"].get("sparse/planner", {})
+    tag = "" if e["checkpoint"].startswith("kept/") else " (newest)"
+    cov = e.get("coverage")
+    pct = lambda v: "-" if v is None else f"{100 * v:.0f}%"  # noqa: E731
+    num = lambda v, f: "-" if v is None else format(v, f)  # noqa: E731
+    return (f"| {label} | {e['env_steps'] / 1e6:.2f}M{tag} | {num(e.get('train_hours'), '.2f')} | "
+            f"{num(d.get('delta_mean'), '.2f')} | {pct(d.get('reached'))} | {pct(sp.get('reached'))} | "
+            f"{num(d.get('delta_floor'), '.2f')} | {'-' if cov is None else f'{round(cov * 16)}/16'} | "
+            f"{num(e.get('median_speed'), '.3f')} |")  # fmt: skip
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
-    p.add_argument("runs", nargs="+", help="LABEL=RUN_DIR")
+    p.add_argument("runs", nargs="+", help="LABEL=RUN_DIR[,RUN_DIR...] (several: training seeds)")
     p.add_argument("--out", default="docs/ant/schedules.png")
+    p.add_argument("--markdown", action="store_true", help="print section 10's table rows, not JSON")
     ns = p.parse_args()
-    runs = {}
+    runs: dict[str, list[Path]] = {}
     for arg in ns.runs:
-        label, _, run = arg.partition("=")
-        if not run:
-            sys.exit(f"ant_schedules: expected LABEL=RUN_DIR, got {arg!r}")
-        runs[label] = load(Path(run))
+        label, _, paths = arg.partition("=")
+        if not paths or not label:
+            die(f"expected LABEL=RUN_DIR[,RUN_DIR...], got {arg!r}")
+        runs[label] = [Path(r) for r in paths.split(",") if r]
+    curves = {label: [load(r) for r in dirs] for label, dirs in runs.items()}
+    if ns.markdown:
+        for label, seeds in curves.items():
+            for k, entries in enumerate(seeds):
+                name = label if len(seeds) == 1 else f"{label} s{k}"
+                print("\n".join(markdown_row(name, e) for e in entries))
+        return
     panels = [("dense Delta (lower is better)", "dense/planner", "delta_mean"),
               ("reached: dense (solid), sparse (dashed)", "dense/planner", "reached"),
               ("heading coverage (of 16 sectors)", "", "coverage"),
               ("median skill speed (m / step)", "", "median_speed")]  # fmt: skip
+    mean_keys = {"delta_mean": "delta_mean", "reached": "reached", "coverage": "coverage",
+                 "median_speed": "median_speed"}  # fmt: skip
     axes_x = [("env steps (M)", lambda es: np.array([e["env_steps"] for e in es], float) / 1e6),
               ("training hours (estimated, as run)", lambda es: field(es, "", "train_hours"))]
     fig, axes = plt.subplots(2, 4, figsize=(18, 7.5), squeeze=False)
     report = {}
-    for i, (label, entries) in enumerate(runs.items()):
+    for i, (label, seeds) in enumerate(curves.items()):
         color = f"C{i}"
-        for row, (xlabel, xfun) in zip(axes, axes_x, strict=True):
-            x = xfun(entries)
-            for ax, (title, result, name) in zip(row, panels, strict=True):
-                ax.plot(x, field(entries, result, name), "o-", ms=3, color=color, label=label)
-                if name == "delta_mean":
-                    ax.plot(x, field(entries, result, "delta_floor"), ":", color=color, lw=0.9)
-                if name == "reached":
-                    ax.plot(x, field(entries, "sparse/planner", "reached"), "s--", ms=3, color=color)
-                ax.set_title(title, fontsize=9)
-                ax.set_xlabel(xlabel)
-                ax.grid(alpha=0.3)
+        several = len(seeds) > 1
+        means = seed_mean(seeds) if several else []
+        for k, entries in enumerate(seeds):
+            for row, (xlabel, xfun) in zip(axes, axes_x, strict=True):
+                x = xfun(entries)
+                for ax, (title, result, name) in zip(row, panels, strict=True):
+                    style = dict(color=color, ms=2 if several else 3, lw=0.8 if several else 1.5,
+                                 alpha=0.45 if several else 1.0)  # fmt: skip
+                    one_label = None if (several or k) else label
+                    ax.plot(x, field(entries, result, name), "o-", label=one_label, **style)
+                    if name == "delta_mean" and not several:
+                        ax.plot(x, field(entries, result, "delta_floor"), ":", color=color, lw=0.9)
+                    if name == "reached":
+                        ax.plot(x, field(entries, "sparse/planner", "reached"), "s--", **style)
+                    ax.set_title(title, fontsize=9)
+                    ax.set_xlabel(xlabel)
+                    ax.grid(alpha=0.3)
+        if means:
+            mean_x = ([m["env_steps"] / 1e6 for m in means], [m["train_hours"] for m in means])
+            for row, xs in zip(axes, mean_x, strict=True):
+                for ax, (_, _, name) in zip(row, panels, strict=True):
+                    ax.plot(xs, [m[mean_keys[name]] for m in means], "o-", color=color, lw=2.2, ms=4,
+                            label=f"{label} (mean of {len(seeds)} seeds)")  # fmt: skip
         report[label] = {
-            "first_meeting_dense_target": first(entries, meets_target),
-            "first_below_0.5": first(entries, lambda e: dense(e).get("delta_mean", 9) < 0.5),
-            "rows": [{"env_steps": e["env_steps"], "train_hours": e["train_hours"],
-                      "coverage": e.get("coverage"), "median_speed": e.get("median_speed"),
-                      **{k: {m: v.get(m) for m in ("delta_mean", "reached", "delta_floor")}
-                         for k, v in e["results"].items()}} for e in entries],
+            "seeds": [{
+                "run": str(run),
+                "first_meeting_dense_target": first(entries, meets_target),
+                "first_below_0.5": first(entries, lambda e: dense(e).get("delta_mean", 9) < 0.5),
+                "rows": [{"env_steps": e["env_steps"], "train_hours": e["train_hours"],
+                          "coverage": e.get("coverage"), "median_speed": e.get("median_speed"),
+                          **{k: {m: v.get(m) for m in ("delta_mean", "reached", "delta_floor")}
+                             for k, v in e["results"].items()}} for e in entries],
+            } for run, entries in zip(runs[label], seeds, strict=True)],
+            "mean_over_seeds": means,
+            "best_seed": best_seed(runs[label], seeds),
         }  # fmt: skip
     axes[0][0].axhline(TARGET_DELTA, color="k", lw=0.7, ls="--")
     axes[1][0].axhline(TARGET_DELTA, color="k", lw=0.7, ls="--")
     for row in axes:
-        row[0].legend(fontsize=8, title="dotted: speed floor", title_fontsize=7)
+        row[0].legend(fontsize=8, title="dotted: speed floor (one-seed runs)", title_fontsize=7)
         row[1].set_ylim(-0.05, 1.05)
         row[2].set_ylim(-0.05, 1.05)
     fig.suptitle("Ant skills along training: paper goals, 200-step episodes, 3 planning seeds", fontsize=10)

@@ -1,15 +1,24 @@
-"""bench/ant_schedules.py, docs/benchmarks.md section 10's figure and table: the mean over training
-seeds is taken at the kept checkpoints every seed has, the best seed is the lowest dense Delta at a
-kept checkpoint, the markdown rows are the table's, and a missing curve is one line and exit 2."""
+"""The scripts of docs/benchmarks.md section 10. bench/ant_schedules.py (figure and table): the mean
+over training seeds is taken at the kept checkpoints every seed has, the best seed is the lowest
+dense Delta at a kept checkpoint, the markdown rows are the table's, and a missing curve is one
+line and exit 2. bench/skill_ends_along.py: the farthest skill end per heading sector, per kept
+checkpoint of a real (tiny) run."""
 
 from __future__ import annotations
 
+import contextlib
+import importlib.util
+import io
 import json
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+from cli_helpers import TINY
+
 SCRIPT = Path(__file__).parents[1] / "bench" / "ant_schedules.py"
+ALONG = Path(__file__).parents[1] / "bench" / "skill_ends_along.py"
 
 
 def _entry(ckpt: str, env_steps: int, delta: float, reached: float, hours: float) -> dict:
@@ -79,3 +88,47 @@ def test_missing_curve_is_one_line(tmp_path):
     assert out.stderr.strip().count("\n") == 0 and "dads evaluate --run" in out.stderr
     bad = _script("no-equals-sign")
     assert bad.returncode == 2 and "expected LABEL=RUN_DIR" in bad.stderr
+
+
+def test_farthest_per_sector_by_hand():
+    _spec = importlib.util.spec_from_file_location("skill_ends_along", ALONG)
+    mod = importlib.util.module_from_spec(_spec)
+    _spec.loader.exec_module(mod)
+    start = np.array([[1.0, 1.0], [0.0, 0.0], [0.0, 0.0], [2.0, 0.0], [0.0, 0.0]])
+    # east 3 m (sector 0), east 6 m (sector 0), north 4 m (4), west 1 m from x=2 (8), south-south-east
+    end = np.array([[4.0, 1.0], [6.0, 0.0], [0.0, 4.0], [1.0, 0.0], [1.0, -7.0]])
+    far = mod.farthest_per_sector(start, end)
+    want = np.zeros(16)
+    want[0], want[4], want[8] = 6.0, 4.0, 1.0
+    want[int(np.degrees(np.arctan2(-7.0, 1.0)) % 360 // 22.5)] = np.hypot(1.0, 7.0)  # 278 deg: 12
+    np.testing.assert_allclose(far, want)
+    assert int(np.degrees(np.arctan2(-7.0, 1.0)) % 360 // 22.5) == 12
+
+
+def test_skill_ends_along_a_tiny_run(tmp_path):
+    from dads.cli import main
+
+    run = tmp_path / "pm"
+    with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
+        assert main(["train", "--run-dir", str(run), *TINY, "--total-env-steps", "520",
+                     "--keep-every", "200"]) == 0  # fmt: skip
+    cmd = [sys.executable, str(ALONG), f"pm={run}", "--grid", "9", "--steps", "20",
+           "--out", str(tmp_path / "along.png")]  # fmt: skip
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    rep = json.loads((tmp_path / "along.json").read_text())
+    rows = rep["runs"]["pm"]
+    kept = ["checkpoints/kept/ckpt_000001.npz", "checkpoints/kept/ckpt_000003.npz"]
+    assert [r["checkpoint"] for r in rows] == kept
+    assert [r["env_steps"] for r in rows] == [208, 416]
+    for r in rows:
+        assert len(r["farthest_m"]) == 16 and min(r["farthest_m"]) >= 0
+        assert r["sectors_reached"] == sum(d >= 5.0 for d in r["farthest_m"])
+        assert max(r["farthest_m"]) > 0 and r["median_speed"] > 0
+    assert (tmp_path / "along.png").stat().st_size > 5_000
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    refused = subprocess.run([sys.executable, str(ALONG), f"x={bare}", "--out", str(tmp_path / "x.png")],
+                             capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert refused.returncode == 2 and "no kept checkpoints" in refused.stderr
+    assert refused.stderr.strip().count("\n") == 0

@@ -14,6 +14,12 @@ RESULTS = Path(os.environ.get("DADS_BENCH_RESULTS", Path(__file__).parent / "res
 """Where results go: bench/results, or $DADS_BENCH_RESULTS (bench/gpu.sh uses bench/results/gpu)."""
 
 
+def die(script: str, message: str) -> None:
+    """Bad input to a bench script: one line on stderr ("SCRIPT: MESSAGE"), exit 2, as the CLI's."""
+    print(f"{script}: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
 def machine() -> dict:
     """CPU model, cores and library versions, recorded with every result."""
     cpu = platform.processor() or "?"

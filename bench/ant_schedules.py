@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import matplotlib
@@ -34,6 +33,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from _common import die as _die  # noqa: E402
 
 from dads.statistics import MIN_CI_SEEDS, mean_ci  # noqa: E402
 
@@ -41,9 +41,12 @@ TARGET_REACHED, TARGET_DELTA = 17 / 18, 0.40
 
 
 def die(message: str) -> None:
-    """Bad input: one line on stderr, exit 2 (as the CLI's)."""
-    print(f"ant_schedules: {message}", file=sys.stderr)
-    sys.exit(2)
+    _die("ant_schedules", message)
+
+
+def is_kept(e: dict) -> bool:
+    """A kept checkpoint (``--keep-every``), not the rotating newest one."""
+    return e["checkpoint"].startswith("kept/")
 
 
 def load(run: Path) -> list[dict]:
@@ -77,7 +80,7 @@ def first(entries: list[dict], ok) -> dict | None:
 def kept(entries: list[dict]) -> dict[int, dict]:
     """The kept checkpoints (``--keep-every``) by env steps: the ones every seed has at the same
     env steps (rotating checkpoints land wherever a seed was when it was evaluated)."""
-    return {e["env_steps"]: e for e in entries if e["checkpoint"].startswith("kept/")}
+    return {e["env_steps"]: e for e in entries if is_kept(e)}
 
 
 def seed_mean(seeds: list[list[dict]]) -> list[dict]:
@@ -120,7 +123,7 @@ def best_seed(runs: list[Path], seeds: list[list[dict]]) -> dict | None:
 def markdown_row(label: str, e: dict) -> str:
     """One row of docs/benchmarks.md section 10's table."""
     d, sp = dense(e), e["results"].get("sparse/planner", {})
-    tag = "" if e["checkpoint"].startswith("kept/") else " (newest)"
+    tag = "" if is_kept(e) else " (newest)"
     cov = e.get("coverage")
     pct = lambda v: "-" if v is None else f"{100 * v:.0f}%"  # noqa: E731
     num = lambda v, f: "-" if v is None else format(v, f)  # noqa: E731
@@ -153,8 +156,6 @@ def main() -> None:
               ("reached: dense (solid), sparse (dashed)", "dense/planner", "reached"),
               ("heading coverage (of 16 sectors)", "", "coverage"),
               ("median skill speed (m / step)", "", "median_speed")]  # fmt: skip
-    mean_keys = {"delta_mean": "delta_mean", "reached": "reached", "coverage": "coverage",
-                 "median_speed": "median_speed"}  # fmt: skip
     axes_x = [("env steps (M)", lambda es: np.array([e["env_steps"] for e in es], float) / 1e6),
               ("training hours (estimated, as run)", lambda es: field(es, "", "train_hours"))]
     fig, axes = plt.subplots(2, 4, figsize=(18, 7.5), squeeze=False)
@@ -163,12 +164,12 @@ def main() -> None:
         color = f"C{i}"
         several = len(seeds) > 1
         means = seed_mean(seeds) if several else []
+        style = dict(color=color, ms=2 if several else 3, lw=0.8 if several else 1.5,
+                     alpha=0.45 if several else 1.0)  # fmt: skip
         for k, entries in enumerate(seeds):
             for row, (xlabel, xfun) in zip(axes, axes_x, strict=True):
                 x = xfun(entries)
                 for ax, (title, result, name) in zip(row, panels, strict=True):
-                    style = dict(color=color, ms=2 if several else 3, lw=0.8 if several else 1.5,
-                                 alpha=0.45 if several else 1.0)  # fmt: skip
                     one_label = None if (several or k) else label
                     ax.plot(x, field(entries, result, name), "o-", label=one_label, **style)
                     if name == "delta_mean" and not several:
@@ -182,7 +183,7 @@ def main() -> None:
             mean_x = ([m["env_steps"] / 1e6 for m in means], [m["train_hours"] for m in means])
             for row, xs in zip(axes, mean_x, strict=True):
                 for ax, (_, _, name) in zip(row, panels, strict=True):
-                    ax.plot(xs, [m[mean_keys[name]] for m in means], "o-", color=color, lw=2.2, ms=4,
+                    ax.plot(xs, [m[name] for m in means], "o-", color=color, lw=2.2, ms=4,
                             label=f"{label} (mean of {len(seeds)} seeds)")  # fmt: skip
         report[label] = {
             "seeds": [{

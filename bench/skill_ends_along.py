@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import matplotlib
@@ -26,6 +25,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from _common import die as _die  # noqa: E402
 
 from dads.analysis import rollout_skills  # noqa: E402
 from dads.evaluation import COVERAGE_RADIUS, COVERAGE_SECTORS, sector_of, skill_speeds  # noqa: E402
@@ -33,8 +33,7 @@ from dads.runs import list_kept, load_run  # noqa: E402
 
 
 def die(message: str) -> None:
-    print(f"skill_ends_along: {message}", file=sys.stderr)
-    sys.exit(2)
+    _die("skill_ends_along", message)
 
 
 def farthest_per_sector(start: np.ndarray, end: np.ndarray, sectors: int = COVERAGE_SECTORS) -> np.ndarray:

@@ -19,6 +19,7 @@ from cli_helpers import TINY
 
 SCRIPT = Path(__file__).parents[1] / "bench" / "ant_schedules.py"
 ALONG = Path(__file__).parents[1] / "bench" / "skill_ends_along.py"
+sys.path.insert(0, str(ALONG.parent))  # the scripts import bench/_common.py, as when run as scripts
 
 
 def _entry(ckpt: str, env_steps: int, delta: float, reached: float, hours: float) -> dict:

@@ -7,10 +7,11 @@ from cli_helpers import TINY, dads
 
 from dads.config import PRESETS
 
-VARIANTS_OF_TRAINED_PRESETS = ("ant-xy-discrete-offpolicy", "point-mass-discrete", "ant-xy-fast")
+VARIANTS_OF_TRAINED_PRESETS = ("ant-xy-discrete-offpolicy", "point-mass-discrete", "ant-xy-fast",
+                               "ant-xy-diayn-discrete-offpolicy", "point-mass-diayn-discrete")
 """Presets that only swap the skill prior (discrete skills are trained on the point-mass in
-test_cli_planning) or the width and alternative sharing of a preset trained here; their configs
-are validated in test_config."""
+test_cli_planning, a discrete DIAYN discriminator in test_diayn) or the width and alternative
+sharing of a preset trained here; their configs are validated in test_config."""
 
 
 @pytest.mark.parametrize("preset", [p for p in PRESETS if p not in VARIANTS_OF_TRAINED_PRESETS])

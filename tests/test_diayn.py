@@ -85,6 +85,12 @@ def test_discriminator_learns_to_tell_skills_apart():
 def test_diayn_config():
     assert preset_config("point-mass-diayn").validate().algorithm == "diayn"
     assert preset_config("ant-xy-diayn-offpolicy").validate().importance_sampling
+    for name, base, dim in (("ant-xy-diayn-discrete-offpolicy", "ant-xy-diayn-offpolicy", 20),
+                            ("point-mass-diayn-discrete", "point-mass-diayn", 8)):  # only the prior differs
+        got, want = preset_config(name).validate().__dict__, preset_config(base).__dict__
+        assert (got["skill_type"], got["skill_dim"]) == ("discrete", dim)
+        assert {k: v for k, v in got.items() if k not in ("skill_type", "skill_dim")} == {
+            k: v for k, v in want.items() if k not in ("skill_type", "skill_dim")}
     with pytest.raises(ConfigError, match="--algorithm"):
         preset_config("point-mass", algorithm="vic").validate()
     with pytest.raises(ConfigError, match="DADS reward only"):

@@ -130,6 +130,103 @@ def test_paper_scale_keeps_checkpoints_along_its_long_runs(tmp_path):
         r._finish = configs.append  # the configs the runs would train with, nothing trained
         r.skills("dads", 0), r.gcrl("dense", 0), r.mbrl("weak-oracle", 0)
         kept[scale] = [(c.algorithm, c.total_env_steps, c.keep_every) for c in configs]
-    want = [("dads", 1_500_000, 500_000), ("gcrl", 2_000_000, 250_000), ("mbrl", 300_000, 25_000)]
+    want = [("dads", 1_500_000, 500_000), ("gcrl", 2_000_000, 250_000), ("mbrl", 150_000, 25_000)]
     assert kept["paper"] == want
     assert [k for *_, k in kept["quick"]] == [0, 0, 0]
+
+
+def test_paper_scale_budgets_per_mbrl_variant_and_the_discrete_diayn_runs(tmp_path):
+    """--scale paper: rMBRL 300k steps, the planner variants 150k; DIAYN-d is DIAYN with D = 20
+    discrete skills on the DIAYN schedule (quick: D = 8 on the point-mass)."""
+    from dads.reproduce import Reproduction
+
+    got = {}
+    for scale in ("paper", "quick"):
+        r = Reproduction("fig7-mbrl", scale, 1, tmp_path / scale)
+        configs = []
+        r._finish = configs.append
+        for variant in ("random", "weak-oracle", "strong-oracle"):
+            r.mbrl(variant, 0, "1,1" if variant == "strong-oracle" else "")
+        r.skills("diayn-d", 0), r.skills("diayn", 0)
+        got[scale] = configs
+    assert [c.total_env_steps for c in got["paper"][:3]] == [300_000, 150_000, 150_000]
+    assert [c.total_env_steps for c in got["quick"][:3]] == [3_000] * 3
+    for scale, dim in (("paper", 20), ("quick", 8)):
+        disc, cont = got[scale][3:]
+        assert (disc.algorithm, disc.skill_type, disc.skill_dim) == ("diayn", "discrete", dim)
+        assert (cont.algorithm, cont.skill_type) == ("diayn", "continuous")
+        same = {k: v for k, v in disc.__dict__.items() if k not in ("skill_type", "skill_dim", "run_dir")}
+        assert same == {k: v for k, v in cont.__dict__.items() if k in same}  # only the prior differs
+
+
+def _stub_figure(monkeypatch, r, discrete_methods=("dads-d", "diayn-d")):
+    """Stand-ins for training, evaluation and plots: what a figure asks for is recorded."""
+    from types import SimpleNamespace
+
+    from dads.skills import SkillPrior
+
+    asked = {"mbrl": [], "skills": [], "variance": []}
+
+    def skills(method, seed, **over):
+        asked["skills"].append(method)
+        return Path(f"/runs/{method}")
+
+    def mbrl(variant, seed, goal=""):
+        asked["mbrl"].append((variant, goal))
+        return Path(f"/runs/mbrl-{variant}-{goal}")
+
+    def load_run(path):
+        discrete = Path(path).name in discrete_methods
+        prior = SkillPrior("discrete", 5) if discrete else SkillPrior("continuous", 2)
+        return SimpleNamespace(models=SimpleNamespace(prior=prior))
+
+    def variance(run, skills, repeats, steps, seed):
+        asked["variance"].append(skills.copy())
+        return np.ones(steps + 1)
+
+    monkeypatch.setattr(r, "skills", skills)
+    monkeypatch.setattr(r, "mbrl", mbrl)
+    monkeypatch.setattr(r, "evaluate", lambda *a, **k: [{"delta": 0.5}])
+    monkeypatch.setattr(r, "write", lambda result, table, rows: {"result": result, "table": table})
+    monkeypatch.setattr("dads.runs.load_run", load_run)
+    monkeypatch.setattr("dads.analysis.skill_variance", variance)
+    monkeypatch.setattr("dads.metrics.read_metrics", lambda run: [{"env_steps": 1, "eval_delta": 0.5}])
+    monkeypatch.setattr("dads.plots.plot_bars_and_curve", lambda *a, **k: None)
+    monkeypatch.setattr("dads.plots.plot_bands", lambda *a, **k: None)
+    return asked
+
+
+@pytest.mark.parametrize("scale,so_runs", [("paper", 2), ("quick", 3)])
+def test_fig7_trains_so_mbrl_on_the_scales_first_goals_only(tmp_path, monkeypatch, scale, so_runs):
+    from dads.reproduce import RUNNERS, Reproduction
+
+    r = Reproduction("fig7-mbrl", scale, 1, tmp_path)
+    asked = _stub_figure(monkeypatch, r)
+    out = RUNNERS["fig7-mbrl"](r)
+    so = [g for v, g in asked["mbrl"] if v == "strong-oracle"]
+    assert len(so) == so_runs and len(out["result"]["goals"]) == r.scale.goals  # every goal tested
+    assert len(set(so)) == so_runs  # one run per goal
+
+
+def test_fig6_measures_discrete_diayn_on_each_of_its_skills(tmp_path, monkeypatch):
+    from dads.reproduce import RUNNERS, Reproduction
+
+    r = Reproduction("fig6-variance", "quick", 1, tmp_path)
+    asked = _stub_figure(monkeypatch, r)
+    out = RUNNERS["fig6-variance"](r)
+    assert asked["skills"] == ["dads", "diayn", "diayn-d", "dads", "diayn"]
+    shapes = [v.shape for v in asked["variance"]]
+    assert shapes == [(20, 2), (20, 2), (5, 5), (20, 2), (20, 2)]  # DIAYN-d: each one-hot skill
+    np.testing.assert_array_equal(asked["variance"][2], np.eye(5))
+    assert "DIAYN-d (x-y prior, discrete skills)" in out["result"]["final_normalised_std"]
+
+
+def test_paper_hours_follow_from_the_budgets_and_throughputs():
+    """By hand: fig8-gcrl = one 1.5M-step skills run at 230 steps/s + GCRL dense and sparse, 2M
+    steps each at 300; fig7 = two skills runs + rMBRL 300k at 200 + WO 150k and 2 SO 150k at 60."""
+    from dads.reproduce import HOURS, paper_hours
+
+    assert paper_hours("fig8-gcrl") == pytest.approx((1.5e6 / 230 + 4e6 / 300) / 3600)
+    assert paper_hours("fig7-mbrl") == pytest.approx((3e6 / 230 + 3e5 / 200 + 4.5e5 / 60) / 3600)
+    assert paper_hours("fig8-hierarchical") == pytest.approx((4.5e6 / 230 + 3 * 6 * 2e5 / 600) / 3600)
+    assert HOURS["fig6-variance"] == round(5 * 1.5e6 / 230 / 3600, 1)

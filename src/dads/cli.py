@@ -213,11 +213,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="multiply every training budget (e.g. 0.1 for a smoke test)")
     rp.add_argument("--use", action="append", default=[], metavar="METHOD=RUN",
                     help="an existing skills run standing for METHOD's seed 0 instead of training it, "
-                         "METHOD in dads, dads-d, diayn, dads-noxy, diayn-noxy (e.g. "
+                         "METHOD in dads, dads-d, diayn, diayn-d, dads-noxy, diayn-noxy (e.g. "
                          "--use dads=pretrained/ant-xy); repeatable")  # fmt: skip
     rp.add_argument("--goals", type=int, default=None,
-                    help="test goals of fig7-mbrl (one SO-MBRL run each) and fig8-hierarchical "
-                         "(default: quick 3, paper 6)")  # fmt: skip
+                    help="test goals of fig7-mbrl (one SO-MBRL run each, at most 2 at --scale paper) and "
+                         "fig8-hierarchical (default: quick 3, paper 6)")  # fmt: skip
     sw = sub.add_parser("sweep", help="configs x seeds as Ray Tune trials (one machine or a Ray cluster), "
                         "each an ordinary run directory; --report: statistics over seeds")  # fmt: skip
     sw.add_argument("--preset", default="point-mass", choices=list(PRESETS),

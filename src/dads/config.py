@@ -378,6 +378,12 @@ PRESETS["ant-xy-fast"] = dict(
 # with the skill discriminator in the skill dynamics' place.
 PRESETS["ant-xy-diayn-offpolicy"] = dict(PRESETS["ant-xy-offpolicy"], algorithm="diayn")
 PRESETS["point-mass-diayn"] = dict(PRESETS["point-mass"], algorithm="diayn")
+# DIAYN with discrete skills, the DIAYN paper's own prior (one-hot of D; D as DADS-d's): a
+# continuous-skill DIAYN discriminator fits the ~50 skills of its buffer and mispredicts new ones
+# (docs/reproduction.md, fig6-variance), a discrete one sees every skill many times per buffer.
+PRESETS["ant-xy-diayn-discrete-offpolicy"] = dict(PRESETS["ant-xy-diayn-offpolicy"], skill_type="discrete",
+                                                  skill_dim=20)  # fmt: skip
+PRESETS["point-mass-diayn-discrete"] = dict(PRESETS["point-mass-diayn"], skill_type="discrete", skill_dim=8)
 
 
 def preset_config(name: str, **overrides: Any) -> TrainConfig:

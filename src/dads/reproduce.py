@@ -13,13 +13,14 @@ Figures (the paper's numbering):
 - ``fig5-skill-space``: x-y traces of DADS skills, discrete (D skills) and continuous (2-D), and
   the orientation heatmap of the continuous skills; coverage per seed.
 - ``fig6-variance``: skill variance (normalised std of x-y over repeated rollouts of a skill)
-  against time for DADS and DIAYN, with and without the x-y prior.
+  against time for DADS and DIAYN, with and without the x-y prior, and DIAYN with discrete
+  skills (``diayn-d``, the DIAYN paper's prior) with the x-y prior.
 - ``fig7-mbrl``: Delta on the random-goals test set (dense reward) for MPPI on DADS skills
   (continuous DADS-c, discrete DADS-d) and the MBRL variants rMBRL, WO-MBRL and SO-MBRL (one
-  SO-MBRL run per test goal, tested on it); right panel: SO-MBRL's Delta against its training
-  steps, with DADS-c's zero-shot Delta.
-- ``fig8-hierarchical``: Delta against meta-training steps of meta-controllers on frozen DADS and
-  DIAYN skills (one per goal), with zero-shot MPPI on the DADS skills.
+  SO-MBRL run per test goal, tested on it; at ``--scale paper`` on the first 2 goals); right
+  panel: SO-MBRL's Delta against its training steps, with DADS-c's zero-shot Delta.
+- ``fig8-hierarchical``: Delta against meta-training steps of meta-controllers on frozen DADS,
+  DIAYN and DIAYN-d skills (one per goal), with zero-shot MPPI on the DADS skills.
 - ``fig8-gcrl``: Delta against the goal distance (the distance-sweep protocol) for GCRL dense and
   sparse and MPPI on DADS skills with dense and sparse rewards.
 
@@ -54,7 +55,7 @@ FIG7_MIN_DISTANCE = 5.0
 """fig. 7's test goals: the seeded random-goals draws at least 5 m (before scaling) from the start,
 the near end of the paper's distance sweep (the first plain draw is 1 m away: its Delta, divided by
 ||g||, would dominate a mean over a few goals)."""
-USABLE = ("dads", "dads-d", "diayn", "dads-noxy", "diayn-noxy")
+USABLE = ("dads", "dads-d", "diayn", "diayn-d", "dads-noxy", "diayn-noxy")
 """Skills runs ``--use METHOD=RUN`` can supply for seed 0 instead of training them."""
 
 
@@ -64,15 +65,18 @@ class Scale:
 
     env: str
     presets: dict[str, str]
-    """Skills runs: method -> preset (dads, dads-d, diayn)."""
+    """Skills runs: method -> preset (dads, dads-d, diayn, diayn-d: DIAYN with discrete skills)."""
     skills_steps: int
-    mbrl_steps: int
+    mbrl_steps: dict[str, int]
+    """Env steps per MBRL run, by variant (random, weak-oracle, strong-oracle)."""
     gcrl_steps: int
     meta_steps: int
     goals: int
     """Test goals of fig. 7 (random-goals draws) and of fig. 8 left (the paper's, first ``goals``)."""
     goal_scale: float
     """Multiplies the random-goals and paper-goals test sets (1 on Ant)."""
+    so_goals: int | None
+    """fig. 7: SO-MBRL (one run per goal) trains on the first ``so_goals`` test goals (None: all)."""
     meta_goal_scale: float
     """Multiplies the paper's goals for the meta-controllers of fig. 8 left."""
     sweep_scale: float
@@ -89,29 +93,57 @@ class Scale:
 SCALES = {
     "quick": Scale(
         env="point-mass", presets={"dads": "point-mass", "dads-d": "point-mass-discrete",
-                                   "diayn": "point-mass-diayn"},
-        skills_steps=40_000, mbrl_steps=3_000, gcrl_steps=30_000, meta_steps=10_000, goals=3,
-        goal_scale=0.4, meta_goal_scale=0.6, sweep_scale=0.3, eval_steps=100,
+                                   "diayn": "point-mass-diayn", "diayn-d": "point-mass-diayn-discrete"},
+        skills_steps=40_000, mbrl_steps=dict.fromkeys(("random", "weak-oracle", "strong-oracle"), 3_000),
+        gcrl_steps=30_000, meta_steps=10_000, goals=3, goal_scale=0.4, so_goals=None, meta_goal_scale=0.6,
+        sweep_scale=0.3, eval_steps=100,
         overrides={"mbrl": dict(plan_candidates=32, goal_range=6.0), "gcrl": dict(goal_range=3.0)},
     ),
     "paper": Scale(
         env="ant", presets={"dads": "ant-xy-offpolicy", "dads-d": "ant-xy-discrete-offpolicy",
-                            "diayn": "ant-xy-diayn-offpolicy"},
-        skills_steps=1_500_000, mbrl_steps=300_000, gcrl_steps=2_000_000, meta_steps=200_000, goals=6,
-        goal_scale=1.0, meta_goal_scale=1.0, sweep_scale=1.0, eval_steps=200,
+                            "diayn": "ant-xy-diayn-offpolicy", "diayn-d": "ant-xy-diayn-discrete-offpolicy"},
+        skills_steps=1_500_000,
+        mbrl_steps={"random": 300_000, "weak-oracle": 150_000, "strong-oracle": 150_000},
+        gcrl_steps=2_000_000, meta_steps=200_000, goals=6, goal_scale=1.0, so_goals=2, meta_goal_scale=1.0,
+        sweep_scale=1.0, eval_steps=200,
         keep_every={"skills": 500_000, "gcrl": 250_000, "mbrl": 25_000},
     ),
 }  # fmt: skip
 """``paper``: the skills budget of pretrained/ant-xy (1.5M steps; the paper trained longer), the
 paper's 200k meta-controller steps per goal; MBRL and GCRL budgets are ours (the paper gives
-none)."""
+none): rMBRL 300k random steps (cheap to collect), the planner variants 150k (they collect at ~60
+env steps/s), SO-MBRL on 2 of the 6 test goals (one run per goal)."""
 
-HOURS = {
-    "fig5-skill-space": 14, "fig6-variance": 28, "fig7-mbrl": 34, "fig8-hierarchical": 20, "fig8-gcrl": 16,
+THROUGHPUT = {"skills": 230, "gcrl": 300, "meta": 600, "mbrl-random": 200, "mbrl-planner": 60}
+"""Env steps per second of each kind of paper-scale run on 2 CPU cores, measured
+(docs/reproduction.md): DADS/DIAYN Ant skills ~230 (pretrained/ant-xy-diayn: 1.5M steps in 6,564 s),
+GCRL ~300 (SAC on Ant at DADS's update ratio, without the skill model), meta-controllers ~600,
+rMBRL ~200 (random actions plus the ensemble's fits), the MBRL planner variants ~60 (K = 64,
+R = 2, member-grouped rollouts)."""
+SKILLS_RUNS = {
+    "fig5-skill-space": 2, "fig6-variance": 5, "fig7-mbrl": 2, "fig8-hierarchical": 3, "fig8-gcrl": 1,
 }  # fmt: skip
-"""Estimated hours per seed at ``--scale paper`` on 2 CPU cores, from measured throughputs
-(DADS/DIAYN Ant ~230 env steps/s, meta-controller ~600, GCRL ~300, MBRL planner variants ~60 with
-K = 64, R = 2 (~30 before the member-grouped rollouts); docs/reproduction.md)."""
+"""Skills runs one seed of a figure trains (fig. 6: DADS, DIAYN, DIAYN-d with the x-y prior, DADS
+and DIAYN without it; fig. 8 left: DADS, DIAYN, DIAYN-d)."""
+
+
+def paper_hours(figure: str) -> float:
+    """Training hours of one seed of ``figure`` at ``--scale paper`` on 2 CPU cores, from the
+    scale's budgets and ``THROUGHPUT`` (evaluations not counted)."""
+    s, t = SCALES["paper"], THROUGHPUT
+    seconds = SKILLS_RUNS[figure] * s.skills_steps / t["skills"]
+    if figure == "fig7-mbrl":
+        planner = s.mbrl_steps["weak-oracle"] + (s.so_goals or s.goals) * s.mbrl_steps["strong-oracle"]
+        seconds += s.mbrl_steps["random"] / t["mbrl-random"] + planner / t["mbrl-planner"]
+    elif figure == "fig8-hierarchical":  # one meta-controller per skills run and goal
+        seconds += SKILLS_RUNS[figure] * s.goals * s.meta_steps / t["meta"]
+    elif figure == "fig8-gcrl":  # dense and sparse
+        seconds += 2 * s.gcrl_steps / t["gcrl"]
+    return seconds / 3600
+
+
+HOURS = {figure: round(paper_hours(figure), 1) for figure in FIGURES}
+"""``paper_hours`` of each figure, as ``dads reproduce --help`` shows them."""
 
 
 class Reproduction:
@@ -192,7 +224,7 @@ class Reproduction:
         tag = f"-g{goal.replace(',', '_')}" if goal else ""
         run_dir = self.out / "runs" / f"mbrl-{variant}{tag}-s{seed}"
         values = {**mbrl_config(s.env, variant, goal).__dict__, **s.overrides.get("mbrl", {}), "seed": seed,
-                  "total_env_steps": self._budget(s.mbrl_steps), "run_dir": str(run_dir),
+                  "total_env_steps": self._budget(s.mbrl_steps[variant]), "run_dir": str(run_dir),
                   "keep_every": s.keep_every.get("mbrl", 0), "progress": False}  # fmt: skip
         values = self._cap(values)
         if variant == "strong-oracle":  # its learning curve (fig. 7 right): ~10 evaluations on its goal
@@ -332,14 +364,19 @@ def fig6(r: Reproduction) -> dict:
     from dads.runs import load_run
 
     methods = {"DADS (x-y prior)": ("dads", {}), "DIAYN (x-y prior)": ("diayn", {}),
+               "DIAYN-d (x-y prior, discrete skills)": ("diayn-d", {}),
                "DADS (no prior)": ("dads", {"xy_prior": False}),
                "DIAYN (no prior)": ("diayn", {"xy_prior": False})}  # fmt: skip
     steps = r.scale.eval_steps
     base = np.random.default_rng(0).uniform(-1, 1, (20, 2)).astype(np.float32)
+
+    def variance(run):  # 20 seeded continuous skills, or each of the D discrete ones, 10 rollouts each
+        skills = run.models.prior.grid(0) if run.models.prior.discrete else base
+        return skill_variance(run, skills, 10, steps, 1)
+
     curves, table, result, rows = {}, [], {}, ["| method | normalised std at t = T |", "|---|---|"]
     for label, (method, over) in methods.items():
-        per_seed = np.stack([skill_variance(load_run(r.skills(method, seed, **over)), base, 10, steps, 1)
-                             for seed in r.seeds])  # fmt: skip
+        per_seed = np.stack([variance(load_run(r.skills(method, seed, **over))) for seed in r.seeds])
         mean, lo, hi = mean_ci(per_seed[:, 1:])
         curves[label] = (mean, lo, hi)
         table += [{"method": label, "seed": s, "t": t + 1, "normalised_std": float(per_seed[i, t + 1])}
@@ -347,7 +384,8 @@ def fig6(r: Reproduction) -> dict:
         result[label] = {"mean": float(mean[-1]), "lo": float(lo[-1]), "hi": float(hi[-1])}
         rows.append(f"| {label} | {_fmt(mean[-1], lo[-1], hi[-1])} |")
     plot_bands(np.arange(1, steps + 1), curves, r.out / f"{r.figure}.png", "time step",
-               "std of x-y / ||mean x-y||", "skill variance (20 skills x 10 rollouts)")  # fmt: skip
+               "std of x-y / ||mean x-y||",
+               "skill variance (20 skills x 10 rollouts; DIAYN-d: D x 10)")  # fmt: skip
     return r.write({"final_normalised_std": result}, table, rows)
 
 
@@ -368,7 +406,7 @@ def fig7(r: Reproduction) -> dict:
             rows = r.evaluate(run_dir, "random-goals", ("dense",), s.goal_scale, s.goals, FIG7_MIN_DISTANCE)
             per_method.setdefault(label, []).append(_seed_means(rows))
         so, curve = [], []
-        for g in goals:  # SO-MBRL: one run per test goal, tested on it
+        for g in goals[: s.so_goals]:  # SO-MBRL: one run per test goal (the first so_goals), tested on it
             run_dir = r.mbrl("strong-oracle", seed, f"{g[0]:.3f},{g[1]:.3f}")
             so.append(read_metrics(run_dir)[-1]["eval_delta"])
             curve.append([(m["env_steps"], m["eval_delta"]) for m in read_metrics(run_dir)
@@ -403,7 +441,8 @@ def fig8_hierarchical(r: Reproduction) -> dict:
     goals = PAPER_GOALS[: s.goals] * s.meta_goal_scale
     curves, table, result, mppi = {}, [], {}, []
     x = None
-    for method, label in (("dads", "hierarchical DADS"), ("diayn", "hierarchical DIAYN")):
+    for method, label in (("dads", "hierarchical DADS"), ("diayn", "hierarchical DIAYN"),
+                          ("diayn-d", "hierarchical DIAYN-d")):
         per_seed = []
         for seed in r.seeds:
             skills_run = r.skills(method, seed)
@@ -491,4 +530,4 @@ def reproduce(figure: str, scale: str = "quick", seeds: int = 1, out: Path | str
     return result
 
 
-__all__ = ["FIGURES", "HOURS", "SCALES", "mean_ci", "reproduce"]
+__all__ = ["FIGURES", "HOURS", "SCALES", "THROUGHPUT", "mean_ci", "paper_hours", "reproduce"]

@@ -335,6 +335,18 @@ def test_help_shows_defaults_and_no_rst_markup(capsys):
     assert "--print-config shows them all" in text  # presets set their own values
 
 
+@pytest.mark.parametrize("command", ["gcrl", "mbrl", "hierarchical"])
+def test_baseline_help_says_its_defaults_are_not_the_ones_shown(command, capsys):
+    """`dads gcrl --help` lists TrainConfig's defaults (episode length 50) where an Ant GCRL run
+    gets 200: the description says so and points to --print-config."""
+    from dads.cli import main
+
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "The defaults shown are TrainConfig's" in text and "--print-config shows what a run gets" in text
+
+
 def test_readme_preset_table_lists_every_preset():
     from dads.config import PRESETS
 

@@ -78,6 +78,11 @@ MBRL_FLAGS = _COMMON_FLAGS + ("goal_range", "ensemble_size", "dynamics_lr", "dyn
 """The TrainConfig fields ``dads mbrl`` takes as flags (the rest: ``dads.methods.mbrl``)."""
 
 
+_BASELINE_DEFAULTS = ("The defaults shown are TrainConfig's; {what} replace many of them (e.g. the "
+                      "episode length and widths), and any flag given overrides both: --print-config "
+                      "shows what a run gets.")  # fmt: skip
+
+
 def _shown_default(value) -> str:
     if isinstance(value, bool):
         return "on" if value else "off"
@@ -172,14 +177,18 @@ def build_parser() -> argparse.ArgumentParser:
                          "another: continuous skills as 'z0,z1' separated by ';' (e.g. '0.9,0.9;-0.9,-0.9'), "
                          "discrete ones by index ('3;7')")  # fmt: skip
     h = sub.add_parser("hierarchical", help="train a meta-controller that composes a run's frozen "
-                       "skills to reach a goal (paper fig. 8 left)")
+                       "skills to reach a goal (paper fig. 8 left)",
+                       description="Train a meta-controller on a run's frozen skills. " + _BASELINE_DEFAULTS
+                       .format(what="the skills run and the meta-controller's defaults"))  # fmt: skip
     h.add_argument("--run", default=None, help="the skills run (DADS or DIAYN) whose policy is frozen")
     h.add_argument("--goal", default=None, help="goal x,y (write --goal=-5,3 for a minus)")
     h.add_argument("--resume", metavar="RUN", default=None,
                    help="continue the meta-controller run in RUN from its newest good checkpoint")
     h.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
     _add_config_flags(h, HIERARCHICAL_FLAGS)
-    g = sub.add_parser("gcrl", help="train goal-conditioned SAC on goals in [-10, 10]^2 (paper fig. 8 right)")
+    g = sub.add_parser("gcrl", help="train goal-conditioned SAC on goals in [-10, 10]^2 (paper fig. 8 right)",
+                       description="Train goal-conditioned SAC. " + _BASELINE_DEFAULTS
+                       .format(what="GCRL's defaults for --env"))  # fmt: skip
     g.add_argument("--env", default=None, help="point-mass or ant (default ant)")
     g.add_argument("--reward", default=None, choices=["dense", "sparse"],
                    help="dense -||g - u|| (default) or sparse 1[||u - g|| <= 1.5]")
@@ -187,7 +196,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="continue the GCRL run in RUN from its newest good checkpoint")
     g.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
     _add_config_flags(g, GCRL_FLAGS)
-    m = sub.add_parser("mbrl", help="train a PETS-style model-based RL baseline (paper fig. 7)")
+    m = sub.add_parser("mbrl", help="train a PETS-style model-based RL baseline (paper fig. 7)",
+                       description="Train a PETS-style model-based RL baseline. " + _BASELINE_DEFAULTS
+                       .format(what="MBRL's defaults for --env"))  # fmt: skip
     m.add_argument("--variant", default=None, choices=["random", "weak-oracle", "strong-oracle"],
                    help="random (rMBRL, random-action data; default), weak-oracle (WO-MBRL, planner "
                         "data for a goal per episode) or strong-oracle (SO-MBRL, planner data for --goal)")

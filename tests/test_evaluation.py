@@ -309,3 +309,66 @@ def test_a_kept_checkpoint_warm_restarts_a_run_with_an_empty_replay(kept_run, tm
         assert main(["train", "--resume", str(warm), "--total-env-steps", "624", "--no-progress"]) == 0
     rows = _rows(warm)
     assert [(int(r["iteration"]), int(r["env_steps"])) for r in rows] == [(4, 520), (5, 624)]
+
+
+# ---- one checkpoint of a run: evaluate, analyze, export ---------------------------------------
+
+
+def _cli_json(capsys, *argv):
+    from dads.cli import main
+
+    capsys.readouterr()
+    assert main([str(a) for a in argv]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_evaluate_a_kept_checkpoint_instead_of_the_newest(kept_run, capsys):
+    kept = "checkpoints/kept/ckpt_000001.npz"  # relative to the run
+    one = _cli_json(capsys, "evaluate", "--run", kept_run, "--checkpoint", kept, *ALONG)
+    assert one["env_steps"] == 208 and one["out"] == str(kept_run / "eval" / "paper-goals-ckpt_000001")
+    newest = _cli_json(capsys, "evaluate", "--run", kept_run, *ALONG)
+    named = _cli_json(capsys, "evaluate", "--run", kept_run, "--checkpoint",
+                      kept_run / "checkpoints" / "ckpt_000004.npz", *ALONG)  # fmt: skip
+    assert newest["env_steps"] == named["env_steps"] == 520
+    assert named["dense/planner"] == newest["dense/planner"]  # the newest, named: the same episodes
+    along = {c["checkpoint"]: c["results"] for c in _along(capsys, kept_run)["checkpoints"]}
+    want = along["kept/ckpt_000001.npz"]["dense/planner"]["delta_mean"]
+    assert one["dense/planner"]["delta"]["mean"] == pytest.approx(want)  # as --along evaluated it
+
+
+def test_export_a_kept_checkpoint_with_its_own_metrics(kept_run, tmp_path, capsys):
+    import jax
+
+    from dads.runs import load_run
+
+    out = tmp_path / "exported"
+    kept = kept_run / "checkpoints" / "kept" / "ckpt_000003.npz"
+    _cli_json(capsys, "export", "--run", kept_run, "--checkpoint", kept, "--out", out)
+    exported, source = load_run(out), load_run(kept_run, checkpoint=kept)
+    assert exported.meta["env_steps"] == 416 and exported.meta["exported_from"] == str(kept)
+    for a, b in zip(jax.tree_util.tree_leaves(exported.sac_state.actor),
+                    jax.tree_util.tree_leaves(source.sac_state.actor), strict=True):  # fmt: skip
+        np.testing.assert_array_equal(a, b)
+    assert [int(r["env_steps"]) for r in _rows(out)] == [208, 312, 416]  # the run's rows up to it
+    assert not (out / "summary.json").exists()  # the run's summary is about its end, not this checkpoint
+
+
+def test_analyze_a_kept_checkpoint(kept_run, capsys):
+    kept = "checkpoints/kept/ckpt_000001.npz"
+    report = _cli_json(capsys, "analyze", "--run", kept_run, "--checkpoint", kept, "--steps", "10")
+    assert report["out"] == str(kept_run / "analysis-ckpt_000001")
+    assert (kept_run / "analysis-ckpt_000001" / "skill_ends_polar.png").stat().st_size > 1000
+
+
+def test_a_checkpoint_that_is_not_the_runs_is_refused(kept_run, tmp_path, capsys):
+    stray = tmp_path / "ckpt_000001.npz"
+    shutil.copy(kept_run / "checkpoints" / "kept" / "ckpt_000001.npz", stray)
+    for argv, needle in (
+        (["evaluate", "--run", kept_run, "--checkpoint", "nope.npz", *ALONG], "no such file"),
+        (["evaluate", "--run", kept_run, "--checkpoint", stray, *ALONG], "not one of"),
+        (["evaluate", "--run", kept_run, "--along", "--checkpoint", stray, *ALONG], "give one of them"),
+        (["export", "--run", kept_run, "--checkpoint", "nope.npz", "--out", tmp_path / "e"], "no such file"),
+        (["analyze", "--compare", kept_run, kept_run, "--checkpoint", stray], "needs --run"),
+    ):
+        assert refused(capsys, needle, *map(str, argv))
+    assert not (tmp_path / "e").exists()

@@ -83,6 +83,11 @@ _BASELINE_DEFAULTS = ("The defaults shown are TrainConfig's; {what} replace many
                       "shows what a run gets.")  # fmt: skip
 
 
+_CHECKPOINT_HELP = ("a checkpoint of RUN to use instead of its newest (e.g. "
+                    "checkpoints/kept/ckpt_002496.npz, one kept by dads train --keep-every; relative to "
+                    "RUN or to here)")
+
+
 def _shown_default(value) -> str:
     if isinstance(value, bool):
         return "on" if value else "off"
@@ -159,10 +164,15 @@ def build_parser() -> argparse.ArgumentParser:
                          "the curve of Delta and reached against env steps and training hours in "
                          "RUN/eval/along-PROTOCOL/ (curve.csv|json|png); checkpoints evaluated before "
                          "with the same options are not evaluated again")  # fmt: skip
+    ev.add_argument("--checkpoint", default=None, metavar="CKPT",
+                    help=_CHECKPOINT_HELP)
     ev.add_argument("--out", default=None, help="output directory (default RUN/eval/PROTOCOL, with --along "
-                    "RUN/eval/along-PROTOCOL)")  # fmt: skip
+                    "RUN/eval/along-PROTOCOL, with --checkpoint RUN/eval/PROTOCOL-CKPT)")  # fmt: skip
     an = sub.add_parser("analyze", help="figures about the skills (paper fig. 5, 6, appendix)")
     an.add_argument("--run", default=None, help="a training run directory")
+    an.add_argument("--checkpoint", default=None, metavar="CKPT",
+                    help="with --run: a checkpoint of RUN to analyse instead of its newest (e.g. "
+                         "checkpoints/kept/ckpt_002496.npz; relative to RUN or to here)")  # fmt: skip
     an.add_argument("--compare", nargs="+", metavar="RUN", default=None,
                     help="instead of --run: skill variance and traces of several runs side by side "
                          "(paper fig. 6); runs with the same label are averaged")
@@ -270,6 +280,8 @@ def build_parser() -> argparse.ArgumentParser:
     ex = sub.add_parser("export", help="write a run's policy and skill dynamics as a small, "
                         "plan-only run directory (what pretrained/ holds)")
     ex.add_argument("--run", required=True, help="a training run directory")
+    ex.add_argument("--checkpoint", default=None, metavar="CKPT",
+                    help=_CHECKPOINT_HELP)
     ex.add_argument("--out", required=True, help="output run directory (created; an existing non-empty "
                     "one only with --force, and never one that holds a run)")
     ex.add_argument("--force", action="store_true",
@@ -402,12 +414,29 @@ def _positive(name: str, value: float) -> None:
         raise ConfigError(f"--{name} must be > 0, got {value}")
 
 
-def _load(run: str):
+def _load(run: str, checkpoint: str | None = None):
     from dads.runs import load_run
 
     if not Path(run).is_dir():
         raise ConfigError(f"--run {run}: no such run directory")
-    return load_run(run)
+    return load_run(run, _checkpoint_file(run, checkpoint))
+
+
+def _checkpoint_file(run: str, checkpoint: str | None) -> Path | None:
+    """``--checkpoint`` as a file: the path as given, else relative to the run; refused in one line
+    when it is neither, or not a checkpoint of this run (outside its checkpoints/)."""
+    if checkpoint is None:
+        return None
+    given = Path(checkpoint)
+    path = given if given.is_file() else Path(run) / given
+    if not path.is_file():
+        raise ConfigError(f"--checkpoint {checkpoint}: no such file (here or in {run})")
+    from dads.runs import checkpoint_dir
+
+    if not path.resolve().is_relative_to(checkpoint_dir(Path(run)).resolve()):
+        raise ConfigError(f"--checkpoint {checkpoint}: not one of {run}'s checkpoints (they are under "
+                          f"{checkpoint_dir(Path(run))})")  # fmt: skip
+    return path
 
 
 def _peek(run: str) -> dict:
@@ -514,6 +543,8 @@ def cmd_evaluate(ns: argparse.Namespace) -> int:
     rewards = ("dense", "sparse") if ns.reward == "both" else (ns.reward,)
     sparse = {"released": ("sparse",), "unit": ("sparse-unit",), "both": ("sparse", "sparse-unit")}
     rewards = tuple(x for r in rewards for x in (sparse[ns.sparse_reward] if r == "sparse" else (r,)))
+    if ns.along and ns.checkpoint is not None:
+        raise ConfigError("--checkpoint names one checkpoint, --along every kept one: give one of them")
     if ns.along:
         from dads.protocols import along_checkpoints, evaluate_along
 
@@ -525,14 +556,16 @@ def cmd_evaluate(ns: argparse.Namespace) -> int:
                                log=lambda m: print(m, file=sys.stderr))  # fmt: skip
         print(dumps({"out": str(out), **curve}, indent=2))
         return 0
-    out = Path(ns.out or Path(ns.run) / "eval" / ns.protocol)
+    checkpoint = _checkpoint_file(ns.run, ns.checkpoint)
+    default = ns.protocol if checkpoint is None else f"{ns.protocol}-{checkpoint.stem}"
+    out = Path(ns.out or Path(ns.run) / "eval" / default)
     _writable(out)
-    run = _load(ns.run)
+    run = _load(ns.run, ns.checkpoint)
     from dads.protocols import evaluate_protocol
 
     summary = evaluate_protocol(run, ns.protocol, out, rewards, tuple(range(ns.seeds)), ns.steps,
                                 ns.scale, ns.random_baseline, ns.num_random)  # fmt: skip
-    print(dumps({"out": str(out), **summary["results"]}, indent=2))
+    print(dumps({"out": str(out), "env_steps": run.meta.get("env_steps"), **summary["results"]}, indent=2))
     return 0
 
 
@@ -546,6 +579,8 @@ def cmd_analyze(ns: argparse.Namespace) -> int:
     if ns.compare is not None:
         if ns.video_skills is not None:
             raise ConfigError("--video-skills needs --run RUN (one run's skills)")
+        if ns.checkpoint is not None:
+            raise ConfigError("--checkpoint needs --run RUN (one run's checkpoint)")
         return _compare(ns)
     saved = _peek(ns.run)
     _skills_run_only(ns.run, saved.get("algorithm", "dads"))
@@ -559,9 +594,10 @@ def cmd_analyze(ns: argparse.Namespace) -> int:
         except (TypeError, ValueError):
             prior = None  # a config.json that loading refuses below, in one line
         video_skills = None if prior is None else parse_skills(ns.video_skills, prior)
-    out = Path(ns.out or Path(ns.run) / "analysis")
+    checkpoint = _checkpoint_file(ns.run, ns.checkpoint)
+    out = Path(ns.out or Path(ns.run) / ("analysis" if checkpoint is None else f"analysis-{checkpoint.stem}"))
     _writable(out)
-    run = _load(ns.run)
+    run = _load(ns.run, ns.checkpoint)
     if ns.video_skills is not None and video_skills is None:
         video_skills = parse_skills(ns.video_skills, run.models.prior)
     report = {"out": str(out), **analyze(run, out, ns.steps, ns.seed)}
@@ -595,11 +631,12 @@ def cmd_export(ns: argparse.Namespace) -> int:
     if out.is_dir() and any(out.iterdir()) and not ns.force:
         raise ConfigError(f"--out {out} exists and is not empty; choose a new --out, or --force to write "
                           "into it")  # fmt: skip
+    checkpoint = _checkpoint_file(ns.run, ns.checkpoint)
     _writable(out)
-    _load(ns.run)  # a run with no loadable checkpoint is refused here, in one line
+    _load(ns.run, ns.checkpoint)  # a run with no loadable checkpoint is refused here, in one line
     from dads.runs import export_run
 
-    path = export_run(ns.run, out)
+    path = export_run(ns.run, out, checkpoint)
     print(dumps({"out": str(out), "model": str(path), "bytes": path.stat().st_size}, indent=2))
     return 0
 

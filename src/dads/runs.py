@@ -17,6 +17,7 @@ resume training.
 
 from __future__ import annotations
 
+import csv
 import json
 import re
 import shutil
@@ -192,20 +193,25 @@ def _inference_tree(models: Models, sac_state: SACState, skill_state: Any) -> di
     return {"actor": sac_state.actor, models.skill_key: skill}
 
 
-def export_run(run_dir: str | Path, out_dir: str | Path) -> Path:
-    """Write the newest good checkpoint of ``run_dir`` as an exported run in ``out_dir`` (see the
-    module docstring): a few MB instead of a training checkpoint's optimiser and replay state.
+def export_run(run_dir: str | Path, out_dir: str | Path, checkpoint: str | Path | None = None) -> Path:
+    """Write the newest good checkpoint of ``run_dir`` (or its ``checkpoint`` file, e.g. a kept one)
+    as an exported run in ``out_dir`` (see the module docstring): a few MB instead of a training
+    checkpoint's optimiser and replay state.
     ``out_dir`` must not hold a run (``run_files.holds_run``; ConfigError): its files would be
     replaced under its checkpoints."""
     run_dir, out_dir = Path(run_dir), Path(out_dir)
     held = holds_run(out_dir)
     if held:
         raise ConfigError(f"{out_dir} holds a run ({held}): an export never writes into a run directory")
-    run = load_run(run_dir)
+    run = load_run(run_dir, checkpoint)
     out_dir.mkdir(parents=True, exist_ok=True)
-    for name in ("env_spec.json", "metrics.csv", "summary.json"):
+    # a checkpoint along the run: its metrics up to its own env steps, and not the run's summary
+    names = ("env_spec.json", "metrics.csv", "summary.json") if checkpoint is None else ("env_spec.json",)
+    for name in names:
         if (run_dir / name).is_file():
             shutil.copyfile(run_dir / name, out_dir / name)
+    if checkpoint is not None and (run_dir / "metrics.csv").is_file():
+        _metrics_until(run_dir / "metrics.csv", out_dir / "metrics.csv", int(run.meta["env_steps"]))
     # its own config.json names its own directory, not the one it was trained in (maybe on another machine)
     saved = json.loads((run_dir / "config.json").read_text())
     write_json(out_dir / "config.json", {**saved, "run_dir": str(out_dir)}, sort_keys=True)
@@ -214,9 +220,20 @@ def export_run(run_dir: str | Path, out_dir: str | Path) -> Path:
     config = run.meta.get("config")
     if isinstance(config, dict):
         config = {**config, "run_dir": str(out_dir)}
-    meta.update(config=config, env_spec=run.meta.get("env_spec"), exported_from=str(run_dir))
-    checkpoint.save(out_dir / MODEL_FILE, tree, meta)
+    source = str(run_dir) if checkpoint is None else str(Path(checkpoint))
+    meta.update(config=config, env_spec=run.meta.get("env_spec"), exported_from=source)
+    _checkpoints.save(out_dir / MODEL_FILE, tree, meta)
     return out_dir / MODEL_FILE
+
+
+def _metrics_until(src: Path, dst: Path, env_steps: int) -> None:
+    """Copy the rows of metrics.csv ``src`` up to ``env_steps`` (and its header) to ``dst``."""
+    with open(src, newline="") as f:
+        rows = list(csv.reader(f))
+    col = rows[0].index("env_steps")
+    with open(dst, "w", newline="") as f:
+        kept = [r for r in rows[1:] if int(r[col]) <= env_steps]
+        csv.writer(f, lineterminator="\n").writerows([rows[0], *kept])
 
 
 def model_file(run_dir: str | Path) -> Path | None:

@@ -13,6 +13,7 @@ from dads.runs import load_run
 from dads.zero_shot import navigate
 
 ANT = Path(__file__).parents[1] / "pretrained" / "ant-xy"
+ANT_1_5M = ANT.parent / "ant-xy-1.5m"  # shipped as pretrained/ant-xy until 2026-12-16
 GOALS = [(0.0, -10.0), (10.0, -10.0)]  # two of the six paper goals (spec section 7)
 
 
@@ -26,17 +27,18 @@ def test_pretrained_ant_is_small_and_documented(ant):
     assert (ANT / "model.npz").stat().st_size < 8 * 2**20  # a few MB: no optimiser, no replay
     cfg = json.loads((ANT / "config.json").read_text())
     assert cfg["env"] == "ant" and cfg["xy_prior"] and not cfg["prior_state_input"]
-    assert ant.meta["env_steps"] >= 1_000_000
+    assert ant.meta["env_steps"] == 2_002_000 and cfg["num_alt_skills"] == 500 and cfg["hidden"] == 256
     assert len((ANT / "metrics.csv").read_text().splitlines()) > 100
     assert "dads train" in (ANT / "README.md").read_text()
 
 
 def test_pretrained_ant_plans_to_paper_goals(ant):
     # dense MPPI, 200 steps, 3 seeds (one Ant episode is noisy: a single one can miss); measured
-    # 0.419 and 0.414 on the machine that trained it, random skills 1.1-1.4 on these goals
+    # 0.40 and 0.39 (single episodes 0.36-0.43) on the machine that trained it (the skills shipped
+    # before, pretrained/ant-xy-1.5m: 0.42 and 0.41), random skills 1.1-1.4 on these goals
     deltas = np.array([[m["delta"] for m in navigate(ant, GOALS, steps=200, seed=s).metrics]
                        for s in range(3)])  # fmt: skip
-    assert np.all(deltas.mean(0) < 0.5), deltas
+    assert np.all(deltas.mean(0) < 0.46), deltas
     rnd = navigate(ant, GOALS, steps=200, seed=0, random_skills=True)
     assert np.mean([m["delta"] for m in rnd.metrics]) > 0.8  # random skills do not get there
 
@@ -48,12 +50,14 @@ def test_pretrained_ant_cli(tmp_path):
     assert report["final_distance"] < np.hypot(10, 10)  # it went towards the goal
 
 
-def test_pretrained_diayn_ant_is_the_same_budget_and_refuses_planning(ant):
-    diayn = load_run(ANT.parent / "ant-xy-diayn")  # the fig. 6 / fig. 8 baseline
+def test_pretrained_diayn_ant_is_the_same_budget_and_refuses_planning():
+    # the fig. 6 / fig. 8 baseline, on equal terms with the DADS skills the docs compare it with
+    # (pretrained/ant-xy-1.5m; a DIAYN run on the schedule of today's pretrained/ant-xy is issue 22's)
+    diayn, dads_skills = load_run(ANT.parent / "ant-xy-diayn"), load_run(ANT_1_5M)
     assert diayn.models.cfg.algorithm == "diayn" and diayn.models.skill_key == "discriminator"
-    assert diayn.meta["env_steps"] == ant.meta["env_steps"]  # trained for the same env steps
+    assert diayn.meta["env_steps"] == dads_skills.meta["env_steps"]  # trained for the same env steps
     for field in ("env", "episode_length", "hidden", "collect_steps", "agent_steps", "skill_dim"):
-        assert getattr(diayn.models.cfg, field) == getattr(ant.models.cfg, field), field
+        assert getattr(diayn.models.cfg, field) == getattr(dads_skills.models.cfg, field), field
     with pytest.raises(ConfigError, match="DIAYN"):
         navigate(diayn, GOALS, steps=10)
 

@@ -109,7 +109,7 @@ SCALES = {
         keep_every={"skills": 500_000, "gcrl": 250_000, "mbrl": 25_000},
     ),
 }  # fmt: skip
-"""``paper``: the skills budget of pretrained/ant-xy (1.5M steps; the paper trained longer), the
+"""``paper``: the skills budget of pretrained/ant-xy-1.5m (1.5M steps; the paper trained longer), the
 paper's 200k meta-controller steps per goal; MBRL and GCRL budgets are ours (the paper gives
 none): rMBRL 300k random steps (cheap to collect), the planner variants 150k (they collect at ~60
 env steps/s), SO-MBRL on 2 of the 6 test goals (one run per goal)."""

@@ -170,9 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "RUN/eval/along-PROTOCOL, with --checkpoint RUN/eval/PROTOCOL-CKPT)")  # fmt: skip
     an = sub.add_parser("analyze", help="figures about the skills (paper fig. 5, 6, appendix)")
     an.add_argument("--run", default=None, help="a training run directory")
-    an.add_argument("--checkpoint", default=None, metavar="CKPT",
-                    help="with --run: a checkpoint of RUN to analyse instead of its newest (e.g. "
-                         "checkpoints/kept/ckpt_002496.npz; relative to RUN or to here)")  # fmt: skip
+    an.add_argument("--checkpoint", default=None, metavar="CKPT", help="with --run: " + _CHECKPOINT_HELP)
     an.add_argument("--compare", nargs="+", metavar="RUN", default=None,
                     help="instead of --run: skill variance and traces of several runs side by side "
                          "(paper fig. 6); runs with the same label are averaged")
@@ -414,12 +412,13 @@ def _positive(name: str, value: float) -> None:
         raise ConfigError(f"--{name} must be > 0, got {value}")
 
 
-def _load(run: str, checkpoint: str | None = None):
+def _load(run: str, checkpoint: Path | None = None):
+    """The run (its newest checkpoint, or ``checkpoint``: ``_checkpoint_file``'s)."""
     from dads.runs import load_run
 
     if not Path(run).is_dir():
         raise ConfigError(f"--run {run}: no such run directory")
-    return load_run(run, _checkpoint_file(run, checkpoint))
+    return load_run(run, checkpoint)
 
 
 def _checkpoint_file(run: str, checkpoint: str | None) -> Path | None:
@@ -560,7 +559,7 @@ def cmd_evaluate(ns: argparse.Namespace) -> int:
     default = ns.protocol if checkpoint is None else f"{ns.protocol}-{checkpoint.stem}"
     out = Path(ns.out or Path(ns.run) / "eval" / default)
     _writable(out)
-    run = _load(ns.run, ns.checkpoint)
+    run = _load(ns.run, checkpoint)
     from dads.protocols import evaluate_protocol
 
     summary = evaluate_protocol(run, ns.protocol, out, rewards, tuple(range(ns.seeds)), ns.steps,
@@ -597,7 +596,7 @@ def cmd_analyze(ns: argparse.Namespace) -> int:
     checkpoint = _checkpoint_file(ns.run, ns.checkpoint)
     out = Path(ns.out or Path(ns.run) / ("analysis" if checkpoint is None else f"analysis-{checkpoint.stem}"))
     _writable(out)
-    run = _load(ns.run, ns.checkpoint)
+    run = _load(ns.run, checkpoint)
     if ns.video_skills is not None and video_skills is None:
         video_skills = parse_skills(ns.video_skills, run.models.prior)
     report = {"out": str(out), **analyze(run, out, ns.steps, ns.seed)}
@@ -633,7 +632,7 @@ def cmd_export(ns: argparse.Namespace) -> int:
                           "into it")  # fmt: skip
     checkpoint = _checkpoint_file(ns.run, ns.checkpoint)
     _writable(out)
-    _load(ns.run, ns.checkpoint)  # a run with no loadable checkpoint is refused here, in one line
+    _load(ns.run, checkpoint)  # a run with no loadable checkpoint is refused here, in one line
     from dads.runs import export_run
 
     path = export_run(ns.run, out, checkpoint)

@@ -17,7 +17,6 @@ resume training.
 
 from __future__ import annotations
 
-import csv
 import json
 import re
 import shutil
@@ -33,6 +32,7 @@ from dads.config import ConfigError, TrainConfig
 from dads.envs import EnvSpec
 from dads.jsonio import write_json
 from dads.method import method_for
+from dads.metrics import truncate_metrics
 from dads.run_files import holds_run, load_config_file, load_env_spec_file
 from dads.sac import SAC, SACState
 from dads.skill_dynamics import SkillDynamics
@@ -205,13 +205,12 @@ def export_run(run_dir: str | Path, out_dir: str | Path, checkpoint: str | Path 
         raise ConfigError(f"{out_dir} holds a run ({held}): an export never writes into a run directory")
     run = load_run(run_dir, checkpoint)
     out_dir.mkdir(parents=True, exist_ok=True)
-    # a checkpoint along the run: its metrics up to its own env steps, and not the run's summary
-    names = ("env_spec.json", "metrics.csv", "summary.json") if checkpoint is None else ("env_spec.json",)
-    for name in names:
+    # a checkpoint along the run: its metrics up to its own iteration, and not the run's summary
+    for name in ("env_spec.json", "metrics.csv") + (("summary.json",) if checkpoint is None else ()):
         if (run_dir / name).is_file():
             shutil.copyfile(run_dir / name, out_dir / name)
-    if checkpoint is not None and (run_dir / "metrics.csv").is_file():
-        _metrics_until(run_dir / "metrics.csv", out_dir / "metrics.csv", int(run.meta["env_steps"]))
+    if checkpoint is not None and (out_dir / "metrics.csv").is_file():
+        truncate_metrics(out_dir, int(run.meta["iteration"]))
     # its own config.json names its own directory, not the one it was trained in (maybe on another machine)
     saved = json.loads((run_dir / "config.json").read_text())
     write_json(out_dir / "config.json", {**saved, "run_dir": str(out_dir)}, sort_keys=True)
@@ -224,16 +223,6 @@ def export_run(run_dir: str | Path, out_dir: str | Path, checkpoint: str | Path 
     meta.update(config=config, env_spec=run.meta.get("env_spec"), exported_from=source)
     _checkpoints.save(out_dir / MODEL_FILE, tree, meta)
     return out_dir / MODEL_FILE
-
-
-def _metrics_until(src: Path, dst: Path, env_steps: int) -> None:
-    """Copy the rows of metrics.csv ``src`` up to ``env_steps`` (and its header) to ``dst``."""
-    with open(src, newline="") as f:
-        rows = list(csv.reader(f))
-    col = rows[0].index("env_steps")
-    with open(dst, "w", newline="") as f:
-        kept = [r for r in rows[1:] if int(r[col]) <= env_steps]
-        csv.writer(f, lineterminator="\n").writerows([rows[0], *kept])
 
 
 def model_file(run_dir: str | Path) -> Path | None:

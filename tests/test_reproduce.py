@@ -159,7 +159,7 @@ def test_paper_scale_budgets_per_mbrl_variant_and_the_discrete_diayn_runs(tmp_pa
         assert same == {k: v for k, v in cont.__dict__.items() if k in same}  # only the prior differs
 
 
-def _stub_figure(monkeypatch, r, discrete_methods=("dads-d", "diayn-d")):
+def _stub_figure(monkeypatch, r):
     """Stand-ins for training, evaluation and plots: what a figure asks for is recorded."""
     from types import SimpleNamespace
 
@@ -176,7 +176,7 @@ def _stub_figure(monkeypatch, r, discrete_methods=("dads-d", "diayn-d")):
         return Path(f"/runs/mbrl-{variant}-{goal}")
 
     def load_run(path):
-        discrete = Path(path).name in discrete_methods
+        discrete = Path(path).name in ("dads-d", "diayn-d")  # the runs skills() names
         prior = SkillPrior("discrete", 5) if discrete else SkillPrior("continuous", 2)
         return SimpleNamespace(models=SimpleNamespace(prior=prior))
 

@@ -31,12 +31,15 @@ def test_off_policy_presets():
     assert preset_config("ant-xy-onpolicy").on_policy
 
 
-def test_the_fast_ant_preset_changes_only_sharing_width_and_budget():
+def test_the_fast_ant_preset_changes_only_alternatives_width_and_budget():
+    """ant-xy-fast = the released off-policy schedule with L = 500 shared alternatives, 256 wide,
+    2M steps (the schedule of pretrained/ant-xy); nothing else differs."""
     fast, released = preset_config("ant-xy-fast").validate(), preset_config("ant-xy-offpolicy").validate()
     names = [f.name for f in dataclasses.fields(TrainConfig)]
     differ = {n for n in names if getattr(fast, n) != getattr(released, n)}
-    assert differ == {"alt_sharing", "hidden", "total_env_steps"}
-    assert (fast.alt_sharing, fast.hidden, fast.total_env_steps) == ("batch", 256, 2_002_000)
+    assert differ == {"alt_sharing", "num_alt_skills", "hidden", "total_env_steps"}
+    got = (fast.alt_sharing, fast.num_alt_skills, fast.hidden, fast.total_env_steps)
+    assert got == ("batch", 500, 256, 2_002_000)
 
 
 def test_every_field_has_a_docstring():

@@ -32,6 +32,18 @@ def test_pretrained_ant_is_small_and_documented(ant):
     assert "dads train" in (ANT / "README.md").read_text()
 
 
+def test_the_fast_preset_is_the_schedule_of_the_shipped_ant_skills():
+    """`dads train --preset ant-xy-fast --seed 0` trains with the config of pretrained/ant-xy:
+    every field but the run's own (folder, progress, evaluation and checkpoint cadence)."""
+    from dads.config import TrainConfig, preset_config
+
+    shipped = TrainConfig.from_dict(json.loads((ANT / "config.json").read_text()))
+    fast = preset_config("ant-xy-fast", seed=0)
+    own = {"run_dir", "progress", "eval_every", "checkpoint_every", "keep_every"}
+    differ = {f for f in fast.__dict__ if f not in own and getattr(fast, f) != getattr(shipped, f)}
+    assert not differ, {f: (getattr(fast, f), getattr(shipped, f)) for f in differ}
+
+
 def test_pretrained_ant_plans_to_paper_goals(ant):
     # dense MPPI, 200 steps, 3 seeds (one Ant episode is noisy: a single one can miss); measured
     # 0.40 and 0.39 (single episodes 0.36-0.43) on the machine that trained it (the skills shipped

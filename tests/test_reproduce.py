@@ -130,7 +130,7 @@ def test_paper_scale_keeps_checkpoints_along_its_long_runs(tmp_path):
         r._finish = configs.append  # the configs the runs would train with, nothing trained
         r.skills("dads", 0), r.gcrl("dense", 0), r.mbrl("weak-oracle", 0)
         kept[scale] = [(c.algorithm, c.total_env_steps, c.keep_every) for c in configs]
-    want = [("dads", 1_500_000, 500_000), ("gcrl", 2_000_000, 250_000), ("mbrl", 150_000, 25_000)]
+    want = [("dads", 2_002_000, 500_000), ("gcrl", 2_000_000, 250_000), ("mbrl", 150_000, 25_000)]
     assert kept["paper"] == want
     assert [k for *_, k in kept["quick"]] == [0, 0, 0]
 
@@ -221,12 +221,57 @@ def test_fig6_measures_discrete_diayn_on_each_of_its_skills(tmp_path, monkeypatc
     assert "DIAYN-d (x-y prior, discrete skills)" in out["result"]["final_normalised_std"]
 
 
+def test_paper_scale_skills_runs_share_the_shipped_schedule(tmp_path, monkeypatch):
+    """--scale paper, fig. 6's five skills runs: every one on pretrained/ant-xy's schedule (256 wide,
+    2,002,000 env steps), DADS with its L = 500 shared pool, and each config valid (DADS without
+    the x-y prior cannot share a pool: it gets the released per-transition L = 100)."""
+    from dads.reproduce import RUNNERS, Reproduction
+
+    r = Reproduction("fig6-variance", "paper", 1, tmp_path)
+    _stub_figure(monkeypatch, r)
+    monkeypatch.setattr(r, "skills", Reproduction.skills.__get__(r))  # the real configs
+    configs = []
+    monkeypatch.setattr(r, "_finish", lambda cfg: configs.append(cfg.validate()) or Path(cfg.run_dir))
+    RUNNERS["fig6-variance"](r)
+    got = [(c.algorithm, c.skill_type, c.xy_prior, c.hidden, c.total_env_steps) for c in configs]
+    kinds = [("dads", "continuous", True), ("diayn", "continuous", True), ("diayn", "discrete", True),
+             ("dads", "continuous", False), ("diayn", "continuous", False)]  # fmt: skip
+    assert got == [(*k, 256, 2_002_000) for k in kinds]
+    assert (configs[0].alt_sharing, configs[0].num_alt_skills) == ("batch", 500)
+    assert (configs[3].alt_sharing, configs[3].num_alt_skills) == ("per-transition", 100)
+
+
 def test_paper_hours_follow_from_the_budgets_and_throughputs():
-    """By hand: fig8-gcrl = one 1.5M-step skills run at 230 steps/s + GCRL dense and sparse, 2M
-    steps each at 300; fig7 = two skills runs + rMBRL 300k at 200 + WO 150k and 2 SO 150k at 60."""
+    """By hand: fig8-gcrl = one 2,002,000-step skills run at 370 steps/s + GCRL dense and sparse,
+    2M steps each at 300; fig7 = two skills runs + rMBRL 300k at 200 + WO 150k and 2 SO 150k at 60."""
     from dads.reproduce import HOURS, paper_hours
 
-    assert paper_hours("fig8-gcrl") == pytest.approx((1.5e6 / 230 + 4e6 / 300) / 3600)
-    assert paper_hours("fig7-mbrl") == pytest.approx((3e6 / 230 + 3e5 / 200 + 4.5e5 / 60) / 3600)
-    assert paper_hours("fig8-hierarchical") == pytest.approx((4.5e6 / 230 + 3 * 6 * 2e5 / 600) / 3600)
-    assert HOURS["fig6-variance"] == round(5 * 1.5e6 / 230 / 3600, 1)
+    assert paper_hours("fig8-gcrl") == pytest.approx((2.002e6 / 370 + 4e6 / 300) / 3600)
+    assert paper_hours("fig7-mbrl") == pytest.approx((4.004e6 / 370 + 3e5 / 200 + 4.5e5 / 60) / 3600)
+    assert paper_hours("fig8-hierarchical") == pytest.approx((6.006e6 / 370 + 3 * 6 * 2e5 / 600) / 3600)
+    assert HOURS["fig6-variance"] == round(5 * 2.002e6 / 370 / 3600, 1)
+
+
+def test_fig8_gcrl_reports_delta_inside_and_outside_the_gcrl_training_box(tmp_path, monkeypatch):
+    """quick scale: GCRL's box is [-3, 3]^2 (10 m x 0.3), the sweep 1.5..9 m; inside = the
+    distances <= 3 m, by hand from stubbed episode rows (GCRL's Delta = distance / 10, DADS's 0.2)."""
+    from dads.reproduce import RUNNERS, Reproduction
+
+    r = Reproduction("fig8-gcrl", "quick", 1, tmp_path)
+    _stub_figure(monkeypatch, r)
+    monkeypatch.setattr(r, "gcrl", lambda reward, seed: Path(f"/runs/gcrl-{reward}"))
+    distances = [1.5, 3.0, 4.5, 6.0, 7.5, 9.0]
+
+    def evaluate(run_dir, protocol, rewards, scale):
+        delta = (lambda d: d / 10) if "gcrl" in str(run_dir) else (lambda d: 0.2)
+        return [{"reward": w, "goal_distance": d, "delta": delta(d)} for w in rewards for d in distances]
+
+    monkeypatch.setattr(r, "evaluate", evaluate)
+    monkeypatch.setattr(r, "write", lambda result, table, rows: {"result": result, "rows": rows})
+    out = RUNNERS["fig8-gcrl"](r)
+    split = out["result"]["inside_vs_outside_box"]
+    assert split["GCRL-dense"]["inside"]["mean"] == pytest.approx((0.15 + 0.3) / 2)
+    assert split["GCRL-sparse"]["outside"]["mean"] == pytest.approx((0.45 + 0.6 + 0.75 + 0.9) / 4)
+    dads_split = split["DADS-dense"]
+    assert dads_split["inside"]["mean"] == dads_split["outside"]["mean"] == pytest.approx(0.2)
+    assert f"| GCRL-dense | {(0.15 + 0.3) / 2:.2f} | {(0.45 + 0.6 + 0.75 + 0.9) / 4:.2f} |" in out["rows"]

@@ -367,11 +367,14 @@ PRESETS: dict[str, dict[str, Any]] = {
 PRESETS["ant-xy-discrete-offpolicy"] = dict(PRESETS["ant-xy-offpolicy"], skill_type="discrete", skill_dim=20)
 PRESETS["point-mass-discrete"] = dict(PRESETS["point-mass"], skill_type="discrete", skill_dim=8)
 
-# Opt-in, beyond the released configs (issue 18 part 4): the off-policy Ant schedule with one
-# set of L alternatives per batch and 256-wide networks (a quarter of the 512-wide arithmetic),
-# 2M env steps. Measured against the released schedules in docs/benchmarks.md section 10.
+# Opt-in, beyond the released configs (issue 18 part 4): the off-policy Ant schedule with the
+# paper appendix's L = 500 alternatives (released: 100), one set of them per batch, 256-wide
+# networks (a quarter of the 512-wide arithmetic), 2M env steps: the schedule of
+# pretrained/ant-xy. Measured against the released schedules in docs/benchmarks.md section 10
+# (until 2026-12-16 it had L = 100, which flattened above the released schedule's best).
 PRESETS["ant-xy-fast"] = dict(
-    PRESETS["ant-xy-offpolicy"], alt_sharing="batch", hidden=256, total_env_steps=2_002_000
+    PRESETS["ant-xy-offpolicy"], alt_sharing="batch", num_alt_skills=500, hidden=256,
+    total_env_steps=2_002_000,
 )
 
 # DIAYN baselines (paper section 6): the DADS presets' schedules, networks and SAC,

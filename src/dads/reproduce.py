@@ -85,6 +85,9 @@ class Scale:
     """Episode length of every evaluation (the paper: 200)."""
     overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
     """Per method config overrides (the point-mass planners are made cheaper)."""
+    skills_overrides: dict[str, Any] = field(default_factory=dict)
+    """Config overrides of every skills run (DADS, DADS-d, DIAYN, DIAYN-d alike), so that all of
+    them share one schedule and network width."""
     keep_every: dict[str, int] = field(default_factory=dict)
     """``--keep-every`` of the skills, gcrl and mbrl runs (0 or absent: none), so that a long run
     can be evaluated along the way (``dads evaluate --run RUN --along``)."""
@@ -100,23 +103,26 @@ SCALES = {
         overrides={"mbrl": dict(plan_candidates=32, goal_range=6.0), "gcrl": dict(goal_range=3.0)},
     ),
     "paper": Scale(
-        env="ant", presets={"dads": "ant-xy-offpolicy", "dads-d": "ant-xy-discrete-offpolicy",
+        env="ant", presets={"dads": "ant-xy-fast", "dads-d": "ant-xy-discrete-offpolicy",
                             "diayn": "ant-xy-diayn-offpolicy", "diayn-d": "ant-xy-diayn-discrete-offpolicy"},
-        skills_steps=1_500_000,
+        skills_steps=2_002_000, skills_overrides={"hidden": 256},
         mbrl_steps={"random": 300_000, "weak-oracle": 150_000, "strong-oracle": 150_000},
         gcrl_steps=2_000_000, meta_steps=200_000, goals=6, goal_scale=1.0, so_goals=2, meta_goal_scale=1.0,
         sweep_scale=1.0, eval_steps=200,
         keep_every={"skills": 500_000, "gcrl": 250_000, "mbrl": 25_000},
     ),
 }  # fmt: skip
-"""``paper``: the skills budget of pretrained/ant-xy-1.5m (1.5M steps; the paper trained longer), the
+"""``paper``: the schedule of pretrained/ant-xy (``ant-xy-fast``: 256-wide networks, 2,002,000 env
+steps; the paper trained longer) for every skills run (DADS-d and the DIAYN runs at hidden 256), the
 paper's 200k meta-controller steps per goal; MBRL and GCRL budgets are ours (the paper gives
 none): rMBRL 300k random steps (cheap to collect), the planner variants 150k (they collect at ~60
 env steps/s), SO-MBRL on 2 of the 6 test goals (one run per goal)."""
 
-THROUGHPUT = {"skills": 230, "gcrl": 300, "meta": 600, "mbrl-random": 200, "mbrl-planner": 60}
+THROUGHPUT = {"skills": 370, "gcrl": 300, "meta": 600, "mbrl-random": 200, "mbrl-planner": 60}
 """Env steps per second of each kind of paper-scale run on 2 CPU cores, measured
-(docs/reproduction.md): DADS/DIAYN Ant skills ~230 (pretrained/ant-xy-diayn: 1.5M steps in 6,564 s),
+(docs/reproduction.md): DADS/DIAYN Ant skills on the 256-wide schedule ~370 (DIAYN-d 372, DADS with
+L = 500 468: medians of metrics.csv's env_steps_per_s, three runs sharing the cores; the 512-wide
+pretrained/ant-xy-diayn made ~230: 1.5M steps in 6,564 s),
 GCRL ~300 (SAC on Ant at DADS's update ratio, without the skill model), meta-controllers ~600,
 rMBRL ~200 (random actions plus the ensemble's fits), the MBRL planner variants ~60 (K = 64,
 R = 2, member-grouped rollouts)."""
@@ -213,7 +219,8 @@ class Reproduction:
             steps = int(load_run(path).meta["env_steps"])  # of the checkpoint that will be planned with
             self.trained[str(path)] = {"env_steps": steps, "given": True}
             return path
-        values = self._cap({**preset_config(s.presets[method]).__dict__, "seed": seed, "progress": False,
+        values = self._cap({**preset_config(s.presets[method], **s.skills_overrides).__dict__, "seed": seed,
+                            "progress": False,
                             "total_env_steps": self._budget(s.skills_steps),
                             "keep_every": s.keep_every.get("skills", 0),
                             "run_dir": str(self.out / "runs" / f"{name}-s{seed}"), **overrides})  # fmt: skip
@@ -365,7 +372,10 @@ def fig6(r: Reproduction) -> dict:
 
     methods = {"DADS (x-y prior)": ("dads", {}), "DIAYN (x-y prior)": ("diayn", {}),
                "DIAYN-d (x-y prior, discrete skills)": ("diayn-d", {}),
-               "DADS (no prior)": ("dads", {"xy_prior": False}),
+               # a shared pool of alternatives needs the x-y prior: without it, the released
+               # per-transition alternatives (L = 100)
+               "DADS (no prior)": ("dads", {"xy_prior": False, "alt_sharing": "per-transition",
+                                            "num_alt_skills": 100}),
                "DIAYN (no prior)": ("diayn", {"xy_prior": False})}  # fmt: skip
     steps = r.scale.eval_steps
     base = np.random.default_rng(0).uniform(-1, 1, (20, 2)).astype(np.float32)
@@ -508,7 +518,24 @@ def fig8_gcrl(r: Reproduction) -> dict:
         rows.append(f"| {k} | " + " | ".join(cells) + " |")
     result = {k: {"distance": dist.tolist(), "mean": m.tolist(), "lo": lo.tolist(), "hi": hi.tolist()}
               for k, (m, lo, hi) in curves.items()}  # fmt: skip
-    return r.write({"delta_vs_distance": result}, table, rows)
+    # where each method learned: goals inside GCRL's training box (distance <= its half-width, so
+    # every such goal lies in the box) against goals beyond it; per seed the mean over distances
+    inside = dist <= box + 1e-9
+    split = {}
+    rows += ["", f"| method | Delta inside the box (<= {box:g} m) | Delta outside (> {box:g} m) |",
+             "|---|---|---|"]
+    for k, v in per.items():
+        split[k] = {}
+        cells = []
+        for part, sel in (("inside", inside), ("outside", ~inside)):
+            if not sel.any():  # a sweep with no distance on this side
+                cells.append("-")
+                continue
+            m, lo, hi = (float(a[0]) for a in mean_ci(np.stack([c[sel].mean(keepdims=True) for c in v])))
+            split[k][part] = {"mean": m, "lo": lo, "hi": hi}
+            cells.append(_fmt(m, lo, hi, 2))
+        rows.append(f"| {k} | " + " | ".join(cells) + " |")
+    return r.write({"delta_vs_distance": result, "inside_vs_outside_box": split}, table, rows)
 
 
 RUNNERS = {"fig5-skill-space": fig5, "fig6-variance": fig6, "fig7-mbrl": fig7,

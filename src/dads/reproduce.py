@@ -519,18 +519,15 @@ def fig8_gcrl(r: Reproduction) -> dict:
     result = {k: {"distance": dist.tolist(), "mean": m.tolist(), "lo": lo.tolist(), "hi": hi.tolist()}
               for k, (m, lo, hi) in curves.items()}  # fmt: skip
     # where each method learned: goals inside GCRL's training box (distance <= its half-width, so
-    # every such goal lies in the box) against goals beyond it; per seed the mean over distances
+    # every such goal lies in the box) against goals beyond it; per seed the mean over distances.
+    # The sweep's 5..30 m and the box's 10 m scale together, so both sides always have distances.
     inside = dist <= box + 1e-9
     split = {}
     rows += ["", f"| method | Delta inside the box (<= {box:g} m) | Delta outside (> {box:g} m) |",
              "|---|---|---|"]
     for k, v in per.items():
-        split[k] = {}
-        cells = []
+        split[k], cells = {}, []
         for part, sel in (("inside", inside), ("outside", ~inside)):
-            if not sel.any():  # a sweep with no distance on this side
-                cells.append("-")
-                continue
             m, lo, hi = (float(a[0]) for a in mean_ci(np.stack([c[sel].mean(keepdims=True) for c in v])))
             split[k][part] = {"mean": m, "lo": lo, "hi": hi}
             cells.append(_fmt(m, lo, hi, 2))

@@ -135,6 +135,22 @@ def test_paper_scale_keeps_checkpoints_along_its_long_runs(tmp_path):
     assert [k for *_, k in kept["quick"]] == [0, 0, 0]
 
 
+def test_paper_scale_gcrl_stops_when_flat_for_half_a_million_steps(tmp_path):
+    """--scale paper: GCRL trains to 2M steps or until flat for 0.5M (the issue's rule); a run
+    resumed by it gets the rule too (``train_to_budget`` carries it), the other runs never."""
+    from dads.reproduce import Reproduction
+
+    got = {}
+    for scale in ("paper", "quick"):
+        r = Reproduction("fig8-gcrl", scale, 1, tmp_path / scale)
+        configs = []
+        r._finish = configs.append
+        r.gcrl("dense", 0), r.gcrl("sparse", 0), r.skills("dads", 0), r.mbrl("weak-oracle", 0)
+        got[scale] = [c.stop_when_flat for c in configs]
+        assert all(c.validate() for c in configs)
+    assert got == {"paper": [500_000, 500_000, 0, 0], "quick": [0, 0, 0, 0]}
+
+
 def test_paper_scale_budgets_per_mbrl_variant_and_the_discrete_diayn_runs(tmp_path):
     """--scale paper: rMBRL 300k steps, the planner variants 150k; DIAYN-d is DIAYN with D = 20
     discrete skills on the DIAYN schedule (quick: D = 8 on the point-mass)."""

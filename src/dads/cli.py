@@ -62,15 +62,15 @@ class _Parser(argparse.ArgumentParser):
 
 HIERARCHICAL_FLAGS = ("total_env_steps", "run_dir", "seed", "hold_steps", "episode_length", "num_envs",
                       "hidden", "agent_steps", "batch_size", "collect_steps", "initial_collect_steps",
-                      "buffer_size", "reward_scale", "gamma", "eval_every", "checkpoint_every",
-                      "progress")  # fmt: skip
+                      "buffer_size", "reward_scale", "gamma", "eval_every", "stop_when_flat",
+                      "checkpoint_every", "progress")  # fmt: skip
 """The TrainConfig fields ``dads hierarchical`` takes as flags (the rest are the skills run's or
 ``dads.methods.hierarchical.DEFAULTS``)."""
 
 
 _COMMON_FLAGS = ("total_env_steps", "run_dir", "seed", "episode_length", "num_envs", "hidden",
                  "batch_size", "collect_steps", "initial_collect_steps", "buffer_size", "eval_every",
-                 "checkpoint_every", "keep_every", "arena_size", "progress")  # fmt: skip
+                 "stop_when_flat", "checkpoint_every", "keep_every", "arena_size", "progress")  # fmt: skip
 GCRL_FLAGS = _COMMON_FLAGS + ("goal_range", "agent_steps", "reward_scale", "gamma", "actor_lr", "critic_lr")
 """The TrainConfig fields ``dads gcrl`` takes as flags (the rest: ``dads.methods.gcrl``)."""
 MBRL_FLAGS = _COMMON_FLAGS + ("goal_range", "ensemble_size", "dynamics_lr", "dynamics_steps", "plan_horizon",
@@ -131,8 +131,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
     t.add_argument("--resume", metavar="RUN", default=None,
                    help="continue the run in RUN from its newest good checkpoint with its config.json; "
-                        "only --total-env-steps, --checkpoint-every, --keep-every, --eval-every and "
-                        "--progress may change (recorded in RUN/resumes.jsonl)")
+                        "only --total-env-steps, --checkpoint-every, --keep-every, --eval-every, "
+                        "--stop-when-flat and --progress may change (recorded in RUN/resumes.jsonl)")
     pl = sub.add_parser("plan", help="zero-shot: plan in skill space to a goal and execute it")
     pl.add_argument("--run", required=True, help="a training run directory")
     pl.add_argument("--goal", required=True, help="goal x,y, e.g. 10,10 (write --goal=-5,3 for a minus)")

@@ -17,7 +17,7 @@ from functools import cache
 from typing import Any
 
 from dads.errors import ConfigError
-from dads.method import method_for
+from dads.method import get_method, method_for, method_names
 
 __all__ = ["CHANGEABLE_ON_RESUME", "PRESETS", "ConfigError", "TrainConfig", "parse_dims", "preset_config",
            "resume_changes"]  # fmt: skip
@@ -187,6 +187,10 @@ class TrainConfig:
     without the replay buffer (for evaluation along a run and warm restarts)."""
     eval_every: int = 10
     """Write an x-y trace plot of evaluation skills every this many iterations (0: only at end)."""
+    stop_when_flat: int = 0
+    """Stop before the budget once the training-time evaluation (eval_delta, of the goal-reaching
+    runs: dads gcrl, mbrl, hierarchical) has not improved by more than 0.02 in this many env steps
+    (0: train to the budget); summary.json then says stopped_flat: true."""
     eval_skills: int = 9
     """Continuous skills: evaluation skills on a grid (rounded down to a square)."""
     eval_deterministic: bool = False
@@ -212,7 +216,8 @@ class TrainConfig:
         for name in ["dynamics_lr", "actor_lr", "critic_lr", "alpha_lr", "arena_size", "reward_scale"]:
             if not getattr(self, name) > 0:
                 raise ConfigError(f"--{_flag(name)} must be > 0, got {getattr(self, name)}")
-        for name in ["initial_collect_steps", "resample_min_steps", "eval_every", "keep_every"]:
+        for name in ["initial_collect_steps", "resample_min_steps", "eval_every", "keep_every",
+                     "stop_when_flat"]:
             if getattr(self, name) < 0:
                 raise ConfigError(f"--{_flag(name)} must be >= 0, got {getattr(self, name)}")
         if not 0.0 <= self.gamma < 1.0:
@@ -238,7 +243,14 @@ class TrainConfig:
             if getattr(self, name) not in ("float32", "bfloat16"):
                 flag = "--" + name.replace("_", "-")
                 raise ConfigError(f"{flag} must be 'float32' or 'bfloat16', got {getattr(self, name)!r}")
-        method_for(self).validate(self)  # the method's own checks (dads.methods)
+        method = method_for(self)
+        method.validate(self)  # the method's own checks (dads.methods)
+        if self.stop_when_flat and not method.flat_metric:
+            which = ", ".join(n for n in method_names() if get_method(n).flat_metric)
+            raise ConfigError(f"--stop-when-flat needs a training-time goal-reaching evaluation "
+                              f"({which} runs have one); a {method.name} run has none")  # fmt: skip
+        if self.stop_when_flat and not self.eval_every:
+            raise ConfigError("--stop-when-flat needs --eval-every > 0 (it watches the evaluations)")
         if self.goal_reward not in ("dense", "sparse"):
             raise ConfigError(f"--goal-reward must be 'dense' or 'sparse', got {self.goal_reward!r}")
         if not self.goal_range > 0:
@@ -281,10 +293,12 @@ def _flag(name: str) -> str:
     return name.replace("_", "-")
 
 
-CHANGEABLE_ON_RESUME = ("total_env_steps", "checkpoint_every", "keep_every", "eval_every", "progress")
-"""The fields a resume may change: the budget, the checkpoint and evaluation cadence, the progress
-bar. Every other field is the run's own (its models, environment, data, seed): changing it on
-resume is refused (``resume_changes``). ``run_dir`` is where the run is now (it may have moved)."""
+CHANGEABLE_ON_RESUME = ("total_env_steps", "checkpoint_every", "keep_every", "eval_every", "stop_when_flat",
+                        "progress")  # fmt: skip
+"""The fields a resume may change: the budget and its early stop, the checkpoint and evaluation
+cadence, the progress bar. Every other field is the run's own (its models, environment, data,
+seed): changing it on resume is refused (``resume_changes``). ``run_dir`` is where the run is
+now (it may have moved)."""
 
 
 def resume_changes(saved: TrainConfig, new: TrainConfig, where: str = "") -> dict[str, Any]:

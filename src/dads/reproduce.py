@@ -110,13 +110,15 @@ SCALES = {
         gcrl_steps=2_000_000, meta_steps=200_000, goals=6, goal_scale=1.0, so_goals=2, meta_goal_scale=1.0,
         sweep_scale=1.0, eval_steps=200,
         keep_every={"skills": 500_000, "gcrl": 250_000, "mbrl": 25_000},
+        overrides={"gcrl": dict(stop_when_flat=500_000)},
     ),
 }  # fmt: skip
 """``paper``: the schedule of pretrained/ant-xy (``ant-xy-fast``: 256-wide networks, 2,002,000 env
 steps; the paper trained longer) for every skills run (DADS-d and the DIAYN runs at hidden 256), the
 paper's 200k meta-controller steps per goal; MBRL and GCRL budgets are ours (the paper gives
 none): rMBRL 300k random steps (cheap to collect), the planner variants 150k (they collect at ~60
-env steps/s), SO-MBRL on 2 of the 6 test goals (one run per goal)."""
+env steps/s), SO-MBRL on 2 of the 6 test goals (one run per goal); GCRL 2M steps or until its
+training-time Delta has been flat for 0.5M (``--stop-when-flat``)."""
 
 THROUGHPUT = {"skills": 370, "gcrl": 300, "meta": 600, "mbrl-random": 200, "mbrl-planner": 60}
 """Env steps per second of each kind of paper-scale run on 2 CPU cores, measured

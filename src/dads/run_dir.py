@@ -30,7 +30,7 @@ from dads import checkpoint
 from dads.config import ConfigError, TrainConfig, resume_changes
 from dads.errors import Interrupted, NumericsError
 from dads.jsonio import dumps
-from dads.metrics import truncate_metrics
+from dads.metrics import read_metrics, truncate_metrics
 from dads.run_files import load_config_file, set_aside_corrupt
 from dads.runs import CKPT_RE, MODEL_FILE, checkpoint_dir, checkpoint_path, kept_dir, list_checkpoints
 
@@ -214,6 +214,48 @@ def passes_keep(cfg: TrainConfig, steps_before: int, steps_now: int) -> bool:
     """Whether an iteration that took the run from ``steps_before`` to ``steps_now`` env steps
     passed a multiple of ``cfg.keep_every`` (never with keep_every 0)."""
     return bool(cfg.keep_every) and steps_now // cfg.keep_every > steps_before // cfg.keep_every
+
+
+FLAT_TOLERANCE = 0.02
+"""``--stop-when-flat``: an improvement of the watched metric by at most this much is none (Delta:
+the spread of one evaluation on the Ant's 4-8 goals is a few hundredths)."""
+
+
+def flat_for(history: list[tuple[int, float]], window: int, tolerance: float = FLAT_TOLERANCE) -> bool:
+    """Whether a metric (lower is better; ``history``: (env_steps, value) per evaluation, oldest
+    first) has been flat for ``window`` env steps: the evaluations span ``window`` steps or more,
+    and the best value of all is within ``tolerance`` of the best among those at least ``window``
+    steps before the newest (no improvement of more than ``tolerance`` since)."""
+    if window <= 0 or not history:
+        return False
+    newest = history[-1][0]
+    old = [v for s, v in history if s <= newest - window]
+    return bool(old) and min(old) - min(v for _, v in history) <= tolerance
+
+
+class FlatStop:
+    """The early stop of ``--stop-when-flat`` in a training loop: the watched metric's history
+    (read back from metrics.csv on resume, so the rule spans the run's processes), and whether it
+    is flat (``flat_for``). ``metric`` is the method's ``flat_metric``."""
+
+    def __init__(self, cfg: TrainConfig, metric: str, run_dir: Path, resumed: bool):
+        self.window = cfg.stop_when_flat if metric else 0
+        self.metric = metric
+        self.history: list[tuple[int, float]] = []
+        if self.window and resumed:  # after resume_at: the rows up to the checkpoint resumed from
+            for row in read_metrics(run_dir):
+                self.add(row)
+
+    def add(self, row: dict[str, Any]) -> bool:
+        """Record a metrics row (rows without the metric are skipped); returns ``self.flat``."""
+        v = row.get(self.metric)
+        if self.window and isinstance(v, int | float) and np.isfinite(v):
+            self.history.append((int(row["env_steps"]), float(v)))
+        return self.flat
+
+    @property
+    def flat(self) -> bool:
+        return flat_for(self.history, self.window)
 
 
 @jax.jit

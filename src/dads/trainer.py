@@ -49,6 +49,7 @@ from dads.metrics import MetricsLogger
 from dads.networks import tanh_gaussian_log_prob_of_action
 from dads.replay import ReplayBuffer
 from dads.run_dir import (
+    FlatStop,
     check_finite,
     finish,
     passes_keep,
@@ -172,12 +173,14 @@ def train(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], None]
 
 def run_state(cfg: TrainConfig) -> str:
     """Where the run of ``cfg`` stands against its budget: ``"finished"`` (its summary has
-    ``cfg.total_env_steps`` or more), ``"resumable"`` (it has a checkpoint) or ``"new"`` (no run,
+    ``cfg.total_env_steps`` or more, or its evaluations are flat by ``cfg.stop_when_flat``),
+    ``"resumable"`` (it has a checkpoint) or ``"new"`` (no run,
     or one killed before its first checkpoint)."""
     run_dir = Path(cfg.run_dir)
     summary_path = run_dir / "summary.json"
     done = summary_path.is_file() and json.loads(summary_path.read_text()).get("env_steps", 0)
-    if done and done >= cfg.total_env_steps:
+    flat = done and FlatStop(cfg, method_for(cfg).flat_metric, run_dir, resumed=True).flat
+    if done and (done >= cfg.total_env_steps or flat):
         return "finished"
     return "resumable" if list_checkpoints(run_dir) else "new"
 
@@ -185,15 +188,15 @@ def run_state(cfg: TrainConfig) -> str:
 def train_to_budget(cfg: TrainConfig, on_row: Callable[[dict], None] | None = None) -> tuple[str, dict]:
     """Bring the run of ``cfg`` to ``cfg.total_env_steps`` from wherever it stands (``run_state``):
     finished: nothing is trained; resumable: from its newest good checkpoint, with its own
-    config.json and this budget; new: from scratch (a run killed before its first checkpoint is
-    cleared first). Returns (the state it was in, the run's summary)."""
+    config.json and this budget (and ``stop_when_flat``); new: from scratch (a run killed before
+    its first checkpoint is cleared first). Returns (the state it was in, the run's summary)."""
     run_dir = Path(cfg.run_dir)
     state = run_state(cfg)
     if state == "finished":
         return state, json.loads((run_dir / "summary.json").read_text())
     if state == "resumable":
         saved = load_config_file(run_dir / "config.json")
-        resumed = replace(saved, total_env_steps=cfg.total_env_steps,
+        resumed = replace(saved, total_env_steps=cfg.total_env_steps, stop_when_flat=cfg.stop_when_flat,
                           run_dir=cfg.run_dir)  # where it is now (it may have moved)
         return state, train(resumed, resume=True, on_row=on_row)
     if run_dir.exists():
@@ -235,6 +238,7 @@ def _train(cfg: TrainConfig, method: Method, resume: bool, stack: contextlib.Exi
         state = models.init(jax.random.PRNGKey(cfg.seed))
         sac_state, skill_state, key = state["sac"], state.get(models.skill_key), state["key"]
         iteration = env_steps = episodes = 0
+    flat = FlatStop(cfg, method.flat_metric, run_dir, resume)  # --stop-when-flat
     checkpoint.atomic_write_bytes(run_dir / "config.json", lambda f: f.write(cfg.to_json().encode()))
     write_json(run_dir / "env_spec.json", spec_to_json(spec))
 
@@ -278,7 +282,7 @@ def _train(cfg: TrainConfig, method: Method, resume: bool, stack: contextlib.Exi
                 collect(cfg.initial_collect_steps, k)
             save_checkpoint(0)
             stop.check(cfg.run_dir, 0, None)
-        while iteration == 0 or env_steps < cfg.total_env_steps:
+        while (iteration == 0 or env_steps < cfg.total_env_steps) and not flat.flat:
             t0, steps_before = time.time(), env_steps
             iteration += 1
             key, k_col, k_agent, k_eval = jax.random.split(key, 4)
@@ -317,6 +321,7 @@ def _train(cfg: TrainConfig, method: Method, resume: bool, stack: contextlib.Exi
             if (cfg.eval_every and iteration % cfg.eval_every == 0) or last:  # 5. evaluate
                 name = "final" if last else f"{iteration:06d}"
                 row.update(evaluate(name, sac_state, skill_state, k_eval, env_steps))
+                last = flat.add(row) or last  # flat: the run ends here, as at its budget
             logger.log(row)
             saved = iteration % cfg.checkpoint_every == 0 or last
             if saved:  # 6. checkpoint
@@ -335,7 +340,8 @@ def _train(cfg: TrainConfig, method: Method, resume: bool, stack: contextlib.Exi
     def summary_of(row: dict[str, Any]) -> dict[str, Any]:
         return {"env": cfg.env, "env_steps": env_steps, "iterations": iteration, "episodes": episodes,
                 "seconds": round(time.time() - start, 1), **method.summary(cfg, models, row),
-                **{k: row[k] for k in EVAL_SUMMARY if k in row}}
+                **{k: row[k] for k in EVAL_SUMMARY if k in row},
+                **({"stopped_flat": True} if flat.flat else {})}
 
     # resumed a finished run: its summary, or rebuilt from its last metrics row if the process died first
     return finish(run_dir, iteration, row, summary_of)

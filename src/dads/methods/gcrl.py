@@ -234,4 +234,5 @@ METHOD = Method(
     no_skills="a GCRL run, with no skills to analyze; measure it with dads evaluate",
     acts_by="policy",
     own_reward=lambda cfg: cfg.goal_reward,
+    flat_metric="eval_delta",
 )

@@ -300,4 +300,5 @@ METHOD = Method(
     summary=lambda cfg, models, row: {"goal": list(parse_goal(cfg.goal)), "skills_run": cfg.skills_run},
     trained_by="a meta-controller is trained with `dads hierarchical --run SKILLS_RUN --goal X,Y`",
     no_skills="a meta-controller run; analyze it with --figure hierarchical --compare RUN ...",
+    flat_metric="eval_delta",
 )

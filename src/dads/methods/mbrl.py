@@ -55,6 +55,7 @@ from dads.plots import plot_navigation
 from dads.protocols import goal_set
 from dads.replay import ReplayBuffer
 from dads.run_dir import (
+    FlatStop,
     check_finite,
     finish,
     passes_keep,
@@ -299,6 +300,7 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], 
             init = models.init(jax.random.PRNGKey(cfg.seed))
             state, key = init["model"], init["key"]
             iteration = env_steps = episodes = 0
+        flat = FlatStop(cfg, METHOD.flat_metric, run_dir, resume)  # --stop-when-flat
         checkpoint.atomic_write_bytes(run_dir / "config.json", lambda f: f.write(cfg.to_json().encode()))
         write_json(run_dir / "env_spec.json", spec_to_json(spec))
 
@@ -328,7 +330,7 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], 
         collector.policy, collector.fixed_skills = behaviour, fixed.get(cfg.mbrl_variant)
         collector.reset()  # the variant's goals and behaviour from here on
         goals_eval = eval_goals(cfg)
-        while iteration == 0 or env_steps < cfg.total_env_steps:
+        while (iteration == 0 or env_steps < cfg.total_env_steps) and not flat.flat:
             t0 = time.time()
             iteration += 1
             steps_before = env_steps
@@ -354,6 +356,7 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], 
             if (cfg.eval_every and iteration % cfg.eval_every == 0) or last:
                 name = "final" if last else f"{iteration:06d}"
                 row.update(_evaluate(ens, state, cfg, spec, goals_eval, run_dir, name, env_steps))
+                last = flat.add(row) or last  # flat: the run ends here, as at its budget
             logger.log(row)
             saved = iteration % cfg.checkpoint_every == 0 or last
             if saved:
@@ -367,7 +370,8 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], 
             return {"env": cfg.env, "algorithm": "mbrl", "variant": cfg.mbrl_variant, "env_steps": env_steps,
                     "iterations": iteration, "episodes": episodes, "seconds": round(time.time() - start, 1),
                     **{k: row[k] for k in ("model_nll", "model_error", "eval_delta", "eval_success",
-                                           "eval_final_distance") if k in row}}  # fmt: skip
+                                           "eval_final_distance") if k in row},
+                    **({"stopped_flat": True} if flat.flat else {})}  # fmt: skip
 
         # resumed a finished run: its summary, or rebuilt from its last metrics row if the process died first
         return finish(run_dir, iteration, row, summary_of)
@@ -421,4 +425,5 @@ METHOD = Method(
     no_skills="a MBRL run, with no skills to analyze; measure it with dads evaluate",
     no_export="dads export writes a policy and its skill model; an MBRL run has no policy (its checkpoint "
               "holds the model: plan or evaluate the run directory)",
+    flat_metric="eval_delta",
 )

@@ -375,6 +375,32 @@ def test_stop_on_signals_sets_a_flag_and_restores_the_handlers():
         signal.signal(signal.SIGTERM, before)
 
 
+def test_the_interrupt_line_names_the_command_that_resumes_the_run(tmp_path):
+    """Each method's runs are resumed by its own subcommand (a GCRL run by ``dads gcrl --resume``,
+    not ``dads train``, which refuses it): the interrupt line names it, and it is a subcommand
+    with ``--resume``."""
+    from dads.cli import build_parser
+    from dads.errors import Interrupted
+    from dads.method import get_method, method_names
+    from dads.run_dir import StopFlag
+
+    commands = {n: get_method(n).command for n in method_names()}
+    assert commands == {"dads": "train", "diayn": "train", "gcrl": "gcrl", "mbrl": "mbrl",
+                        "hierarchical": "hierarchical"}  # fmt: skip
+    parser = build_parser()
+    for command in set(commands.values()):
+        ns = parser.parse_args([command, "--resume", str(tmp_path)])
+        assert ns.resume == str(tmp_path)
+    flag = StopFlag("gcrl")
+    flag.check(tmp_path, 7, None)  # no signal: nothing happens
+    flag.signum = signal.SIGTERM
+    saved = []
+    with pytest.raises(Interrupted) as e:
+        flag.check(tmp_path, 7, lambda: saved.append(7))
+    assert saved == [7] and e.value.exit_code == 143
+    assert str(e.value) == f"interrupted: checkpoint 7 written; resume with dads gcrl --resume {tmp_path}"
+
+
 def _default_sigint():
     """SIGINT as a terminal's foreground process has it (a shell's background job, e.g. this test
     run started with `&`, inherits it ignored, and an ignored SIGINT stays ignored)."""

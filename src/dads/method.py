@@ -99,6 +99,8 @@ class Method:
     """The protocols' name of how it acts: 'planner' (a planner on a model) or 'policy'."""
     own_reward: Callable[[TrainConfig], str] | None = None
     """A policy trained for one goal reward: its name (it is evaluated with that reward only)."""
+    command: str = "train"
+    """The dads subcommand that trains and resumes its runs (``dads COMMAND --resume RUN``)."""
     flat_metric: str = ""
     """The training-time evaluation column ``--stop-when-flat`` watches (lower is better, e.g.
     ``eval_delta``); empty: its runs have none and refuse the flag."""

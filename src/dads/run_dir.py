@@ -336,10 +336,11 @@ INTERRUPT_EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143}
 
 class StopFlag:
     """Set by SIGINT or SIGTERM while a loop runs (``stop_on_signals``); the loop looks at it once
-    per iteration (``check``)."""
+    per iteration (``check``). ``command``: the dads subcommand that resumes the run."""
 
-    def __init__(self) -> None:
+    def __init__(self, command: str = "train") -> None:
         self.signum: int | None = None
+        self.command = command
 
     def check(self, run_dir: Path, iteration: int, save: Callable[[], None] | None) -> None:
         """After an iteration: if a signal came, ``save()`` the checkpoint of ``iteration`` (None:
@@ -348,18 +349,19 @@ class StopFlag:
             return
         if save is not None:
             save()
-        raise Interrupted(f"interrupted: checkpoint {iteration} written; resume with dads train --resume "
-                          f"{run_dir}", INTERRUPT_EXIT.get(self.signum, 128 + self.signum))  # fmt: skip
+        code = INTERRUPT_EXIT.get(self.signum, 128 + self.signum)
+        raise Interrupted(f"interrupted: checkpoint {iteration} written; resume with dads {self.command} "
+                          f"--resume {run_dir}", code)  # fmt: skip
 
 
 @contextlib.contextmanager
-def stop_on_signals() -> Iterator[StopFlag]:
+def stop_on_signals(command: str = "train") -> Iterator[StopFlag]:
     """SIGINT and SIGTERM set the flag instead of stopping the process at once; a second signal
     stops it at once (SIGINT: KeyboardInterrupt; SIGTERM: exit 143); the handlers before are
     restored on exit. Outside the main thread (a Ray worker's trainable) signals cannot be
     handled: the flag is never set; a signal ignored when the process started (SIGINT in a job a
-    shell started in the background) stays ignored."""
-    flag = StopFlag()
+    shell started in the background) stays ignored. ``command``: ``StopFlag``'s."""
+    flag = StopFlag(command)
     if threading.current_thread() is not threading.main_thread():
         yield flag
         return

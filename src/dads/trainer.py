@@ -212,7 +212,7 @@ def _train(cfg: TrainConfig, method: Method, resume: bool, stack: contextlib.Exi
     stack.callback(venv.close)
     run_dir, lock, resume, changes = prepare_run_dir(cfg, resume)
     stack.callback(lock.close)
-    stop = stack.enter_context(stop_on_signals())  # SIGINT/SIGTERM: a checkpoint, then exit
+    stop = stack.enter_context(stop_on_signals(method.command))  # SIGINT/SIGTERM: a checkpoint, then exit
     models = method.build_models(cfg, spec)
     sac, prior = models.sac, models.prior
     phases = make_phases(models)

@@ -235,4 +235,5 @@ METHOD = Method(
     acts_by="policy",
     own_reward=lambda cfg: cfg.goal_reward,
     flat_metric="eval_delta",
+    command="gcrl",
 )

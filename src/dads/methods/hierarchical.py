@@ -301,4 +301,5 @@ METHOD = Method(
     trained_by="a meta-controller is trained with `dads hierarchical --run SKILLS_RUN --goal X,Y`",
     no_skills="a meta-controller run; analyze it with --figure hierarchical --compare RUN ...",
     flat_metric="eval_delta",
+    command="hierarchical",
 )

@@ -272,7 +272,7 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], 
             raise ConfigError(f"goal navigation needs x-y coordinates; {cfg.env} declares {spec.xy_dims}")
         run_dir, lock, resume, changes = prepare_run_dir(cfg, resume)
         stack.callback(lock.close)
-        stop = stack.enter_context(stop_on_signals())  # SIGINT/SIGTERM: a checkpoint, then exit
+        stop = stack.enter_context(stop_on_signals(METHOD.command))  # SIGINT/SIGTERM: a checkpoint, then exit
         models = build_models(cfg, spec)
         ens: Ensemble = models.skill_model
         xy = list(spec.xy_dims[:2])
@@ -426,4 +426,5 @@ METHOD = Method(
     no_export="dads export writes a policy and its skill model; an MBRL run has no policy (its checkpoint "
               "holds the model: plan or evaluate the run directory)",
     flat_metric="eval_delta",
+    command="mbrl",
 )

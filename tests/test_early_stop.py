@@ -99,6 +99,23 @@ def test_a_flat_stopped_run_stays_finished_and_trains_on_without_the_rule(flat_g
     assert resumes[-1]["overrides"]["stop_when_flat"] == 0 and resumes[-1]["before"]["stop_when_flat"] == 1600
 
 
+def test_a_resume_records_the_default_a_config_written_before_the_field_had(flat_gcrl, tmp_path):
+    """A run whose config.json predates ``stop_when_flat`` (the Ant GCRL runs) resumed with it:
+    resumes.jsonl records the value the run had, the default 0, not null."""
+    import shutil
+
+    cfg, summary = flat_gcrl
+    copy = tmp_path / "old"
+    shutil.copytree(cfg.run_dir, copy)
+    saved = json.loads((copy / "config.json").read_text())
+    del saved["stop_when_flat"]
+    (copy / "config.json").write_text(json.dumps(saved))
+    out = train(replace(cfg, run_dir=str(copy), stop_when_flat=2000), resume=True)
+    line = json.loads((copy / "resumes.jsonl").read_text().splitlines()[-1])
+    assert line["overrides"] == {"stop_when_flat": 2000} and line["before"] == {"stop_when_flat": 0}
+    assert out["env_steps"] >= summary["env_steps"]
+
+
 def test_mbrl_stops_when_flat(tmp_path):
     cfg = mbrl_config("point-mass", "random", total_env_steps=20_000, run_dir=str(tmp_path / "mbrl"),
                       goal_range=4.0, eval_every=1, stop_when_flat=800, collect_steps=400,

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
 import datetime
 import fcntl
 import json
@@ -160,7 +161,8 @@ def record_resume(run_dir: Path, iteration: int, env_steps: int, changes: dict[s
     resume changed (``Prepared.changes``: new values, with the values they replace under
     ``before``). config.json holds the run's config as it trains now; its first values of those
     fields are the ``before`` of their first change."""
-    saved = json.loads((Path(run_dir) / "config.json").read_text()) if changes else {}
+    # the fields as the run had them: a config.json written before a field existed holds its default
+    saved = dataclasses.asdict(load_config_file(Path(run_dir) / "config.json")) if changes else {}
     line = {"time": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
             "from_iteration": iteration, "env_steps": env_steps, "overrides": changes,
             "before": {k: saved.get(k) for k in changes}}  # fmt: skip

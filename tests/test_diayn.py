@@ -238,10 +238,17 @@ def test_analyze_compare_dads_and_diayn(tmp_path, capsys):
     assert refused(capsys, "--labels", "analyze", "--compare", *runs, "--labels", "a", "--out", out)
     assert refused(capsys, "--out", "analyze", "--compare", *runs)
     assert refused(capsys, "either", "analyze", "--run", runs[0], "--compare", *runs, "--out", out)
+    # continuous against discrete skills (fig. 6's DIAYN-d): each run on its own prior's skills
     disc = tmp_path / "discrete"
     assert main(["train", "--run-dir", str(disc), "--skill-type", "discrete", "--skill-dim", "3", *TINY]) == 0
     capsys.readouterr()
-    assert refused(capsys, "same skill prior", "analyze", "--compare", runs[0], disc, "--out", out)
+    mixed = tmp_path / "mixed"
+    r = dads("analyze", "--compare", runs[0], disc, "--steps", "10", "--labels", "c,d", "--out", mixed)
+    assert r.returncode == 0, r.stderr[-2000:]
+    got = json.loads(r.stdout)
+    assert set(got["final_normalised_std"]) == {"c", "d"}
+    assert got["skill_variance_protocol"] == "20 skills x 10 rollouts; 3 skills x 10 rollouts"
+    assert (mixed / "traces.png").stat().st_size > 1000
 
 
 def test_the_discriminator_noise_is_refused_where_there_is_no_discriminator(capsys, tmp_path):

@@ -364,20 +364,20 @@ def compare(runs: list[LoadedRun], labels: list[str], out_dir: Path, steps: int 
             seed: int = 0, skills: int = VARIANCE_SKILLS,
             repeats: int = VARIANCE_REPEATS) -> dict:  # fmt: skip
     """Skill variance (paper fig. 6) and x-y traces of several runs on the same skills. Runs with
-    the same label (e.g. seeds of one method) are one curve: mean and std over them.
+    the same label (e.g. seeds of one method) are one curve: mean and std over them. Runs whose
+    skill priors differ (continuous against discrete skills, as fig. 6's DIAYN-d) are each
+    measured on their own prior's skills (``variance_skills``: every discrete skill, or the
+    seeded continuous draws; ``dads reproduce fig6-variance`` does the same).
 
     Writes ``skill_variance.png|csv`` (one row per run, label and step) and ``traces.png`` (a
     3 x 3 skill grid, one panel per run). Returns the final normalised std per label."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    prior = runs[0].models.prior
-    if any(r.models.prior != prior for r in runs):
-        raise ConfigError("--compare needs runs with the same skill prior (type and dimension)")
     if any(r.models.spec.xy_dims != runs[0].models.spec.xy_dims for r in runs):
         raise ConfigError("--compare needs runs with the same x-y dims")
     steps = steps or runs[0].models.cfg.episode_length
-    base = variance_skills(prior, seed, skills)
-    curves = [skill_variance(r, base, repeats, steps, seed + 1) for r in runs]
+    bases = [variance_skills(r.models.prior, seed, skills) for r in runs]  # the same for the same prior
+    curves = [skill_variance(r, b, repeats, steps, seed + 1) for r, b in zip(runs, bases, strict=True)]
     t = np.arange(steps + 1)
     grouped: dict[str, tuple[np.ndarray, ...]] = {}
     for label in dict.fromkeys(labels):
@@ -391,15 +391,15 @@ def compare(runs: list[LoadedRun], labels: list[str], out_dir: Path, steps: int 
     _write_csv(out / "skill_variance.csv", ["run", "label", "t", "normalised_std"],
                [[i, lab, int(k), float(v[k])] for i, (v, lab) in enumerate(zip(curves, labels, strict=True))
                 for k in t])  # fmt: skip
-    grid = prior.grid(9)
     panels = []
     for r, lab in zip(runs, labels, strict=True):
+        grid = r.models.prior.grid(9)
         tr, al = rollout_skills(r, grid, steps, seed)
-        panels.append((tr, al, lab))
-    plot_traces_side_by_side(panels, list(runs[0].models.spec.xy_dims), grid, out / "traces.png")
+        panels.append((tr, al, lab, grid))
+    plot_traces_side_by_side(panels, list(runs[0].models.spec.xy_dims), None, out / "traces.png")
     result = {lab: float(np.mean([v[-1] for v, x in zip(curves, labels, strict=True) if x == lab]))
               for lab in dict.fromkeys(labels)}  # fmt: skip
-    protocol = f"{len(base)} skills x {repeats} rollouts"
+    protocol = "; ".join(dict.fromkeys(f"{len(b)} skills x {repeats} rollouts" for b in bases))
     summary = {"final_normalised_std": result, "skill_variance_protocol": protocol, "labels": labels}
     (out / "compare.json").write_text(dumps(summary, indent=2))
     return {"final_normalised_std": result, "skill_variance_protocol": protocol}

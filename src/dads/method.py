@@ -28,7 +28,9 @@ What each field is for, in the order of one training iteration (``dads.trainer``
 - ``navigator``: how a run of it acts towards goals for ``dads plan``/``evaluate`` (a function
   ``navigate(run, goals, **options) -> NavigationResult``, see ``dads.zero_shot.navigate``), or a
   one-line reason why it cannot;
-- ``train``: its own training loop when it has one (MBRL: no SAC), else None (the trainer's).
+- ``train``: its own training loop when it has one (MBRL: no SAC), else None (the trainer's);
+- ``command``: the subcommand that resumes its runs; ``flat_metric``: what ``--stop-when-flat``
+  watches (``dads.run_dir.FlatStop``, in both loops).
 """
 
 from __future__ import annotations

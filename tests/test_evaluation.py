@@ -336,14 +336,19 @@ def test_evaluate_a_kept_checkpoint_instead_of_the_newest(kept_run, capsys):
     assert one["dense/planner"]["delta"]["mean"] == pytest.approx(want)  # as --along evaluated it
 
 
-def test_export_a_kept_checkpoint_with_its_own_metrics(kept_run, tmp_path, capsys):
+def test_export_a_kept_checkpoint_with_its_own_metrics(kept_run, tmp_path, capsys, monkeypatch):
     import jax
 
+    import dads.runs
     from dads.runs import load_run
 
     out = tmp_path / "exported"
     kept = kept_run / "checkpoints" / "kept" / "ckpt_000003.npz"
+    loads = []
+    monkeypatch.setattr(dads.runs, "load_run", lambda *a, **k: loads.append(a) or load_run(*a, **k))
     _cli_json(capsys, "export", "--run", kept_run, "--checkpoint", kept, "--out", out)
+    monkeypatch.undo()
+    assert len(loads) == 1  # the run is loaded once (it was loaded twice: to refuse, then to export)
     exported, source = load_run(out), load_run(kept_run, checkpoint=kept)
     assert exported.meta["env_steps"] == 416 and exported.meta["exported_from"] == str(kept)
     for a, b in zip(jax.tree_util.tree_leaves(exported.sac_state.actor),

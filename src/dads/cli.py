@@ -632,10 +632,10 @@ def cmd_export(ns: argparse.Namespace) -> int:
                           "into it")  # fmt: skip
     checkpoint = _checkpoint_file(ns.run, ns.checkpoint)
     _writable(out)
-    _load(ns.run, checkpoint)  # a run with no loadable checkpoint is refused here, in one line
+    run = _load(ns.run, checkpoint)  # a run with no loadable checkpoint is refused here, in one line
     from dads.runs import export_run
 
-    path = export_run(ns.run, out, checkpoint)
+    path = export_run(ns.run, out, checkpoint, run=run)
     print(dumps({"out": str(out), "model": str(path), "bytes": path.stat().st_size}, indent=2))
     return 0
 

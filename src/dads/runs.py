@@ -193,17 +193,19 @@ def _inference_tree(models: Models, sac_state: SACState, skill_state: Any) -> di
     return {"actor": sac_state.actor, models.skill_key: skill}
 
 
-def export_run(run_dir: str | Path, out_dir: str | Path, checkpoint: str | Path | None = None) -> Path:
+def export_run(run_dir: str | Path, out_dir: str | Path, checkpoint: str | Path | None = None,
+               run: LoadedRun | None = None) -> Path:  # fmt: skip
     """Write the newest good checkpoint of ``run_dir`` (or its ``checkpoint`` file, e.g. a kept one)
     as an exported run in ``out_dir`` (see the module docstring): a few MB instead of a training
     checkpoint's optimiser and replay state.
     ``out_dir`` must not hold a run (``run_files.holds_run``; ConfigError): its files would be
-    replaced under its checkpoints."""
+    replaced under its checkpoints. ``run``: ``load_run(run_dir, checkpoint)`` when the caller
+    has already loaded it (``dads export`` does, to refuse a run with no loadable checkpoint)."""
     run_dir, out_dir = Path(run_dir), Path(out_dir)
     held = holds_run(out_dir)
     if held:
         raise ConfigError(f"{out_dir} holds a run ({held}): an export never writes into a run directory")
-    run = load_run(run_dir, checkpoint)
+    run = run if run is not None else load_run(run_dir, checkpoint)
     out_dir.mkdir(parents=True, exist_ok=True)
     # a checkpoint along the run: its metrics up to its own iteration, and not the run's summary
     for name in ("env_spec.json", "metrics.csv") + (("summary.json",) if checkpoint is None else ()):

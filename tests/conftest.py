@@ -42,8 +42,8 @@ LONG_FILES = ("test_sweep", "test_cli_presets", "test_cli_planning", "test_diayn
               "test_reliability_windows", "test_sac", "test_training", "test_reproduce", "test_cli",
               "test_ensemble", "test_intrinsic_reward", "test_outputs", "test_pretrained", "test_halfcheetah",
               "test_reward_schedule", "test_hierarchical", "test_reliability_files", "test_evaluation",
-              "test_ant_schedules", "test_mbrl", "test_skill_dynamics", "test_jax_cache", "test_gcrl",
-              "test_architecture")  # fmt: skip
+              "test_early_stop", "test_ant_schedules", "test_mbrl", "test_skill_dynamics", "test_jax_cache",
+              "test_gcrl", "test_architecture")  # fmt: skip
 
 
 def pytest_collection_modifyitems(session, config, items):

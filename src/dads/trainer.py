@@ -179,8 +179,9 @@ def run_state(cfg: TrainConfig) -> str:
     run_dir = Path(cfg.run_dir)
     summary_path = run_dir / "summary.json"
     done = summary_path.is_file() and json.loads(summary_path.read_text()).get("env_steps", 0)
-    flat = done and FlatStop(cfg, method_for(cfg).flat_metric, run_dir, resumed=True).flat
-    if done and (done >= cfg.total_env_steps or flat):
+    if done and done >= cfg.total_env_steps:
+        return "finished"
+    if done and FlatStop(cfg, method_for(cfg).flat_metric, run_dir, resumed=True).flat:  # short of it, flat
         return "finished"
     return "resumable" if list_checkpoints(run_dir) else "new"
 

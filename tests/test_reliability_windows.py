@@ -271,6 +271,45 @@ def test_export_never_writes_into_a_run_directory_even_with_force(finished, tmp_
     assert _tree_bytes(other) == before
 
 
+@pytest.mark.parametrize("stage", ["model", "config"])
+def test_an_export_stopped_midway_leaves_no_half_run(finished, tmp_path, capsys, monkeypatch, stage):
+    # config.json is what makes a directory a run (holds_run): it is written last, atomically, so an
+    # export killed before it ends leaves files that are not a run, and the same command with
+    # --force writes a whole one over them (a half run with config.json and no model would be
+    # refused by every later export and by every command that loads it)
+    from dads import checkpoint
+    from dads.cli import main
+
+    out = tmp_path / "out"
+    real_save, real_atomic = checkpoint.save, checkpoint.atomic_write_bytes
+
+    def save(path, *args, **kwargs):
+        if stage == "model":
+            raise _Killed
+        return real_save(path, *args, **kwargs)
+
+    def torn(f):  # killed while it writes config.json
+        f.write(b'{"alg')
+        raise _Killed
+
+    def atomic(path, write):
+        return real_atomic(path, torn if stage == "config" and Path(path).name == "config.json" else write)
+
+    monkeypatch.setattr(checkpoint, "save", save)
+    monkeypatch.setattr(checkpoint, "atomic_write_bytes", atomic)
+    with pytest.raises(_Killed):
+        main(["export", "--run", str(finished), "--out", str(out)])
+    monkeypatch.undo()
+    capsys.readouterr()
+    assert not (out / "config.json").exists()
+    assert main(["export", "--run", str(finished), "--out", str(out), "--force"]) == 0
+    capsys.readouterr()
+    from dads.runs import load_run
+
+    assert load_run(out).meta["iteration"] == 2
+    assert json.loads((out / "config.json").read_text())["run_dir"] == str(out)
+
+
 def test_export_into_an_existing_non_empty_directory_needs_force(finished, tmp_path, capsys):
     from dads.cli import main
 

@@ -30,7 +30,7 @@ import jax
 from dads import checkpoint
 from dads.config import ConfigError, TrainConfig
 from dads.envs import EnvSpec
-from dads.jsonio import write_json
+from dads.jsonio import dumps
 from dads.method import method_for
 from dads.metrics import truncate_metrics
 from dads.run_files import holds_run, load_config_file, load_env_spec_file
@@ -213,9 +213,6 @@ def export_run(run_dir: str | Path, out_dir: str | Path, checkpoint: str | Path 
             shutil.copyfile(run_dir / name, out_dir / name)
     if checkpoint is not None and (out_dir / "metrics.csv").is_file():
         truncate_metrics(out_dir, int(run.meta["iteration"]))
-    # its own config.json names its own directory, not the one it was trained in (maybe on another machine)
-    saved = json.loads((run_dir / "config.json").read_text())
-    write_json(out_dir / "config.json", {**saved, "run_dir": str(out_dir)}, sort_keys=True)
     tree = _inference_tree(run.models, run.sac_state, run.skill_state)
     meta = {k: run.meta[k] for k in ("iteration", "env_steps", "episodes") if k in run.meta}
     config = run.meta.get("config")
@@ -224,6 +221,12 @@ def export_run(run_dir: str | Path, out_dir: str | Path, checkpoint: str | Path 
     source = str(run_dir) if checkpoint is None else str(Path(checkpoint))
     meta.update(config=config, env_spec=run.meta.get("env_spec"), exported_from=source)
     _checkpoints.save(out_dir / MODEL_FILE, tree, meta)
+    # config.json, which makes the directory a run (``holds_run``), last and atomically: an export
+    # stopped before this line leaves no half run. It names its own directory, not the one it was
+    # trained in (maybe on another machine).
+    saved = json.loads((run_dir / "config.json").read_text())
+    text = dumps({**saved, "run_dir": str(out_dir)}, sort_keys=True).encode()
+    _checkpoints.atomic_write_bytes(out_dir / "config.json", lambda f: f.write(text))
     return out_dir / MODEL_FILE
 
 

@@ -90,3 +90,24 @@ def test_truncating_metrics_keeps_the_runs_own_columns(tmp_path, columns):
     truncate_metrics(tmp_path, 2)
     rows = list(csv.DictReader(open(tmp_path / "metrics.csv")))
     assert list(rows[0]) == columns and [r["iteration"] for r in rows] == ["1", "2"]
+
+
+@pytest.mark.parametrize("method", ["dads", "diayn", "mbrl"])
+def test_the_jitted_init_of_a_run_gives_the_op_by_op_numbers_exactly(method):
+    """Training starts from ``Models.init_fast`` (one jitted program, seconds faster to start),
+    so a seed must give exactly the parameters the op-by-op ``init`` gave earlier runs (SAC, skill
+    dynamics, discriminator, ensemble; GCRL's SAC is the same module on a goal input)."""
+    import dataclasses
+
+    from dads.config import preset_config
+    from dads.envs import EnvSpec
+    from dads.runs import Models
+
+    cfg = preset_config("ant-xy-offpolicy")
+    cfg = dataclasses.replace(cfg, hidden=32, **({} if method == "dads" else {"algorithm": method}))
+    models = Models.build(cfg, EnvSpec("ant", 31, 8, (0, 1), (0, 1)))
+    eager, jitted = models.init(jax.random.PRNGKey(3)), models.init_fast(jax.random.PRNGKey(3))
+    a, b = jax.tree_util.tree_leaves(eager), jax.tree_util.tree_leaves(jitted)
+    assert len(a) == len(b) > 10
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))

@@ -28,6 +28,42 @@ from dads.tasks import navigation_metrics, speed_floor_delta
 # ---- pure functions, hand-computed -----------------------------------------------------------
 
 
+def test_the_jitted_skill_quality_is_the_op_by_op_one():
+    """``skill_quality`` and ``discriminator_quality`` compute their means in one jitted program:
+    the same numbers as the functions they call, run op by op on the transitions of the steps
+    alive (a finished episode's later steps left out)."""
+    import jax
+
+    from dads.evaluation import skill_quality
+    from dads.intrinsic_reward import skill_rewards
+    from dads.methods.diayn import SkillDiscriminator, discriminator_quality
+    from dads.skill_dynamics import SkillDynamics
+
+    prior = SkillPrior("continuous", 2)
+    rng = np.random.default_rng(0)
+    traj = np.cumsum(rng.normal(size=(7, 3, 5)), axis=0).astype(np.float32)  # (T + 1, skills, obs)
+    alive = np.ones((7, 3), bool)
+    alive[4:, 1] = False  # skill 1's episode ended after 3 steps
+    skills = np.asarray(prior.grid(3), np.float32)[:3]
+    dyn = SkillDynamics(input_dims=(2, 3, 4), target_dims=(0, 1), skill_dim=2, hidden=16)
+    disc = SkillDiscriminator(input_dims=(0, 1), skill_dim=2, hidden=16, discrete=False)
+    d_state, c_state = jax.jit(dyn.init)(jax.random.PRNGKey(1)), jax.jit(disc.init)(jax.random.PRNGKey(2))
+    key = jax.random.PRNGKey(3)
+    got = skill_quality(dyn, d_state, prior, traj, alive, skills, 6, key, (0, 1))
+    got_d = discriminator_quality(disc, c_state, traj, alive, skills, (0, 1))
+    # op by op, on the 6 + 3 + 6 transitions alive
+    mask = alive[1:].reshape(-1)
+    o, n = traj[:-1].reshape(-1, 5)[mask], traj[1:].reshape(-1, 5)[mask]
+    z = np.broadcast_to(skills, (6, 3, 2)).reshape(-1, 2)[mask]
+    assert len(o) == 15
+    reward, _ = skill_rewards(lambda a, b, c: dyn.log_prob(d_state, a, b, c), o, z, n, key, prior, 6, "code")
+    err = np.linalg.norm(np.asarray(dyn.predict(d_state, o, z)) - n[:, :2], axis=-1)
+    assert got["eval_reward"] == pytest.approx(float(np.mean(reward)), rel=1e-5)
+    assert got["eval_prediction_error"] == pytest.approx(float(err.mean()), rel=1e-5)
+    assert got_d["eval_reward"] == pytest.approx(float(np.mean(disc.rewards(c_state, n, z, o)[0])), rel=1e-5)
+    assert got["eval_distinctness"] == got_d["eval_distinctness"] > 0
+
+
 def test_sector_coverage_counts_sectors_seen_from_the_start():
     start = np.array([[1.0, 1.0]] * 6)
     disp = np.array([[6.0, 0.0],     # 0 deg: sector 0

@@ -19,6 +19,8 @@ discrete skill), so that the old numbers stay comparable.
 
 from __future__ import annotations
 
+from functools import partial
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -75,15 +77,24 @@ def skill_quality(dyn, dyn_state, prior, traj, alive, skills, num_alt: int, key,
     n = jnp.asarray(nxt.reshape(-1, nxt.shape[-1])[mask])
     z_all = np.broadcast_to(skills, obs.shape[:2] + skills.shape[-1:])
     z = jnp.asarray(z_all.reshape(-1, skills.shape[-1])[mask])
+    reward, err = _reward_and_error(dyn, prior, num_alt, dyn_state, o, z, n, key)
+    return {
+        "eval_reward": float(reward),
+        "eval_distinctness": distinctness(traj[-1][:, list(xy_dims)]),
+        "eval_prediction_error": float(err),
+    }
+
+
+@partial(jax.jit, static_argnums=(0, 1, 2))
+def _reward_and_error(dyn, prior, num_alt: int, dyn_state, o, z, n, key) -> tuple[jax.Array, jax.Array]:
+    """Mean code-form reward and mean one-step prediction error of ``skill_quality``, one jitted
+    program (op by op, each of its dozens of operations was compiled on its own: ~4 s of a tiny
+    run's start, ~1.5 s warm)."""
     log_prob = lambda a, b, c: dyn.log_prob(dyn_state, a, b, c)  # noqa: E731
     reward, _ = skill_rewards(log_prob, o, z, n, key, prior, num_alt, "code")
     pred = dyn.predict(dyn_state, o, z)
     err = jnp.linalg.norm(pred - n[:, jnp.asarray(dyn.target_dims)], axis=-1)
-    return {
-        "eval_reward": float(jnp.mean(reward)),
-        "eval_distinctness": distinctness(traj[-1][:, list(xy_dims)]),
-        "eval_prediction_error": float(jnp.mean(err)),
-    }
+    return jnp.mean(reward), jnp.mean(err)
 
 
 def distinctness(points: np.ndarray) -> float:

@@ -254,7 +254,7 @@ def load_run(run_dir: str | Path, checkpoint: str | Path | None = None) -> Loade
     if checkpoint is not None:
         if not Path(checkpoint).is_file():
             raise _checkpoints.CheckpointError(f"checkpoint {checkpoint}: no such file")
-        tree, meta, _ = _checkpoints.load(Path(checkpoint), models.init(jax.random.PRNGKey(0)))
+        tree, meta, _ = _checkpoints.load(Path(checkpoint), models.init_fast(jax.random.PRNGKey(0)))
         return LoadedRun(models, tree.get("sac"), tree.get(models.skill_key), meta)
     if not list_checkpoints(run_dir) and (run_dir / MODEL_FILE).is_file():  # an exported run
         full = models.init_fast(jax.random.PRNGKey(0))

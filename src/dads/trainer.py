@@ -236,7 +236,7 @@ def _train(cfg: TrainConfig, method: Method, resume: bool, stack: contextlib.Exi
         resume_at(run_dir, iteration, list(method.columns), env_steps)
         record_resume(run_dir, iteration, env_steps, changes)
     else:
-        state = models.init(jax.random.PRNGKey(cfg.seed))
+        state = models.init_fast(jax.random.PRNGKey(cfg.seed))  # the same numbers as op-by-op init (tested)
         sac_state, skill_state, key = state["sac"], state.get(models.skill_key), state["key"]
         iteration = env_steps = episodes = 0
     flat = FlatStop(cfg, method.flat_metric, run_dir, resume)  # --stop-when-flat

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import partial
 
 import flax.linen as nn
 import jax
@@ -189,9 +190,14 @@ def discriminator_quality(disc, disc_state, traj, alive, skills, xy_dims) -> dic
     o = jnp.asarray(traj[:-1].reshape(-1, nxt.shape[-1])[mask])
     z_all = np.broadcast_to(skills, nxt.shape[:2] + skills.shape[-1:])
     z = jnp.asarray(z_all.reshape(-1, skills.shape[-1])[mask])
-    reward, _ = disc.rewards(disc_state, n, z, o)
-    return {"eval_reward": float(jnp.mean(reward)),
+    return {"eval_reward": float(_mean_reward(disc, disc_state, n, z, o)),
             "eval_distinctness": distinctness(traj[-1][:, list(xy_dims)])}  # fmt: skip
+
+
+@partial(jax.jit, static_argnums=0)
+def _mean_reward(disc, disc_state, next_obs, skill, obs) -> jax.Array:
+    """The mean DIAYN reward of ``discriminator_quality`` as one jitted program (not op by op)."""
+    return jnp.mean(disc.rewards(disc_state, next_obs, skill, obs)[0])
 
 
 def validate(cfg: TrainConfig) -> None:

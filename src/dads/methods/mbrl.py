@@ -297,7 +297,7 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], 
             resume_at(run_dir, iteration, MBRL_COLUMNS, env_steps)
             record_resume(run_dir, iteration, env_steps, changes)
         else:
-            init = models.init(jax.random.PRNGKey(cfg.seed))
+            init = models.init_fast(jax.random.PRNGKey(cfg.seed))
             state, key = init["model"], init["key"]
             iteration = env_steps = episodes = 0
         flat = FlatStop(cfg, METHOD.flat_metric, run_dir, resume)  # --stop-when-flat

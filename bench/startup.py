@@ -1,0 +1,77 @@
+"""Start-up of a tiny `dads train` (300 env steps: almost all of it is import, compilation,
+initialisation and the final evaluation), cold (no compilation cache) and warm (the CLI's cache
+filled by the run before), for this checkout and, with ``--baseline SRC``, for another checkout's
+``src`` (e.g. a `git worktree` of an older commit) measured in the same call, alternating.
+
+    python bench/startup.py [--preset ant-xy-offpolicy] [--repeats 2] [--baseline /tmp/base/src]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from _common import die, save
+
+TINY = ["--total-env-steps", "300", "--collect-steps", "100", "--initial-collect-steps", "100",
+        "--dynamics-steps", "2", "--agent-steps", "2", "--batch-size", "32", "--num-alt-skills", "8",
+        "--eval-skills", "4", "--episode-length", "60", "--no-progress"]  # fmt: skip
+HERE = Path(__file__).resolve().parents[1] / "src"
+
+
+def _run(src: Path, preset: str, cache: str, run_dir: Path) -> tuple[float, float]:
+    """(wall s, CPU s of the child) of one tiny training run with ``src`` first on the path."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")}
+    env.update(PYTHONPATH=str(src), DADS_JAX_CACHE=cache, MPLBACKEND="Agg")
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    argv = [sys.executable, "-m", "dads.cli", "train", "--preset", preset, "--run-dir", str(run_dir), *TINY]
+    r = subprocess.run(argv, capture_output=True, text=True, env=env)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if r.returncode != 0:
+        raise SystemExit(f"the run of {src} failed: {r.stderr[-2000:]}")
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--preset", default="ant-xy-offpolicy")
+    p.add_argument("--repeats", type=int, default=2)
+    p.add_argument("--baseline", type=Path, default=None, help="another checkout's src directory")
+    a = p.parse_args()
+    if a.baseline is not None and not (a.baseline / "dads" / "cli.py").is_file():
+        die("startup.py", f"--baseline {a.baseline}: not a src directory with dads/cli.py")
+    srcs = {"this": HERE, **({"baseline": a.baseline} if a.baseline else {})}
+    times: dict[str, dict[str, list]] = {n: {"cold": [], "warm": []} for n in srcs}
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(a.repeats):
+            for name, src in srcs.items():
+                times[name]["cold"].append(_run(src, a.preset, "off", Path(tmp) / f"{name}-c{i}"))
+                cache = Path(tmp) / f"cache-{name}-{i}"
+                _run(src, a.preset, str(cache), Path(tmp) / f"{name}-f{i}")  # fills the cache
+                times[name]["warm"].append(_run(src, a.preset, str(cache), Path(tmp) / f"{name}-w{i}"))
+    result = {"preset": a.preset, "repeats": a.repeats}
+    for name in srcs:
+        for kind in ("cold", "warm"):
+            walls, cpus = zip(*times[name][kind], strict=True)
+            result[f"{name}_{kind}_wall_s"] = statistics.median(walls)
+            result[f"{name}_{kind}_cpu_s"] = statistics.median(cpus)
+            wall, cpu = statistics.median(walls), statistics.median(cpus)
+            print(f"{name:8s} {kind}: {wall:5.1f} s wall, {cpu:5.1f} s CPU (median of {a.repeats})")
+    if a.baseline:
+        for kind in ("cold", "warm"):
+            result[f"{kind}_wall_ratio"] = result[f"baseline_{kind}_wall_s"] / result[f"this_{kind}_wall_s"]
+            print(f"{kind}: {result[f'{kind}_wall_ratio']:.2f}x faster than the baseline")
+    save("startup", result)
+
+
+if __name__ == "__main__":
+    main()

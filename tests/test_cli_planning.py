@@ -8,7 +8,7 @@ import imageio.v2 as imageio
 import jax
 import numpy as np
 import pytest
-from cli_helpers import TINY, dads, one_line_error
+from cli_helpers import TINY, dads, one_line_error, refused
 
 from dads.protocols import PROTOCOLS
 
@@ -124,23 +124,25 @@ def test_analyze_writes_every_figure_with_its_data(runs):
         assert float(e["speed"]) == pytest.approx(float(e["distance"]) / 15, abs=1e-4)
 
 
-def test_clear_errors(runs, tmp_path):
+def test_clear_errors(runs, tmp_path, capsys):
     empty = tmp_path / "empty"
     empty.mkdir()
+    # one in a subprocess (what a user sees: the status and stderr of the process), the rest
+    # in-process (``refused``: the same status and one line, without a JAX start-up per case)
     assert one_line_error(dads("plan", "--run", empty, "--goal", "1,1"), "not a dads run directory")
     no_ckpt = tmp_path / "no_ckpt"
     no_ckpt.mkdir()
     for name in ("config.json", "env_spec.json"):
         (no_ckpt / name).write_text((runs / "point-mass" / name).read_text())
-    assert one_line_error(dads("plan", "--run", no_ckpt, "--goal", "1,1"), "no checkpoints")
-    assert one_line_error(dads("plan", "--run", runs / "point-mass", "--goal", "1;1"), "--goal")
-    assert one_line_error(dads("plan", "--run", tmp_path / "nope", "--goal", "1,1"), "no such run")
-    assert one_line_error(dads("evaluate", "--run", runs / "point-mass", "--protocol", "paper-goals",
-                               "--seeds", "0"), "--seeds")  # fmt: skip
-    assert one_line_error(dads("analyze", "--run", runs / "point-mass", "--steps", "-1"), "--steps")
+    assert refused(capsys, "no checkpoints", "plan", "--run", no_ckpt, "--goal", "1,1")
+    assert refused(capsys, "--goal", "plan", "--run", runs / "point-mass", "--goal", "1;1")
+    assert refused(capsys, "no such run", "plan", "--run", tmp_path / "nope", "--goal", "1,1")
+    assert refused(capsys, "--seeds", "evaluate", "--run", runs / "point-mass", "--protocol", "paper-goals",
+                   "--seeds", "0")  # fmt: skip
+    assert refused(capsys, "--steps", "analyze", "--run", runs / "point-mass", "--steps", "-1")
 
 
-def test_export_writes_a_small_plan_only_run(runs, tmp_path):
+def test_export_writes_a_small_plan_only_run(runs, tmp_path, capsys):
     out = tmp_path / "exported"
     r = dads("export", "--run", runs / "ant-xy-offpolicy", "--out", out)
     assert r.returncode == 0, r.stderr[-2000:]
@@ -158,5 +160,5 @@ def test_export_writes_a_small_plan_only_run(runs, tmp_path):
     r = dads("plan", "--run", out, "--goal", "3,3", "--steps", "10", "--out", tmp_path / "p")
     assert r.returncode == 0, r.stderr[-2000:]
     # but it cannot be resumed: one clear line
-    assert one_line_error(dads("train", "--resume", out, "--no-progress"), "no checkpoints")
-    assert one_line_error(dads("export", "--run", out, "--out", out), "--out")
+    assert refused(capsys, "no checkpoints", "train", "--resume", out, "--no-progress")
+    assert refused(capsys, "--out", "export", "--run", out, "--out", out)

@@ -242,10 +242,10 @@ def test_analyze_compare_dads_and_diayn(tmp_path, capsys):
     disc = tmp_path / "discrete"
     assert main(["train", "--run-dir", str(disc), "--skill-type", "discrete", "--skill-dim", "3", *TINY]) == 0
     capsys.readouterr()
-    mixed = tmp_path / "mixed"
-    r = dads("analyze", "--compare", runs[0], disc, "--steps", "10", "--labels", "c,d", "--out", mixed)
-    assert r.returncode == 0, r.stderr[-2000:]
-    got = json.loads(r.stdout)
+    mixed = tmp_path / "mixed"  # in-process (the subprocess is the call above)
+    assert main(["analyze", "--compare", str(runs[0]), str(disc), "--steps", "10", "--labels", "c,d",
+                 "--out", str(mixed)]) == 0  # fmt: skip
+    got = json.loads(capsys.readouterr().out)
     assert set(got["final_normalised_std"]) == {"c", "d"}
     assert got["skill_variance_protocol"] == "20 skills x 10 rollouts; 3 skills x 10 rollouts"
     assert (mixed / "traces.png").stat().st_size > 1000

@@ -4,6 +4,11 @@ filled by the run before), for this checkout and, with ``--baseline SRC``, for a
 ``src`` (e.g. a `git worktree` of an older commit) measured in the same call, alternating.
 
     python bench/startup.py [--preset ant-xy-offpolicy] [--repeats 2] [--baseline /tmp/base/src]
+                            [--baseline-path DIR]
+
+``--baseline-path DIR`` puts DIR before the baseline's ``src`` on its PYTHONPATH, e.g. packages of
+other versions (``pip install --target DIR --no-deps ml_dtypes==0.7.0``); ``--baseline`` defaults
+to this checkout's ``src`` then.
 """
 
 from __future__ import annotations
@@ -26,10 +31,10 @@ TINY = ["--total-env-steps", "300", "--collect-steps", "100", "--initial-collect
 HERE = Path(__file__).resolve().parents[1] / "src"
 
 
-def _run(src: Path, preset: str, cache: str, run_dir: Path) -> tuple[float, float]:
-    """(wall s, CPU s of the child) of one tiny training run with ``src`` first on the path."""
+def _run(src: str, preset: str, cache: str, run_dir: Path) -> tuple[float, float]:
+    """(wall s, CPU s of the child) of one tiny training run with ``src`` (a PYTHONPATH) first."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")}
-    env.update(PYTHONPATH=str(src), DADS_JAX_CACHE=cache, MPLBACKEND="Agg")
+    env.update(PYTHONPATH=src, DADS_JAX_CACHE=cache, MPLBACKEND="Agg")
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     argv = [sys.executable, "-m", "dads.cli", "train", "--preset", preset, "--run-dir", str(run_dir), *TINY]
@@ -46,10 +51,17 @@ def main() -> None:
     p.add_argument("--preset", default="ant-xy-offpolicy")
     p.add_argument("--repeats", type=int, default=2)
     p.add_argument("--baseline", type=Path, default=None, help="another checkout's src directory")
+    p.add_argument("--baseline-path", type=Path, default=None,
+                   help="a directory put before the baseline's src on its PYTHONPATH")
     a = p.parse_args()
+    if a.baseline_path is not None and a.baseline is None:
+        a.baseline = HERE
     if a.baseline is not None and not (a.baseline / "dads" / "cli.py").is_file():
         die("startup.py", f"--baseline {a.baseline}: not a src directory with dads/cli.py")
-    srcs = {"this": HERE, **({"baseline": a.baseline} if a.baseline else {})}
+    if a.baseline_path is not None and not a.baseline_path.is_dir():
+        die("startup.py", f"--baseline-path {a.baseline_path}: not a directory")
+    base = os.pathsep.join(str(x) for x in (a.baseline_path, a.baseline) if x is not None)
+    srcs = {"this": str(HERE), **({"baseline": base} if a.baseline else {})}
     times: dict[str, dict[str, list]] = {n: {"cold": [], "warm": []} for n in srcs}
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(a.repeats):
@@ -58,7 +70,7 @@ def main() -> None:
                 cache = Path(tmp) / f"cache-{name}-{i}"
                 _run(src, a.preset, str(cache), Path(tmp) / f"{name}-f{i}")  # fills the cache
                 times[name]["warm"].append(_run(src, a.preset, str(cache), Path(tmp) / f"{name}-w{i}"))
-    result = {"preset": a.preset, "repeats": a.repeats}
+    result = {"preset": a.preset, "repeats": a.repeats, "baseline": srcs.get("baseline")}
     for name in srcs:
         for kind in ("cold", "warm"):
             walls, cpus = zip(*times[name][kind], strict=True)

@@ -107,6 +107,26 @@ def test_discriminator_noise_is_the_input_plus_sigma_times_a_seeded_normal():
     np.testing.assert_array_equal(noisy.rewards(s_noisy, nxt, z)[0], base.rewards(s_noisy, nxt, z)[0])
 
 
+def test_annealed_discriminator_noise_goes_linearly_from_sigma_to_the_final_std():
+    disc = SkillDiscriminator(input_dims=(0, 1), skill_dim=4, hidden=8, discrete=True, input_noise=1.0,
+                              noise_seed=3, noise_final=9.0, noise_anneal_updates=8)  # fmt: skip
+    # std 1 + 8 * min(1, k / 8): 1 at the first update, 2 at the second, 5 halfway, 9 from update 8 on
+    for k, want in ((0, 1.0), (1, 2.0), (4, 5.0), (8, 9.0), (20, 9.0)):
+        assert float(disc.noise_std(jnp.asarray(k))) == pytest.approx(want, rel=1e-6)
+    state = disc.init(jax.random.PRNGKey(0))
+    rng = np.random.default_rng(0)
+    nxt = jnp.asarray(rng.normal(size=(64, 3)), jnp.float32)
+    z, w = jnp.eye(4)[rng.integers(0, 4, 64)], jnp.ones(64)
+    for k in range(5):  # the update at count k draws std(k) * eps(k), eps from fold_in(key 3, k)
+        eps = jax.random.normal(jax.random.fold_in(jax.random.PRNGKey(3), k), (64, 2))
+        np.testing.assert_allclose(disc.training_noise(state.opt_state, (64, 2)), (1.0 + k) * eps, rtol=1e-5)
+        state, _ = disc.update(state, nxt, z, nxt, w)
+    # annealing from 0 adds noise too (the constant-noise path would have none)
+    from_zero = dataclasses.replace(disc, input_noise=0.0)
+    assert from_zero.noisy and float(from_zero.noise_std(jnp.asarray(4))) == pytest.approx(4.5)
+    assert not dataclasses.replace(disc, input_noise=0.0, noise_final=None).noisy
+
+
 def test_a_displacement_discriminator_reads_s_prime_minus_s():
     base = SkillDiscriminator(input_dims=(0, 1), skill_dim=4, hidden=8, discrete=True)
     delta = dataclasses.replace(base, input_delta=True)
@@ -135,6 +155,13 @@ def test_the_discriminator_is_the_one_the_config_asks_for():
         disc = discriminator_for(cfg, spec)
         assert (disc.input_delta, disc.input_noise, disc.noise_seed) == (delta == "delta", noise, seed)
         assert (disc.lr, disc.hidden, disc.input_dims) == (cfg.dynamics_lr, cfg.hidden, (0, 1))
+        assert disc.noise_final is None
+    # point-mass-diayn: 16 updates per 400 env steps, so 1000 env steps of annealing = 40 updates
+    cfg = preset_config("point-mass-diayn", discriminator_noise=0.5, discriminator_noise_final=4.0,
+                        discriminator_noise_anneal_steps=1000).validate()  # fmt: skip
+    assert (cfg.dynamics_steps, cfg.collect_steps) == (16, 400)
+    disc = discriminator_for(cfg, spec)
+    assert (disc.input_noise, disc.noise_final, disc.noise_anneal_updates) == (0.5, 4.0, 40)
 
 
 @pytest.mark.parametrize("separation,accuracy", [(0.1, (0.35, 0.65)), (6.0, (0.95, 1.0))])
@@ -174,6 +201,13 @@ def test_diayn_config():
         preset_config("point-mass-diayn", discriminator_noise=-0.5).validate()
     with pytest.raises(ConfigError, match="a DADS run has no discriminator"):
         preset_config("point-mass", discriminator_noise=1.0).validate()
+    with pytest.raises(ConfigError, match="--discriminator-noise-final is DIAYN's"):
+        preset_config("point-mass", discriminator_noise_final=1.0).validate()
+    with pytest.raises(ConfigError, match="--discriminator-noise-final must be >= 0"):
+        preset_config("point-mass-diayn", discriminator_noise_final=-1.0).validate()
+    with pytest.raises(ConfigError, match="--discriminator-noise-anneal-steps must be >= 1"):
+        preset_config("point-mass-diayn", discriminator_noise_final=2.0,
+                      discriminator_noise_anneal_steps=0).validate()  # fmt: skip
     delta = preset_config("point-mass-diayn", discriminator_input="delta").validate()
     assert delta.discriminator_input == "delta"
     with pytest.raises(ConfigError, match="--discriminator-input must be 'state' or 'delta'"):

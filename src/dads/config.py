@@ -118,6 +118,17 @@ class TrainConfig:
     discriminator's input while it is trained, in the input's units (metres of x-y under the x-y
     prior). Skills that end closer together than this cannot be told apart, so DIAYN's reward
     grows with how far the skills separate; 0 (default) is DIAYN as published."""
+    discriminator_noise_final: float = 0.0
+    """DIAYN only (opt-in): anneal the discriminator's input noise linearly from
+    --discriminator-noise at its first update to this std at the end of
+    --discriminator-noise-anneal-steps env steps of training, and hold it there: skills first
+    separate by a little, then must keep separating to stay distinguishable. 0 (default): no
+    annealing, the noise stays at --discriminator-noise."""
+    discriminator_noise_anneal_steps: int = 1_000_000
+    """DIAYN with --discriminator-noise-final only: the env steps of training (after the initial
+    collection) over which the noise is annealed; the discriminator makes --dynamics-steps updates
+    per --collect-steps env steps, so the annealing ends at update
+    anneal_steps * dynamics_steps / collect_steps."""
 
     # ---- intrinsic reward --------------------------------------------------------------------
     num_alt_skills: int = 100
@@ -231,6 +242,12 @@ class TrainConfig:
                               f"{self.discriminator_input!r}")  # fmt: skip
         if not self.discriminator_noise >= 0.0:
             raise ConfigError(f"--discriminator-noise must be >= 0, got {self.discriminator_noise}")
+        if not self.discriminator_noise_final >= 0.0:
+            raise ConfigError("--discriminator-noise-final must be >= 0, got "
+                              f"{self.discriminator_noise_final}")  # fmt: skip
+        if self.discriminator_noise_final and self.discriminator_noise_anneal_steps < 1:
+            raise ConfigError("--discriminator-noise-anneal-steps must be >= 1, got "
+                              f"{self.discriminator_noise_anneal_steps}")  # fmt: skip
         if not self.is_clip >= 1.0:
             raise ConfigError(f"--is-clip (eps) must be >= 1, got {self.is_clip}")
         if self.skill_type not in ("continuous", "discrete"):

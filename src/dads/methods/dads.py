@@ -41,8 +41,11 @@ def no_goal_fields(cfg: TrainConfig) -> None:
 
 def validate(cfg: TrainConfig) -> None:
     no_goal_fields(cfg)
-    if cfg.discriminator_noise or cfg.discriminator_input != "state":
-        flag = "--discriminator-noise" if cfg.discriminator_noise else "--discriminator-input"
+    used = [flag for flag, on in (("--discriminator-noise", cfg.discriminator_noise),
+                                  ("--discriminator-noise-final", cfg.discriminator_noise_final),
+                                  ("--discriminator-input", cfg.discriminator_input != "state")) if on]
+    if used:
+        flag = used[0]
         raise ConfigError(f"{flag} is DIAYN's (its skill discriminator's input); a DADS run has no "
                           "discriminator")  # fmt: skip
 

@@ -17,6 +17,9 @@ log q(z | s') - log p(z) replaces the DADS reward in the same trainer loop.
   apart and the reward grows with how far they separate; eps is drawn from the run's seed folded
   with the discriminator's step count (its Adam count), so a resumed run continues the same
   draws and checkpoints keep their format. The reward reads the noise-free s';
+- opt-in ``--discriminator-noise-final SIGMA1`` (with ``--discriminator-noise-anneal-steps T``): the
+  noise std goes linearly from SIGMA at the first update to SIGMA1 at update K = T *
+  dynamics_steps / collect_steps (the updates of T env steps of training) and stays there;
 - the reward is recomputed with the current discriminator for every SAC batch;
 - evaluation as DADS's (a grid of skills, and the coverage grid for ``eval_coverage`` and
   ``eval_speed``), with ``eval_reward`` the DIAYN reward and no prediction error; its runs
@@ -98,6 +101,10 @@ class SkillDiscriminator:
     input_delta: bool = False
     """Read s' - s in ``input_dims`` (the step's displacement) instead of s'."""
     noise_seed: int = 0
+    noise_final: float | None = None
+    """With annealing: the noise std from update ``noise_anneal_updates`` on (None: constant)."""
+    noise_anneal_updates: int = 1
+    """The update count at which the annealed noise reaches ``noise_final``."""
 
     @property
     def net(self) -> DiscriminatorNet:
@@ -124,11 +131,23 @@ class SkillDiscriminator:
             raise ValueError("a displacement discriminator needs s as well as s'")
         return next_obs[..., dims] - obs[..., dims]
 
+    @property
+    def noisy(self) -> bool:
+        return self.input_noise > 0 or bool(self.noise_final)
+
+    def noise_std(self, step: jax.Array) -> jax.Array:
+        """The training noise's std at update ``step`` (the Adam count): ``input_noise``, or with
+        annealing input_noise + (noise_final - input_noise) * min(1, step / noise_anneal_updates)."""
+        if self.noise_final is None:
+            return jnp.asarray(self.input_noise, jnp.float32)
+        frac = jnp.minimum(1.0, step / self.noise_anneal_updates)
+        return self.input_noise + (self.noise_final - self.input_noise) * frac
+
     def training_noise(self, opt_state: optax.OptState, shape: tuple[int, ...]) -> jax.Array:
-        """The noise added to the inputs of the update at this step count: input_noise * eps."""
+        """The noise added to the inputs of the update at this step count: noise_std * eps."""
         step = optax.tree_utils.tree_get(opt_state, "count")
         key = jax.random.fold_in(jax.random.PRNGKey(self.noise_seed), step)
-        return self.input_noise * jax.random.normal(key, shape)
+        return self.noise_std(step) * jax.random.normal(key, shape)
 
     def _log_q(self, params, x: jax.Array, skill: jax.Array) -> tuple[jax.Array, jax.Array]:
         """(log q(z | x), 1[argmax q == z] for discrete skills, else zeros), x the input."""
@@ -157,7 +176,7 @@ class SkillDiscriminator:
         when ``input_noise`` > 0); ``obs`` (s) is read by ``input_delta`` only (the signature is the
         skill dynamics' update's, so that the trainer's first phase serves both)."""
         x = self.inputs(next_obs, obs)
-        if self.input_noise > 0:
+        if self.noisy:
             x = x + self.training_noise(state.opt_state, x.shape)
 
         def loss_fn(params):
@@ -176,9 +195,14 @@ def discriminator_for(cfg, spec) -> SkillDiscriminator:
     """The discriminator a config asks for: x-y of s' under the x-y prior, else s' without its
     global coordinates."""
     inputs = spec.xy_dims if cfg.xy_prior else spec.local_dims
+    anneal = {}
+    if cfg.discriminator_noise_final:
+        updates = cfg.discriminator_noise_anneal_steps * cfg.dynamics_steps / cfg.collect_steps
+        anneal = {"noise_final": cfg.discriminator_noise_final,
+                  "noise_anneal_updates": max(1, round(updates))}
     return SkillDiscriminator(tuple(inputs), cfg.skill_dim, cfg.hidden, cfg.skill_type == "discrete",
                               lr=cfg.dynamics_lr, input_noise=cfg.discriminator_noise, noise_seed=cfg.seed,
-                              input_delta=cfg.discriminator_input == "delta")  # fmt: skip
+                              input_delta=cfg.discriminator_input == "delta", **anneal)  # fmt: skip
 
 
 def discriminator_quality(disc, disc_state, traj, alive, skills, xy_dims) -> dict:

@@ -41,11 +41,10 @@ def no_goal_fields(cfg: TrainConfig) -> None:
 
 def validate(cfg: TrainConfig) -> None:
     no_goal_fields(cfg)
-    used = [flag for flag, on in (("--discriminator-noise", cfg.discriminator_noise),
-                                  ("--discriminator-noise-final", cfg.discriminator_noise_final),
-                                  ("--discriminator-input", cfg.discriminator_input != "state")) if on]
-    if used:
-        flag = used[0]
+    flag = next((f for f, on in (("--discriminator-noise", cfg.discriminator_noise),
+                                 ("--discriminator-noise-final", cfg.discriminator_noise_final),
+                                 ("--discriminator-input", cfg.discriminator_input != "state")) if on), None)
+    if flag:
         raise ConfigError(f"{flag} is DIAYN's (its skill discriminator's input); a DADS run has no "
                           "discriminator")  # fmt: skip
 

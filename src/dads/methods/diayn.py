@@ -173,8 +173,8 @@ class SkillDiscriminator:
     def update(self, state: DiscriminatorState, obs: jax.Array, skill: jax.Array, next_obs: jax.Array,
                weights: jax.Array) -> tuple[DiscriminatorState, dict[str, jax.Array]]:  # fmt: skip
         """One Adam step on -mean(w * log q(z | x)), x the input of s' (plus the training noise
-        when ``input_noise`` > 0); ``obs`` (s) is read by ``input_delta`` only (the signature is the
-        skill dynamics' update's, so that the trainer's first phase serves both)."""
+        when ``noisy``: constant or annealed); ``obs`` (s) is read by ``input_delta`` only (the
+        signature is the skill dynamics' update's, so that the trainer's first phase serves both)."""
         x = self.inputs(next_obs, obs)
         if self.noisy:
             x = x + self.training_noise(state.opt_state, x.shape)

@@ -4,11 +4,12 @@ filled by the run before), for this checkout and, with ``--baseline SRC``, for a
 ``src`` (e.g. a `git worktree` of an older commit) measured in the same call, alternating.
 
     python bench/startup.py [--preset ant-xy-offpolicy] [--repeats 2] [--baseline /tmp/base/src]
-                            [--baseline-path DIR]
+                            [--baseline-path DIR] [--load RUN]
 
 ``--baseline-path DIR`` puts DIR before the baseline's ``src`` on its PYTHONPATH, e.g. packages of
 other versions (``pip install --target DIR --no-deps ml_dtypes==0.7.0``); ``--baseline`` defaults
-to this checkout's ``src`` then.
+to this checkout's ``src`` then. ``--load RUN`` times ``load_run(RUN)`` in a fresh process
+instead of a training run (a training run's directory or an exported one, e.g. pretrained/ant-xy).
 """
 
 from __future__ import annotations
@@ -31,13 +32,20 @@ TINY = ["--total-env-steps", "300", "--collect-steps", "100", "--initial-collect
 HERE = Path(__file__).resolve().parents[1] / "src"
 
 
-def _run(src: str, preset: str, cache: str, run_dir: Path) -> tuple[float, float]:
-    """(wall s, CPU s of the child) of one tiny training run with ``src`` (a PYTHONPATH) first."""
+def _run(src: str, preset: str, cache: str, run_dir: Path, load: Path | None = None) -> tuple[float, float]:
+    """(wall s, CPU s of the child) of one tiny training run with ``src`` (a PYTHONPATH) first,
+    or of loading the run ``load``."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")}
     env.update(PYTHONPATH=src, DADS_JAX_CACHE=cache, MPLBACKEND="Agg")
+    if load is not None:  # the CLI's cache, as a `dads plan` enables it
+        code = ("from dads.jax_cache import enable; enable(); from dads.runs import load_run; "
+                f"load_run({str(load)!r})")
+        argv = [sys.executable, "-c", code]
+    else:
+        argv = [sys.executable, "-m", "dads.cli", "train", "--preset", preset, "--run-dir", str(run_dir),
+                *TINY]  # fmt: skip
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    argv = [sys.executable, "-m", "dads.cli", "train", "--preset", preset, "--run-dir", str(run_dir), *TINY]
     r = subprocess.run(argv, capture_output=True, text=True, env=env)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -53,7 +61,10 @@ def main() -> None:
     p.add_argument("--baseline", type=Path, default=None, help="another checkout's src directory")
     p.add_argument("--baseline-path", type=Path, default=None,
                    help="a directory put before the baseline's src on its PYTHONPATH")
+    p.add_argument("--load", type=Path, default=None, help="time load_run(RUN) instead of a training run")
     a = p.parse_args()
+    if a.load is not None and not (a.load / "config.json").is_file():
+        die("startup.py", f"--load {a.load}: not a run directory (no config.json)")
     if a.baseline_path is not None and a.baseline is None:
         a.baseline = HERE
     if a.baseline is not None and not (a.baseline / "dads" / "cli.py").is_file():
@@ -66,11 +77,13 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(a.repeats):
             for name, src in srcs.items():
-                times[name]["cold"].append(_run(src, a.preset, "off", Path(tmp) / f"{name}-c{i}"))
-                cache = Path(tmp) / f"cache-{name}-{i}"
-                _run(src, a.preset, str(cache), Path(tmp) / f"{name}-f{i}")  # fills the cache
-                times[name]["warm"].append(_run(src, a.preset, str(cache), Path(tmp) / f"{name}-w{i}"))
-    result = {"preset": a.preset, "repeats": a.repeats, "baseline": srcs.get("baseline")}
+                cache = str(Path(tmp) / f"cache-{name}-{i}")
+                for kind, use, tag in (("cold", "off", "c"), (None, cache, "f"), ("warm", cache, "w")):
+                    t = _run(src, a.preset, use, Path(tmp) / f"{name}-{tag}{i}", a.load)
+                    if kind:  # (the "f" run only fills the cache)
+                        times[name][kind].append(t)
+    result = {"preset": a.preset, "repeats": a.repeats, "baseline": srcs.get("baseline"),
+              "load": None if a.load is None else str(a.load)}
     for name in srcs:
         for kind in ("cold", "warm"):
             walls, cpus = zip(*times[name][kind], strict=True)

@@ -18,7 +18,7 @@ os.environ.setdefault("RAY_worker_niceness", "0")
 # run takes 20 s cold and 7 s warm. The workers share it, so one may read an entry another is
 # still writing: JAX then finds the stream truncated, warns and compiles instead (nothing wrong is
 # loaded). Tests that SIGKILL a process start it without this cache (`cli_helpers.no_jax_cache_env`),
-# so no torn entry is ever left behind.
+# so no torn entry is left behind (a process stopped by SIGINT/SIGTERM finishes the entry it writes).
 _JAX_CACHE = None
 if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     _worker = os.environ.get("PYTEST_XDIST_WORKER", "main")

@@ -111,3 +111,8 @@ def test_the_jitted_init_of_a_run_gives_the_op_by_op_numbers_exactly(method):
     assert len(a) == len(b) > 10
     for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    template = models.template()  # what loading a run reads a checkpoint into: the same tree, no values
+    assert jax.tree_util.tree_structure(template) == jax.tree_util.tree_structure(jitted)
+    shapes = [(t.shape, t.dtype) for t in jax.tree_util.tree_leaves(template)]
+    assert shapes == [(y.shape, y.dtype) for y in b]
+    assert all(isinstance(t, jax.ShapeDtypeStruct) for t in jax.tree_util.tree_leaves(template))

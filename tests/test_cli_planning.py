@@ -142,7 +142,7 @@ def test_clear_errors(runs, tmp_path, capsys):
     assert refused(capsys, "--steps", "analyze", "--run", runs / "point-mass", "--steps", "-1")
 
 
-def test_export_writes_a_small_plan_only_run(runs, tmp_path, capsys):
+def test_export_writes_a_small_plan_only_run(runs, tmp_path, capsys, monkeypatch):
     out = tmp_path / "exported"
     r = dads("export", "--run", runs / "ant-xy-offpolicy", "--out", out)
     assert r.returncode == 0, r.stderr[-2000:]
@@ -150,9 +150,18 @@ def test_export_writes_a_small_plan_only_run(runs, tmp_path, capsys):
     full = max((runs / "ant-xy-offpolicy" / "checkpoints").glob("ckpt_*.npz"))
     assert (out / "model.npz").stat().st_size < full.stat().st_size / 3  # no critics, Adam, replay
     # the exported run plans and analyses like the original, with the same parameters
-    from dads.runs import load_run
+    from dads.runs import Models, load_run
 
+    def compiled_init(self, key):
+        raise AssertionError("loading a run compiled an initialisation (its template is shapes only)")
+
+    monkeypatch.setattr(Models, "init_fast", compiled_init)
     a, b = load_run(runs / "ant-xy-offpolicy"), load_run(out)
+    # what an exported run does not store is zeros: critics, the temperature's log, Adam states
+    unstored = (b.sac_state.critic, b.sac_state.target_critic, b.sac_state.log_alpha, b.sac_state.critic_opt,
+                b.sac_state.actor_opt, b.dynamics_state.opt_state)  # fmt: skip
+    assert not any(np.any(np.asarray(x)) for x in jax.tree_util.tree_leaves(unstored))
+    assert any(np.any(np.asarray(x)) for x in jax.tree_util.tree_leaves(a.sac_state.critic))
     for x, y in ((a.sac_state.actor, b.sac_state.actor), (a.dynamics_state.params, b.dynamics_state.params),
                  (a.dynamics_state.batch_stats, b.dynamics_state.batch_stats)):  # fmt: skip
         for u, v in zip(jax.tree_util.tree_leaves(x), jax.tree_util.tree_leaves(y), strict=True):

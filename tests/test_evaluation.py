@@ -180,22 +180,24 @@ def test_keep_every_keeps_the_checkpoints_that_pass_a_multiple(kept_run):
     kept = list_kept(kept_run)
     assert [int(CKPT_RE.search(p.name).group(1)) for p in kept] == passing == [1, 3]  # 200 and 400 passed
     # no replay buffer in a kept checkpoint; the rotating ones of this off-policy run have it
-    import jax
-
     from dads.runs import load_run
 
-    template = load_run(kept_run).models.init(jax.random.PRNGKey(0))
+    template = load_run(kept_run).models.template()  # shapes only: what a checkpoint is read into
     assert checkpoint.load(kept[0], template)[2] == {}
     assert any(k.startswith("replay/") for k in checkpoint.load(list_checkpoints(kept_run)[0], template)[2])
 
 
-def test_a_kept_checkpoint_loads_and_plans(kept_run):
+def test_a_kept_checkpoint_loads_and_plans(kept_run, monkeypatch):
     import jax
 
     from dads.errors import CheckpointError
-    from dads.runs import list_kept, load_run
+    from dads.runs import Models, list_kept, load_run
     from dads.zero_shot import navigate
 
+    def compiled_init(self, key):
+        raise AssertionError("loading a trained run compiled an initialisation (a template is shapes)")
+
+    monkeypatch.setattr(Models, "init_fast", compiled_init)
     first = load_run(kept_run, checkpoint=list_kept(kept_run)[0])
     newest = load_run(kept_run)
     assert (first.meta["iteration"], first.meta["env_steps"]) == (1, 208)

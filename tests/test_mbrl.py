@@ -100,6 +100,23 @@ def test_the_model_learns_and_the_planner_reaches_goals_random_actions_do_not(ru
     assert s["results"]["dense/planner"]["delta"]["mean"] < 0.5  # random actions: ~1 (they diffuse)
 
 
+def test_an_exported_run_keeps_the_fitted_normaliser_and_std_bounds(runs, tmp_path):
+    """``dads export`` keeps everything of the ensemble but Adam's state: the normaliser fitted on
+    the data and the learned log-std bounds are what its predictions go through."""
+    import jax
+
+    from dads.runs import export_run
+
+    source = load_run(runs["weak-oracle"][0])
+    exported = load_run(export_run(runs["weak-oracle"][0], tmp_path / "exported").parent)
+    a, b = source.skill_state, exported.skill_state
+    assert np.asarray(a.norm.in_std).min() != 1.0  # fitted, not the initial identity
+    leaves = jax.tree_util.tree_leaves
+    for field in ("params", "log_std_min", "log_std_max", "norm"):
+        for u, v in zip(leaves(getattr(a, field)), leaves(getattr(b, field)), strict=True):
+            np.testing.assert_array_equal(u, v)
+
+
 def test_resume_continues_the_iterations_and_the_replay(runs, tmp_path):
     import shutil
 

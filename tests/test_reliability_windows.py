@@ -18,7 +18,7 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
-from cli_helpers import dads, no_jax_cache_env, refused
+from cli_helpers import dads, refused
 
 from dads import checkpoint
 from dads.config import preset_config
@@ -452,8 +452,9 @@ def test_a_signal_writes_a_checkpoint_releases_the_lock_and_exits(tmp_path, sig,
     proc = subprocess.Popen([sys.executable, "-m", "dads.cli", "train", "--run-dir", str(run),
                              "--total-env-steps", "41000", *SMALL, "--checkpoint-every", "1000"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True, env=no_jax_cache_env(),
-                            preexec_fn=_default_sigint)  # fmt: skip
+                            start_new_session=True, preexec_fn=_default_sigint)  # fmt: skip
+    # the suite's compilation cache: the signal is handled between two Python bytecodes, so an
+    # entry being written is written whole (only a failing test's clean-up below kills the process)
     try:
         deadline = time.time() + 300
         while time.time() < deadline and proc.poll() is None:

@@ -12,7 +12,9 @@
 An *exported* run (``export_run``; what ``pretrained/`` holds) has config.json, env_spec.json,
 metrics.csv and ``model.npz`` in place of checkpoints/: the policy's and the skill dynamics'
 parameters only (no critics, optimiser states or replay), enough to plan and analyse but not to
-resume training.
+resume training. Loaded, the states it does not store are zeros (the critics, their targets, the
+temperature's log, the Adam states, which are then what a fresh Adam starts from): nothing that
+plans or analyses reads them, and building them from the shapes compiles nothing.
 """
 
 from __future__ import annotations
@@ -21,11 +23,12 @@ import json
 import re
 import shutil
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
 import jax
+import numpy as np
 
 from dads import checkpoint
 from dads.config import ConfigError, TrainConfig
@@ -106,11 +109,16 @@ class Models:
         return self.skill_model
 
     def init_fast(self, key: jax.Array) -> dict[str, Any]:
-        """``init`` as one jitted program: loading a run needs a template (and, for an exported
-        run, the states it does not store), and one program, cached by JAX's persistent
-        compilation cache, starts in milliseconds where the op-by-op initialisation takes
-        seconds."""
+        """``init`` as one jitted program, what a new run starts from (the same numbers as the
+        op-by-op ``init``, tested): one program, cached by JAX's persistent compilation cache,
+        starts in milliseconds where the op-by-op initialisation takes seconds."""
         return jax.jit(self.init)(key)
+
+    def template(self) -> dict[str, Any]:
+        """The structure, shapes and dtypes of ``init``'s tree (``jax.ShapeDtypeStruct`` leaves),
+        traced, not compiled: what reading a checkpoint into this model needs. Loading a run thus
+        compiles no initialisation (~5 s of XLA compilation of ~25 random draws on a cold start)."""
+        return jax.eval_shape(self.init, jax.random.PRNGKey(0))
 
     def init(self, key: jax.Array) -> dict[str, Any]:
         k1, k2, k3 = jax.random.split(key, 3)
@@ -143,7 +151,7 @@ def load_latest(models: Models, run_dir: Path):
         if not paths:
             raise checkpoint.CheckpointError(f"run directory {run_dir} has no checkpoints")
         if template is None:
-            template = models.init_fast(jax.random.PRNGKey(0))
+            template = models.template()
         vanished = False
         for p in paths:
             try:
@@ -182,15 +190,15 @@ class LoadedRun:
 MODEL_FILE = "model.npz"
 
 
-def _inference_tree(models: Models, sac_state: SACState, skill_state: Any) -> dict[str, Any]:
-    """The parts of a run's state that planning and analysis use: the actor and the skill model's
-    parameters (and BatchNorm statistics), no optimiser states."""
-    if models.skill_key is None:
-        return {"actor": sac_state.actor}
-    skill = {"params": skill_state.params}
-    if hasattr(skill_state, "batch_stats"):
-        skill["batch_stats"] = skill_state.batch_stats
-    return {"actor": sac_state.actor, models.skill_key: skill}
+def _inference_tree(models: Models, sac_state: SACState | None, skill_state: Any) -> dict[str, Any]:
+    """The parts of a run's state that planning and analysis use: the actor (a method with a
+    policy) and every field of the skill model's state but its optimiser's (parameters, BatchNorm
+    statistics; an MBRL ensemble's fitted normaliser and log-std bounds)."""
+    tree = {} if sac_state is None else {"actor": sac_state.actor}
+    if models.skill_key is not None:
+        tree[models.skill_key] = {f.name: getattr(skill_state, f.name) for f in fields(skill_state)
+                                  if f.name != "opt_state"}  # fmt: skip
+    return tree
 
 
 def export_run(run_dir: str | Path, out_dir: str | Path, checkpoint: str | Path | None = None,
@@ -254,13 +262,13 @@ def load_run(run_dir: str | Path, checkpoint: str | Path | None = None) -> Loade
     if checkpoint is not None:
         if not Path(checkpoint).is_file():
             raise _checkpoints.CheckpointError(f"checkpoint {checkpoint}: no such file")
-        tree, meta, _ = _checkpoints.load(Path(checkpoint), models.init_fast(jax.random.PRNGKey(0)))
+        tree, meta, _ = _checkpoints.load(Path(checkpoint), models.template())
         return LoadedRun(models, tree.get("sac"), tree.get(models.skill_key), meta)
     if not list_checkpoints(run_dir) and (run_dir / MODEL_FILE).is_file():  # an exported run
-        full = models.init_fast(jax.random.PRNGKey(0))
-        template = _inference_tree(models, full["sac"], full.get(models.skill_key))
+        full = jax.tree_util.tree_map(lambda t: np.zeros(t.shape, t.dtype), models.template())
+        template = _inference_tree(models, full.get("sac"), full.get(models.skill_key))
         tree, meta, _ = _checkpoints.load(run_dir / MODEL_FILE, template)
-        sac_state = full["sac"].replace(actor=tree["actor"])
+        sac_state = full["sac"].replace(actor=tree["actor"]) if "sac" in full else None
         key = models.skill_key
         skill_state = full[key].replace(**tree[key]) if key else None
         return LoadedRun(models, sac_state, skill_state, meta)

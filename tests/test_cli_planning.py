@@ -74,11 +74,18 @@ def test_pretrained_point_mass_video_does_not_fork_jax(tmp_path):
 
 
 @pytest.mark.parametrize("protocol", PROTOCOLS)
-def test_every_protocol(runs, protocol):
-    r = dads("evaluate", "--run", runs / "point-mass", "--protocol", protocol, "--seeds", "1",
-             "--steps", "15", "--num-random", "3", "--random-baseline", "--scale", "0.3",
-             "--sparse-reward", "both")  # fmt: skip
-    assert r.returncode == 0, r.stderr[-2000:]
+def test_every_protocol(runs, protocol, capsys):
+    argv = ["evaluate", "--run", str(runs / "point-mass"), "--protocol", protocol, "--seeds", "1",
+            "--steps", "15", "--num-random", "3", "--random-baseline", "--scale", "0.3",
+            "--sparse-reward", "both"]  # fmt: skip
+    if protocol == PROTOCOLS[0]:  # the command in a subprocess once (what a user runs)...
+        r = dads(*argv)
+        assert r.returncode == 0, r.stderr[-2000:]
+    else:  # ...and the other protocols in this process (one start-up, the planner compiled once)
+        from dads.cli import main
+
+        assert main(argv) == 0
+        json.loads(capsys.readouterr().out)
     out = runs / "point-mass" / "eval" / protocol
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["results"]) == {f"{w}/{m}" for w in ("dense", "sparse", "sparse-unit")

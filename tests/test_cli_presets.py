@@ -1,4 +1,5 @@
-"""Every preset trains for a few hundred steps from the command line (in a subprocess)."""
+"""Every preset trains for a few hundred steps from the command line (the first in a subprocess,
+the others through ``dads.cli.main`` in the test's process)."""
 
 import json
 
@@ -14,12 +15,23 @@ test_cli_planning, a discrete DIAYN discriminator in test_diayn) or the width an
 sharing of a preset trained here; their configs are validated in test_config."""
 
 
-@pytest.mark.parametrize("preset", [p for p in PRESETS if p not in VARIANTS_OF_TRAINED_PRESETS])
-def test_every_preset_trains_a_few_hundred_steps(preset, tmp_path):
+TRAINED = [p for p in PRESETS if p not in VARIANTS_OF_TRAINED_PRESETS]
+
+
+@pytest.mark.parametrize("preset", TRAINED)
+def test_every_preset_trains_a_few_hundred_steps(preset, tmp_path, capsys):
     run = tmp_path / "run"
-    r = dads("train", "--preset", preset, "--run-dir", str(run), *TINY)
-    assert r.returncode == 0, r.stderr[-2000:]
-    summary = json.loads(r.stdout[r.stdout.index("{"):])
+    argv = ["train", "--preset", preset, "--run-dir", str(run), *TINY]
+    if preset == TRAINED[0]:  # the command in a subprocess once (what a user runs)...
+        r = dads(*argv)
+        assert r.returncode == 0, r.stderr[-2000:]
+        out = r.stdout
+    else:  # ...and the other presets in this process (no start-up of Python, JAX and MuJoCo each)
+        from dads.cli import main
+
+        assert main(argv) == 0
+        out = capsys.readouterr().out
+    summary = json.loads(out[out.index("{"):])
     assert summary["env_steps"] >= 300
     cfg = json.loads((run / "config.json").read_text())
     assert cfg["hidden"] == PRESETS[preset]["hidden"] and cfg["env"] == PRESETS[preset]["env"]

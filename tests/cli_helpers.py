@@ -31,6 +31,32 @@ def refused(capsys, needle, *argv) -> bool:
     return code == 2 and len(err) == 1 and needle in err[0]
 
 
+def ran(capsys, *argv, in_subprocess: bool) -> str:
+    """The stdout of ``dads ARGV``, which must exit 0 (the stderr's tail if not): in a subprocess
+    (what a user runs), or through ``dads.cli.main`` in this process (no start-up of Python, JAX
+    and MuJoCo; the test process's compiled programs reused), for the variants of a command one
+    subprocess already covers."""
+    if in_subprocess:
+        r = dads(*argv)
+        assert r.returncode == 0, r.stderr[-2000:]
+        return r.stdout
+    from dads.cli import main
+
+    assert main([str(a) for a in argv]) == 0
+    return capsys.readouterr().out
+
+
+def forbid_compiled_init(monkeypatch) -> None:
+    """Make ``Models.init_fast`` fail: loading a run reads its checkpoint into ``Models.template``
+    (shapes only) and must compile no initialisation."""
+    from dads.runs import Models
+
+    def compiled_init(self, key):
+        raise AssertionError("loading a run compiled an initialisation (its template is shapes only)")
+
+    monkeypatch.setattr(Models, "init_fast", compiled_init)
+
+
 def no_jax_cache_env(own_cache=None) -> dict[str, str]:
     """The environment without the suite's JAX compilation cache (see conftest): for processes a
     test kills, which could otherwise leave a torn entry in it. Without ``own_cache`` nothing is

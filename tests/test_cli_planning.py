@@ -8,7 +8,7 @@ import imageio.v2 as imageio
 import jax
 import numpy as np
 import pytest
-from cli_helpers import TINY, dads, one_line_error, refused
+from cli_helpers import TINY, dads, forbid_compiled_init, one_line_error, ran, refused
 
 from dads.protocols import PROTOCOLS
 
@@ -75,17 +75,10 @@ def test_pretrained_point_mass_video_does_not_fork_jax(tmp_path):
 
 @pytest.mark.parametrize("protocol", PROTOCOLS)
 def test_every_protocol(runs, protocol, capsys):
-    argv = ["evaluate", "--run", str(runs / "point-mass"), "--protocol", protocol, "--seeds", "1",
-            "--steps", "15", "--num-random", "3", "--random-baseline", "--scale", "0.3",
-            "--sparse-reward", "both"]  # fmt: skip
-    if protocol == PROTOCOLS[0]:  # the command in a subprocess once (what a user runs)...
-        r = dads(*argv)
-        assert r.returncode == 0, r.stderr[-2000:]
-    else:  # ...and the other protocols in this process (one start-up, the planner compiled once)
-        from dads.cli import main
-
-        assert main(argv) == 0
-        json.loads(capsys.readouterr().out)
+    # the first protocol in a subprocess, the others in this process (the planner compiled once)
+    json.loads(ran(capsys, "evaluate", "--run", runs / "point-mass", "--protocol", protocol, "--seeds", "1",
+                   "--steps", "15", "--num-random", "3", "--random-baseline", "--scale", "0.3",
+                   "--sparse-reward", "both", in_subprocess=protocol == PROTOCOLS[0]))  # fmt: skip
     out = runs / "point-mass" / "eval" / protocol
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["results"]) == {f"{w}/{m}" for w in ("dense", "sparse", "sparse-unit")
@@ -157,12 +150,9 @@ def test_export_writes_a_small_plan_only_run(runs, tmp_path, capsys, monkeypatch
     full = max((runs / "ant-xy-offpolicy" / "checkpoints").glob("ckpt_*.npz"))
     assert (out / "model.npz").stat().st_size < full.stat().st_size / 3  # no critics, Adam, replay
     # the exported run plans and analyses like the original, with the same parameters
-    from dads.runs import Models, load_run
+    from dads.runs import load_run
 
-    def compiled_init(self, key):
-        raise AssertionError("loading a run compiled an initialisation (its template is shapes only)")
-
-    monkeypatch.setattr(Models, "init_fast", compiled_init)
+    forbid_compiled_init(monkeypatch)
     a, b = load_run(runs / "ant-xy-offpolicy"), load_run(out)
     # what an exported run does not store is zeros: critics, the temperature's log, Adam states
     unstored = (b.sac_state.critic, b.sac_state.target_critic, b.sac_state.log_alpha, b.sac_state.critic_opt,

@@ -4,7 +4,7 @@ the others through ``dads.cli.main`` in the test's process)."""
 import json
 
 import pytest
-from cli_helpers import TINY, dads
+from cli_helpers import TINY, ran
 
 from dads.config import PRESETS
 
@@ -21,16 +21,8 @@ TRAINED = [p for p in PRESETS if p not in VARIANTS_OF_TRAINED_PRESETS]
 @pytest.mark.parametrize("preset", TRAINED)
 def test_every_preset_trains_a_few_hundred_steps(preset, tmp_path, capsys):
     run = tmp_path / "run"
-    argv = ["train", "--preset", preset, "--run-dir", str(run), *TINY]
-    if preset == TRAINED[0]:  # the command in a subprocess once (what a user runs)...
-        r = dads(*argv)
-        assert r.returncode == 0, r.stderr[-2000:]
-        out = r.stdout
-    else:  # ...and the other presets in this process (no start-up of Python, JAX and MuJoCo each)
-        from dads.cli import main
-
-        assert main(argv) == 0
-        out = capsys.readouterr().out
+    first = preset == TRAINED[0]  # the first in a subprocess, the others in this process
+    out = ran(capsys, "train", "--preset", preset, "--run-dir", run, *TINY, in_subprocess=first)
     summary = json.loads(out[out.index("{"):])
     assert summary["env_steps"] >= 300
     cfg = json.loads((run / "config.json").read_text())

@@ -12,7 +12,7 @@ import shutil
 
 import numpy as np
 import pytest
-from cli_helpers import TINY, refused
+from cli_helpers import TINY, forbid_compiled_init, refused
 
 from dads.evaluation import (
     coverage_grid,
@@ -191,13 +191,10 @@ def test_a_kept_checkpoint_loads_and_plans(kept_run, monkeypatch):
     import jax
 
     from dads.errors import CheckpointError
-    from dads.runs import Models, list_kept, load_run
+    from dads.runs import list_kept, load_run
     from dads.zero_shot import navigate
 
-    def compiled_init(self, key):
-        raise AssertionError("loading a trained run compiled an initialisation (a template is shapes)")
-
-    monkeypatch.setattr(Models, "init_fast", compiled_init)
+    forbid_compiled_init(monkeypatch)
     first = load_run(kept_run, checkpoint=list_kept(kept_run)[0])
     newest = load_run(kept_run)
     assert (first.meta["iteration"], first.meta["env_steps"]) == (1, 208)

@@ -124,3 +124,17 @@ def test_unknown_algorithm_is_refused_with_the_registered_names():
 
     with pytest.raises(ConfigError, match="dads, diayn, hierarchical, gcrl, mbrl"):
         preset_config("point-mass", algorithm="lsd").validate()
+
+
+def test_matplotlib_is_imported_at_the_first_figure_not_with_dads(tmp_path):
+    # importing Matplotlib costs 0.6-0.8 s of every process's start; only a figure needs it
+    png = tmp_path / "f.png"
+    code = ("import sys, dads.cli, dads.trainer, dads.reproduce, dads.plots, dads.methods; "
+            "assert 'matplotlib' not in sys.modules, 'imported with dads'; "
+            "import numpy as np; from dads.plots import plot_points; "
+            f"plot_points(np.arange(3), {{'a': (np.arange(3), np.ones(3))}}, {str(png)!r}, 'x', 'y'); "
+            "import matplotlib; assert matplotlib.get_backend().lower() == 'agg'")  # fmt: skip
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                       env={"PATH": "/usr/bin:/bin", "HOME": str(tmp_path)})  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert png.stat().st_size > 1000

@@ -45,7 +45,7 @@ def _assert_consistent(run):
     assert steps == [1000 + 400 * i for i in iters]
     for p in list_checkpoints(run):
         cfg = preset_config("point-mass", hidden=32, num_alt_skills=16)
-        checkpoint.load(p, Models.build(cfg, _spec()).init(jax.random.PRNGKey(0)))
+        checkpoint.load(p, Models.build(cfg, _spec()).template())  # the tree's shapes, nothing compiled
     return rows
 
 

@@ -184,7 +184,7 @@ def _save(run, models, it):
     meta = {"iteration": it, "env_steps": 1000 + 400 * it, "episodes": it,
             "rng": {"collector": np.random.default_rng(0).bit_generator.state,
                     "sample": np.random.default_rng(1).bit_generator.state}}  # fmt: skip
-    checkpoint.save(checkpoint_path(run, it), models.init(jax.random.PRNGKey(it)), meta)
+    checkpoint.save(checkpoint_path(run, it), models.init_fast(jax.random.PRNGKey(it)), meta)
 
 
 def _rotate_after_listing(monkeypatch, run, models, rotations):
@@ -238,7 +238,7 @@ def test_the_rotation_deletes_old_checkpoints_only_once_the_new_one_is_complete(
         seen.append(sorted(p.name for p in list_checkpoints(run)))  # right after the rename
 
     monkeypatch.setattr(checkpoint, "save", save)
-    tree = models.init(jax.random.PRNGKey(0))
+    tree = models.init_fast(jax.random.PRNGKey(0))
     run_dir.save_rotating(run, 4, tree, {"iteration": 4}, {})
     assert seen == [["ckpt_000001.npz", "ckpt_000002.npz", "ckpt_000003.npz", "ckpt_000004.npz"]]
     assert [p.name for p in list_checkpoints(run)] == [f"ckpt_00000{i}.npz" for i in (4, 3, 2)]

@@ -10,11 +10,25 @@ import os
 import tempfile
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+
+class _Pyplot:
+    """``matplotlib.pyplot`` with the Agg backend (figures go to files), imported at the first
+    figure: ``import dads`` and the commands that draw nothing (a training run with no
+    evaluation, ``dads --help``, most of the test suite's processes) skip its 0.6-0.8 s."""
+
+    def __getattr__(self, name: str):
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot
+
+        globals()["plt"] = matplotlib.pyplot  # later uses go to the module itself
+        return getattr(matplotlib.pyplot, name)
+
+
+plt = _Pyplot()
 
 
 def _save(fig, path: Path) -> None:
@@ -109,9 +123,9 @@ def plot_navigation(positions: np.ndarray, goals: np.ndarray, path: Path, title:
     goals = np.asarray(goals, float)
     dist = np.linalg.norm(goals, axis=-1)
     if len(goals) > 10:
-        norm = matplotlib.colors.Normalize(dist.min(), max(dist.max(), dist.min() + 1e-9))
+        norm = plt.Normalize(dist.min(), max(dist.max(), dist.min() + 1e-9))
         colors = plt.cm.viridis(norm(dist))
-        fig.colorbar(matplotlib.cm.ScalarMappable(norm, "viridis"), ax=ax, label="goal distance (m)",
+        fig.colorbar(plt.cm.ScalarMappable(norm, "viridis"), ax=ax, label="goal distance (m)",
                      shrink=0.8)  # fmt: skip
     else:
         colors = plt.cm.tab10(np.arange(len(goals)) % 10)

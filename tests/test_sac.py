@@ -45,6 +45,24 @@ def test_target_entropy_and_initial_alpha():
     assert float(sac.init(jax.random.PRNGKey(0)).log_alpha) == 0.0
 
 
+@pytest.mark.parametrize("alpha_lr", [0.0, 1e-2])
+def test_alpha_lr_zero_keeps_alpha_fixed_at_one(alpha_lr, capsys):
+    sac = SAC(obs_dim=2, skill_dim=1, act_dim=1, hidden=8, alpha_lr=alpha_lr)
+    st, update = sac.init(jax.random.PRNGKey(0)), jax.jit(sac.update)
+    rng = np.random.default_rng(0)
+    for i in range(5):
+        shapes = [(16, 2), (16, 1), (16, 1), 16, (16, 2)]  # obs, skill, action, reward, next obs
+        b = SACBatch(*(jnp.asarray(rng.normal(size=s), jnp.float32) for s in shapes), jnp.ones(16))
+        st, info = update(st, b, jax.random.PRNGKey(i))
+    assert (float(st.log_alpha) == 0.0) == (alpha_lr == 0.0)  # learned otherwise (the entropy is off target)
+    from dads.cli import main  # the flag: 0 accepted, a negative rate refused in one line
+    from dads.config import preset_config
+
+    assert preset_config("point-mass", alpha_lr=0.0).validate().alpha_lr == 0.0
+    assert main(["train", "--alpha-lr=-1", "--run-dir", "/nonexistent/x"]) == 2
+    assert "--alpha-lr must be >= 0" in capsys.readouterr().err
+
+
 def test_truncation_bootstraps_and_termination_cuts():
     sac = SAC(obs_dim=2, skill_dim=1, act_dim=1, hidden=8, gamma=0.9, tau=1.0)
     st = sac.init(jax.random.PRNGKey(0))

@@ -156,7 +156,8 @@ class TrainConfig:
     critic_lr: float = 3e-4
     """Adam learning rate of the twin critics."""
     alpha_lr: float = 3e-4
-    """Adam learning rate of log(alpha)."""
+    """Adam learning rate of log(alpha); 0 keeps alpha at its initial 1, i.e. a fixed entropy
+    coefficient of 1 / reward_scale (DIAYN's and the first SAC paper's fixed 0.1 at scale 10)."""
     gamma: float = 0.99
     """Discount factor."""
     tau: float = 0.005
@@ -224,9 +225,11 @@ class TrainConfig:
             v = getattr(self, f.name)
             if isinstance(v, float) and not math.isfinite(v):
                 raise ConfigError(f"--{_flag(f.name)} must be a finite number, got {v}")
-        for name in ["dynamics_lr", "actor_lr", "critic_lr", "alpha_lr", "arena_size", "reward_scale"]:
+        for name in ["dynamics_lr", "actor_lr", "critic_lr", "arena_size", "reward_scale"]:
             if not getattr(self, name) > 0:
                 raise ConfigError(f"--{_flag(name)} must be > 0, got {getattr(self, name)}")
+        if not self.alpha_lr >= 0:
+            raise ConfigError(f"--alpha-lr must be >= 0 (0: a fixed alpha), got {self.alpha_lr}")
         for name in ["initial_collect_steps", "resample_min_steps", "eval_every", "keep_every",
                      "stop_when_flat"]:
             if getattr(self, name) < 0:

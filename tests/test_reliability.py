@@ -43,9 +43,10 @@ def _assert_consistent(run):
     assert iters == list(range(1, len(iters) + 1)), iters  # no duplicated or missing rows
     steps = [int(r["env_steps"]) for r in rows]
     assert steps == [1000 + 400 * i for i in iters]
+    cfg = preset_config("point-mass", hidden=32, num_alt_skills=16)
+    template = Models.build(cfg, _spec()).template()  # the tree's shapes, nothing compiled
     for p in list_checkpoints(run):
-        cfg = preset_config("point-mass", hidden=32, num_alt_skills=16)
-        checkpoint.load(p, Models.build(cfg, _spec()).template())  # the tree's shapes, nothing compiled
+        checkpoint.load(p, template)
     return rows
 
 

@@ -3,6 +3,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from cli_helpers import refused
 
 from dads.networks import Actor, tanh_gaussian_log_prob, tanh_gaussian_log_prob_of_action
 from dads.sac import SAC, SACBatch
@@ -46,21 +47,22 @@ def test_target_entropy_and_initial_alpha():
 
 
 @pytest.mark.parametrize("alpha_lr", [0.0, 1e-2])
-def test_alpha_lr_zero_keeps_alpha_fixed_at_one(alpha_lr, capsys):
+def test_alpha_lr_zero_keeps_alpha_fixed_at_one(alpha_lr):
     sac = SAC(obs_dim=2, skill_dim=1, act_dim=1, hidden=8, alpha_lr=alpha_lr)
     st, update = sac.init(jax.random.PRNGKey(0)), jax.jit(sac.update)
     rng = np.random.default_rng(0)
+    shapes = [(16, 2), (16, 1), (16, 1), 16, (16, 2)]  # obs, skill, action, reward, next obs
     for i in range(5):
-        shapes = [(16, 2), (16, 1), (16, 1), 16, (16, 2)]  # obs, skill, action, reward, next obs
         b = SACBatch(*(jnp.asarray(rng.normal(size=s), jnp.float32) for s in shapes), jnp.ones(16))
-        st, info = update(st, b, jax.random.PRNGKey(i))
+        st, _ = update(st, b, jax.random.PRNGKey(i))
     assert (float(st.log_alpha) == 0.0) == (alpha_lr == 0.0)  # learned otherwise (the entropy is off target)
-    from dads.cli import main  # the flag: 0 accepted, a negative rate refused in one line
+
+
+def test_alpha_lr_zero_is_accepted_and_a_negative_rate_refused(capsys):
     from dads.config import preset_config
 
     assert preset_config("point-mass", alpha_lr=0.0).validate().alpha_lr == 0.0
-    assert main(["train", "--alpha-lr=-1", "--run-dir", "/nonexistent/x"]) == 2
-    assert "--alpha-lr must be >= 0" in capsys.readouterr().err
+    assert refused(capsys, "--alpha-lr must be >= 0", "train", "--alpha-lr=-1", "--run-dir", "/nonexistent/x")
 
 
 def test_truncation_bootstraps_and_termination_cuts():

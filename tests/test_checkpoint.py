@@ -14,7 +14,8 @@ from dads.sac import SAC
 
 
 def _tree(hidden=8):
-    return {"sac": SAC(obs_dim=3, skill_dim=2, act_dim=2, hidden=hidden).init(jax.random.PRNGKey(0)),
+    sac = SAC(obs_dim=3, skill_dim=2, act_dim=2, hidden=hidden)
+    return {"sac": jax.jit(sac.init)(jax.random.PRNGKey(0)),  # jitted: op by op ~100 programs compile
             "key": jax.random.PRNGKey(1)}  # fmt: skip
 
 

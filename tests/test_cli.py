@@ -1,4 +1,4 @@
-"""The command line in a subprocess: the demo and bad input (one line on stderr, exit status 2, no
+"""The command line: the demo and bad input (one line on stderr, exit status 2, no
 traceback, nothing overwritten)."""
 
 import json
@@ -48,9 +48,20 @@ def test_demo_writes_figure_and_summary(tmp_path, capsys):
      (["train", "--preset", "point-mass", "--resume", "/nonexistent/run"], "--resume"),
      (["frobnicate"], "invalid choice")],
 )  # fmt: skip
-def test_bad_input_gives_one_line_and_exit_2(args, needle, tmp_path):
-    r = dads(*args, "--run-dir", str(tmp_path / "r")) if args[0] == "train" else dads(*args)
-    assert one_line_error(r, needle), r.stderr
+def test_bad_input_gives_one_line_and_exit_2(args, needle, tmp_path, capsys):
+    argv = [*args, "--run-dir", str(tmp_path / "r")] if args[0] == "train" else args
+    if args in (["train", "--preset", "nope"], ["frobnicate"]):  # a refusal and a parser error as run
+        r = dads(*argv)
+        assert one_line_error(r, needle), r.stderr
+    else:  # the others in this process (no Python, JAX and MuJoCo start-up: ~4 s each)
+        from dads.cli import main
+
+        try:
+            code = main(argv)
+        except SystemExit as e:  # argparse's errors
+            code = e.code
+        err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+        assert code == 2 and len(err) == 1 and needle in err[0], err
     assert not (tmp_path / "r").exists()
 
 

@@ -36,7 +36,7 @@ def test_squashed_gaussian_is_a_density_on_the_interval():
 
 def _constant(disc: SkillDiscriminator, key, first: np.ndarray, second: np.ndarray | None = None):
     """A discriminator whose output ignores its input: last layers' kernels zero, biases given."""
-    state = disc.init(key)
+    state = jax.jit(disc.init)(key)  # jitted here and below: op by op, ~30-100 small programs compile
     params = jax.tree_util.tree_map(lambda x: x, state.params)
     heads = sorted(k for k in params if k.startswith("Dense"))
     for name, bias in zip(heads, [first, second], strict=False):
@@ -69,7 +69,7 @@ def test_continuous_reward_hand_computed():
 def test_discriminator_learns_to_tell_skills_apart():
     # skills written into the next state: the discriminator's accuracy goes from chance to ~1
     disc = SkillDiscriminator(input_dims=(0, 1), skill_dim=4, hidden=32, discrete=True, lr=1e-2)
-    state = disc.init(jax.random.PRNGKey(0))
+    state = jax.jit(disc.init)(jax.random.PRNGKey(0))
     rng = np.random.default_rng(0)
     idx = rng.integers(0, 4, 256)
     z = jnp.eye(4)[idx]
@@ -86,25 +86,27 @@ def test_discriminator_learns_to_tell_skills_apart():
 def test_discriminator_noise_is_the_input_plus_sigma_times_a_seeded_normal():
     base = SkillDiscriminator(input_dims=(0, 1), skill_dim=4, hidden=8, discrete=True)
     noisy = dataclasses.replace(base, input_noise=0.5, noise_seed=3)
-    state = base.init(jax.random.PRNGKey(0))
+    state = jax.jit(base.init)(jax.random.PRNGKey(0))
     rng = np.random.default_rng(0)
     nxt = jnp.asarray(rng.normal(size=(64, 3)), jnp.float32)
     z, w = jnp.eye(4)[rng.integers(0, 4, 64)], jnp.ones(64)
     # the first update (Adam count 0) trains on x + 0.5 eps, eps ~ N(0, I) from fold_in(key 3, 0)
     eps = jax.random.normal(jax.random.fold_in(jax.random.PRNGKey(3), 0), (64, 2))
     shifted = nxt.at[:, :2].add(0.5 * eps)
-    s_noisy, i_noisy = noisy.update(state, nxt, z, nxt, w)
-    s_ref, i_ref = base.update(state, shifted, z, shifted, w)
+    s_noisy, i_noisy = jax.jit(noisy.update)(state, nxt, z, nxt, w)
+    base_update = jax.jit(base.update)
+    s_ref, i_ref = base_update(state, shifted, z, shifted, w)
     assert float(i_noisy["discriminator_loss"]) == pytest.approx(float(i_ref["discriminator_loss"]), rel=1e-6)
     close = jax.tree_util.tree_map(lambda a, b: bool(jnp.allclose(a, b, atol=1e-7)), s_noisy.params,
                                    s_ref.params)  # fmt: skip
     assert all(jax.tree_util.tree_leaves(close))
-    plain = float(base.update(state, nxt, z, nxt, w)[1]["discriminator_loss"])
+    plain = float(base_update(state, nxt, z, nxt, w)[1]["discriminator_loss"])
     assert plain != pytest.approx(float(i_noisy["discriminator_loss"]), rel=1e-4)  # the noise is there
     # the next update draws afresh (the count moved); the reward reads the noise-free s'
     assert not np.allclose(noisy.training_noise(s_noisy.opt_state, (64, 2)), 0.5 * eps)
     np.testing.assert_allclose(noisy.training_noise(state.opt_state, (64, 2)), 0.5 * eps, rtol=1e-6)
-    np.testing.assert_array_equal(noisy.rewards(s_noisy, nxt, z)[0], base.rewards(s_noisy, nxt, z)[0])
+    rewards = jax.jit(noisy.rewards)(s_noisy, nxt, z)[0]
+    np.testing.assert_array_equal(rewards, jax.jit(base.rewards)(s_noisy, nxt, z)[0])
 
 
 def test_annealed_discriminator_noise_goes_linearly_from_sigma_to_the_final_std():
@@ -113,14 +115,15 @@ def test_annealed_discriminator_noise_goes_linearly_from_sigma_to_the_final_std(
     # std 1 + 8 * min(1, k / 8): 1 at the first update, 2 at the second, 5 halfway, 9 from update 8 on
     for k, want in ((0, 1.0), (1, 2.0), (4, 5.0), (8, 9.0), (20, 9.0)):
         assert float(disc.noise_std(jnp.asarray(k))) == pytest.approx(want, rel=1e-6)
-    state = disc.init(jax.random.PRNGKey(0))
+    state = jax.jit(disc.init)(jax.random.PRNGKey(0))
     rng = np.random.default_rng(0)
     nxt = jnp.asarray(rng.normal(size=(64, 3)), jnp.float32)
     z, w = jnp.eye(4)[rng.integers(0, 4, 64)], jnp.ones(64)
+    update = jax.jit(disc.update)
     for k in range(5):  # the update at count k draws std(k) * eps(k), eps from fold_in(key 3, k)
         eps = jax.random.normal(jax.random.fold_in(jax.random.PRNGKey(3), k), (64, 2))
         np.testing.assert_allclose(disc.training_noise(state.opt_state, (64, 2)), (1.0 + k) * eps, rtol=1e-5)
-        state, _ = disc.update(state, nxt, z, nxt, w)
+        state, _ = update(state, nxt, z, nxt, w)
     # annealing from 0 adds noise too (the constant-noise path would have none)
     from_zero = dataclasses.replace(disc, input_noise=0.0)
     assert from_zero.noisy and float(from_zero.noise_std(jnp.asarray(4))) == pytest.approx(4.5)
@@ -130,16 +133,18 @@ def test_annealed_discriminator_noise_goes_linearly_from_sigma_to_the_final_std(
 def test_a_displacement_discriminator_reads_s_prime_minus_s():
     base = SkillDiscriminator(input_dims=(0, 1), skill_dim=4, hidden=8, discrete=True)
     delta = dataclasses.replace(base, input_delta=True)
-    state = base.init(jax.random.PRNGKey(0))
+    state = jax.jit(base.init)(jax.random.PRNGKey(0))
     rng = np.random.default_rng(1)
     obs, nxt = (jnp.asarray(rng.normal(size=(32, 3)), jnp.float32) for _ in range(2))
     z, w = jnp.eye(4)[rng.integers(0, 4, 32)], jnp.ones(32)
     moved = jnp.concatenate([nxt[:, :2] - obs[:, :2], nxt[:, 2:]], -1)  # x-y of s' - s, the rest as is
-    np.testing.assert_allclose(delta.rewards(state, nxt, z, obs)[0], base.rewards(state, moved, z)[0],
-                               rtol=1e-6)  # fmt: skip
-    got, want = delta.update(state, obs, z, nxt, w)[1], base.update(state, obs, z, moved, w)[1]
+    delta_rewards, base_rewards = jax.jit(delta.rewards), jax.jit(base.rewards)
+    want_rewards = base_rewards(state, moved, z)[0]
+    np.testing.assert_allclose(delta_rewards(state, nxt, z, obs)[0], want_rewards, rtol=1e-6)
+    got = jax.jit(delta.update)(state, obs, z, nxt, w)[1]
+    want = jax.jit(base.update)(state, obs, z, moved, w)[1]
     assert float(got["discriminator_loss"]) == pytest.approx(float(want["discriminator_loss"]), rel=1e-6)
-    assert not np.allclose(delta.rewards(state, nxt, z, obs)[0], base.rewards(state, nxt, z)[0])
+    assert not np.allclose(delta_rewards(state, nxt, z, obs)[0], base_rewards(state, nxt, z)[0])
     with pytest.raises(ValueError, match="needs s as well"):
         delta.rewards(state, nxt, z)
 
@@ -175,7 +180,7 @@ def test_skills_closer_than_the_noise_cannot_be_told_apart(separation, accuracy)
     for noise, want in ((1.0, accuracy), (0.0, (0.95, 1.0))):
         disc = SkillDiscriminator(input_dims=(0, 1), skill_dim=2, hidden=32, discrete=True, lr=1e-2,
                                   input_noise=noise)  # fmt: skip
-        state, update = disc.init(jax.random.PRNGKey(0)), jax.jit(disc.update)
+        state, update = jax.jit(disc.init)(jax.random.PRNGKey(0)), jax.jit(disc.update)
         for _ in range(300):
             state, _ = update(state, nxt, z, nxt, jnp.ones(256))
         logits, _ = disc.net.apply({"params": state.params}, nxt[:, :2])

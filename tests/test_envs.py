@@ -66,7 +66,7 @@ def test_policy_and_critic_never_see_global_coordinates():
     venv, spec = make_env(cfg, num_envs=1)
     venv.close()
     m = Models.build(cfg, spec)
-    st = m.sac.init(jax.random.PRNGKey(0))
+    st = jax.eval_shape(m.sac.init, jax.random.PRNGKey(0))  # shapes only
     assert spec.local_dims == tuple(range(2, 29))
     assert st.actor["MLP_0"]["Dense_0"]["kernel"].shape[0] == 27 + 2  # obs without x,y + skill
     assert st.critic["MLP_0"]["Dense_0"]["kernel"].shape[0] == 27 + 2 + 8
@@ -88,7 +88,7 @@ def test_any_gymnasium_env_with_declared_dims():
 def _collector(cfg):
     venv, spec = make_env(cfg)
     m = Models.build(cfg, spec)
-    st = m.sac.init(jax.random.PRNGKey(0))
+    st = jax.jit(m.sac.init)(jax.random.PRNGKey(0))
     return Collector(venv, spec, m.prior, m.sac.act, seed=0, resample_prob=cfg.resample_prob,
                      resample_min_steps=cfg.resample_min_steps), st  # fmt: skip
 

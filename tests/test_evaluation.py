@@ -28,10 +28,11 @@ from dads.tasks import navigation_metrics, speed_floor_delta
 # ---- pure functions, hand-computed -----------------------------------------------------------
 
 
-def test_the_jitted_skill_quality_is_the_op_by_op_one():
+def test_the_jitted_skill_quality_is_the_mean_of_its_parts_over_the_steps_alive():
     """``skill_quality`` and ``discriminator_quality`` compute their means in one jitted program:
-    the same numbers as the functions they call, run op by op on the transitions of the steps
-    alive (a finished episode's later steps left out)."""
+    the same numbers as the functions they call, each run on its own on the transitions of the
+    steps alive (a finished episode's later steps left out). The references are jitted too: op by
+    op they compiled ~140 small programs (11 s in the suite)."""
     import jax
 
     from dads.evaluation import skill_quality
@@ -51,16 +52,18 @@ def test_the_jitted_skill_quality_is_the_op_by_op_one():
     key = jax.random.PRNGKey(3)
     got = skill_quality(dyn, d_state, prior, traj, alive, skills, 6, key, (0, 1))
     got_d = discriminator_quality(disc, c_state, traj, alive, skills, (0, 1))
-    # op by op, on the 6 + 3 + 6 transitions alive
+    # the parts on their own, on the 6 + 3 + 6 transitions alive
     mask = alive[1:].reshape(-1)
     o, n = traj[:-1].reshape(-1, 5)[mask], traj[1:].reshape(-1, 5)[mask]
     z = np.broadcast_to(skills, (6, 3, 2)).reshape(-1, 2)[mask]
     assert len(o) == 15
-    reward, _ = skill_rewards(lambda a, b, c: dyn.log_prob(d_state, a, b, c), o, z, n, key, prior, 6, "code")
-    err = np.linalg.norm(np.asarray(dyn.predict(d_state, o, z)) - n[:, :2], axis=-1)
+    lp = lambda a, b, c: dyn.log_prob(d_state, a, b, c)  # noqa: E731
+    reward, _ = jax.jit(lambda o, z, n: skill_rewards(lp, o, z, n, key, prior, 6, "code"))(o, z, n)
+    err = np.linalg.norm(np.asarray(jax.jit(dyn.predict)(d_state, o, z)) - n[:, :2], axis=-1)
     assert got["eval_reward"] == pytest.approx(float(np.mean(reward)), rel=1e-5)
     assert got["eval_prediction_error"] == pytest.approx(float(err.mean()), rel=1e-5)
-    assert got_d["eval_reward"] == pytest.approx(float(np.mean(disc.rewards(c_state, n, z, o)[0])), rel=1e-5)
+    disc_reward = jax.jit(disc.rewards)(c_state, n, z, o)[0]
+    assert got_d["eval_reward"] == pytest.approx(float(np.mean(disc_reward)), rel=1e-5)
     assert got["eval_distinctness"] == got_d["eval_distinctness"] > 0
 
 

@@ -76,19 +76,30 @@ def test_bad_shapes_and_form():
         intrinsic_reward(jnp.zeros(3), jnp.zeros((3, 2)), form="kl")
 
 
-def _toy_dynamics():
-    dyn = SkillDynamics(input_dims=(2,), target_dims=(0, 1), skill_dim=2, hidden=16)
-    return dyn, dyn.init(jax.random.PRNGKey(0))
+def _dynamics(skill_dim=2, hidden=16):
+    # jitted, here and below: op by op, an initialisation or a reward computation compiles one
+    # small XLA program per operation (~100-200 of them, seconds); these tests are about values
+    dyn = SkillDynamics(input_dims=(2,), target_dims=(0, 1), skill_dim=skill_dim, hidden=hidden)
+    return dyn, jax.jit(dyn.init)(jax.random.PRNGKey(0))
+
+
+def _jit_rewards(dyn, prior, num_alt, **kw):
+    """``skill_rewards`` with ``dyn``'s log-probabilities, one program of (state, obs, z, next_obs, key)."""
+
+    def rewards(st, obs, z, nxt, key):
+        lp = lambda o, s, n: dyn.log_prob(st, o, s, n)  # noqa: E731
+        return skill_rewards(lp, obs, z, nxt, key, prior, num_alt, **kw)
+
+    return jax.jit(rewards)
 
 
 def test_alternatives_are_fresh_on_every_call():
-    dyn, st = _toy_dynamics()
+    dyn, st = _dynamics()
     obs = jnp.ones((4, 3))
     z = jnp.zeros((4, 2))
-    lp = lambda o, s, n: dyn.log_prob(st, o, s, n)  # noqa: E731
-    prior = SkillPrior("continuous", 2)
-    r1, _ = skill_rewards(lp, obs, z, obs * 1.1, jax.random.PRNGKey(1), prior, 5)
-    r2, _ = skill_rewards(lp, obs, z, obs * 1.1, jax.random.PRNGKey(2), prior, 5)
+    rewards = _jit_rewards(dyn, SkillPrior("continuous", 2), 5)
+    r1, _ = rewards(st, obs, z, obs * 1.1, jax.random.PRNGKey(1))
+    r2, _ = rewards(st, obs, z, obs * 1.1, jax.random.PRNGKey(2))
     assert not np.allclose(r1, r2)
     # and per transition: identical transitions get different alternative draws
     assert len(np.unique(np.round(np.asarray(r1), 6))) == 4
@@ -97,31 +108,30 @@ def test_alternatives_are_fresh_on_every_call():
 def test_rewards_use_inference_statistics():
     # the reward of a transition must not depend on the other transitions of its batch
     # (training-mode BN would make it depend on the batch statistics)
-    dyn, st = _toy_dynamics()
+    dyn, st = _dynamics()
     rng = np.random.default_rng(0)
     obs = jnp.asarray(rng.normal(size=(8, 3)))
     nxt = obs + jnp.asarray(rng.normal(size=(8, 3)))
     z = jnp.asarray(rng.uniform(-1, 1, (8, 2)))
-    full = dyn.log_prob(st, obs, z, nxt)
-    half = dyn.log_prob(st, obs[:4] * 1.0, z[:4], nxt[:4])
+    log_prob = jax.jit(dyn.log_prob)
+    full = log_prob(st, obs, z, nxt)
+    half = log_prob(st, obs[:4] * 1.0, z[:4], nxt[:4])
     np.testing.assert_allclose(full[:4], half, rtol=1e-5)
 
 
 def test_discrete_skills_use_the_exact_marginal():
-    dyn, st = _toy_dynamics()
-    dyn = SkillDynamics(input_dims=(2,), target_dims=(0, 1), skill_dim=3, hidden=16)
-    st = dyn.init(jax.random.PRNGKey(0))
-    prior = SkillPrior("discrete", 3)
+    dyn, st = _dynamics(skill_dim=3)
     obs = jnp.ones((2, 3))
     nxt = obs + 0.5
     z = jax.nn.one_hot(jnp.array([0, 2]), 3)
-    lp = lambda o, s, n: dyn.log_prob(st, o, s, n)  # noqa: E731
-    r, _ = skill_rewards(lp, obs, z, nxt, jax.random.PRNGKey(0), prior, num_alt=100)
+    rewards = _jit_rewards(dyn, SkillPrior("discrete", 3), num_alt=100)
+    r, _ = rewards(st, obs, z, nxt, jax.random.PRNGKey(0))
+    lp = jax.jit(lambda o, s, n: dyn.log_prob(st, o, s, n))
     all_lq = jnp.stack([lp(obs, jnp.broadcast_to(jnp.eye(3)[i], (2, 3)), nxt) for i in range(3)], 1)
     expected = lp(obs, z, nxt) - jax.nn.logsumexp(all_lq, 1) + np.log(3)
     np.testing.assert_allclose(r, expected, rtol=1e-5)
     # deterministic: no sampling involved
-    r2, _ = skill_rewards(lp, obs, z, nxt, jax.random.PRNGKey(9), prior, num_alt=100)
+    r2, _ = rewards(st, obs, z, nxt, jax.random.PRNGKey(9))
     np.testing.assert_allclose(r, r2)
 
 
@@ -129,8 +139,7 @@ def test_bfloat16_rewards_are_close_to_float32():
     # the opt-in bf16 path shares the parameters and stays within a small error of float32
     from dataclasses import replace
 
-    dyn = SkillDynamics(input_dims=(2,), target_dims=(0, 1), skill_dim=2, hidden=64)
-    st = dyn.init(jax.random.PRNGKey(0))
+    dyn, st = _dynamics(hidden=64)
     fast = replace(dyn, compute_dtype="bfloat16")
     rng = np.random.default_rng(0)
     obs = jnp.asarray(rng.normal(size=(64, 3)))
@@ -138,8 +147,8 @@ def test_bfloat16_rewards_are_close_to_float32():
     z = jnp.asarray(rng.uniform(-1, 1, (64, 2)))
     prior = SkillPrior("continuous", 2)
     key = jax.random.PRNGKey(3)
-    r32, _ = skill_rewards(lambda a, b, c: dyn.log_prob(st, a, b, c), obs, z, nxt, key, prior, 50)
-    r16, _ = skill_rewards(lambda a, b, c: fast.log_prob(st, a, b, c), obs, z, nxt, key, prior, 50)
+    r32, _ = _jit_rewards(dyn, prior, 50)(st, obs, z, nxt, key)
+    r16, _ = _jit_rewards(fast, prior, 50)(st, obs, z, nxt, key)
     assert r16.dtype == jnp.float32
     err = float(jnp.max(jnp.abs(r16 - r32)))
     assert 0 < err < 0.05, err  # not identical (bf16 really used), but close
@@ -150,20 +159,19 @@ def test_bfloat16_rewards_are_close_to_float32():
 def test_blocked_alternatives_give_the_same_rewards(skill_type, block_rows):
     # blocking the alternatives' forward passes (for cache locality on CPUs) is exact, for any
     # block size, including blocks that do not divide the batch (13 transitions) and one block
-    dyn = SkillDynamics(input_dims=(2,), target_dims=(0, 1), skill_dim=5, hidden=32)
-    st = dyn.init(jax.random.PRNGKey(0))
+    dyn, st = _dynamics(skill_dim=5, hidden=32)
     prior = SkillPrior(skill_type, 5)
     rng = np.random.default_rng(1)
     obs = jnp.asarray(rng.normal(size=(13, 3)))
     nxt = obs + jnp.asarray(rng.normal(size=(13, 3)))
     z = prior.sample(jax.random.PRNGKey(2), (13,))
-    lp = lambda o, s, n: dyn.log_prob(st, o, s, n)  # noqa: E731
     key = jax.random.PRNGKey(3)
-    r0, i0 = skill_rewards(lp, obs, z, nxt, key, prior, 7, block_rows=0)
-    r1, i1 = jax.jit(lambda k: skill_rewards(lp, obs, z, nxt, k, prior, 7, block_rows=block_rows))(key)
+    blocked = _jit_rewards(dyn, prior, 7, block_rows=block_rows)
+    r0, i0 = _jit_rewards(dyn, prior, 7, block_rows=0)(st, obs, z, nxt, key)
+    r1, i1 = blocked(st, obs, z, nxt, key)
     np.testing.assert_allclose(r1, r0, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(i1["log_q_alt"], i0["log_q_alt"], rtol=1e-5)
     # and the alternatives really are per transition: a different key changes every reward
-    r2, _ = skill_rewards(lp, obs, z, nxt, jax.random.PRNGKey(4), prior, 7, block_rows=block_rows)
+    r2, _ = blocked(st, obs, z, nxt, jax.random.PRNGKey(4))
     if skill_type == "continuous":
         assert np.all(np.asarray(r2) != np.asarray(r0))

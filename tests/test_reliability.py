@@ -206,7 +206,7 @@ def test_nonfinite_environment_state_is_reset_and_counted():
     cfg = preset_config("point-mass", hidden=16)
     m = Models.build(cfg, _spec())
     col = Collector(venv, _spec(), SkillPrior("continuous", 2), m.sac.act, seed=0)
-    tr = col.collect(m.sac.init(jax.random.PRNGKey(0)).actor, 10, jax.random.PRNGKey(0))
+    tr = col.collect(jax.jit(m.sac.init)(jax.random.PRNGKey(0)).actor, 10, jax.random.PRNGKey(0))
     assert tr.nonfinite_resets == 2
     assert np.isfinite(tr.obs).all() and np.isfinite(tr.next_obs).all()
     assert len(tr.obs) == 20 - 2  # the broken transitions are never stored

@@ -32,7 +32,8 @@ from dads.sac import SAC
 
 
 def _tree():
-    return {"sac": SAC(obs_dim=3, skill_dim=2, act_dim=2, hidden=8).init(jax.random.PRNGKey(0)),
+    sac = SAC(obs_dim=3, skill_dim=2, act_dim=2, hidden=8)
+    return {"sac": jax.jit(sac.init)(jax.random.PRNGKey(0)),  # jitted: op by op ~100 programs compile
             "key": jax.random.PRNGKey(1)}  # fmt: skip
 
 
@@ -314,7 +315,7 @@ def test_damaged_metadata_is_skipped_by_load_latest(tmp_path):
     rng = {"collector": np.random.default_rng(0).bit_generator.state,
            "sample": np.random.default_rng(1).bit_generator.state}  # fmt: skip
     good = run / "checkpoints" / "ckpt_000001.npz"
-    checkpoint.save(good, models.init(jax.random.PRNGKey(0)),
+    checkpoint.save(good, models.init_fast(jax.random.PRNGKey(0)),
                     {"iteration": 1, "env_steps": 1, "episodes": 0, "rng": rng})  # fmt: skip
     _with_meta(good, run / "checkpoints" / "ckpt_000002.npz", b'{"format_version": 1')
     with pytest.warns(UserWarning, match="skipping checkpoint"):

@@ -21,7 +21,7 @@ from dads.trainer import make_phases, train
 def _state_free_model(n=24, hidden=32, seed=0):
     """A trained-looking state-free q(dxy | z) (moving stats away from 0/1) and a batch for it."""
     dyn = SkillDynamics(input_dims=(), target_dims=(0, 1), skill_dim=2, hidden=hidden)
-    st = dyn.init(jax.random.PRNGKey(seed))
+    st = jax.jit(dyn.init)(jax.random.PRNGKey(seed))  # jitted: op by op it compiles ~50 programs
     rng = np.random.default_rng(seed)
     stats = {"target_bn": {"mean": jnp.asarray([0.1, -0.2]), "var": jnp.asarray([0.5, 2.0])}}
     st = st.replace(batch_stats=stats)
@@ -34,16 +34,17 @@ def _state_free_model(n=24, hidden=32, seed=0):
 def test_shared_log_probs_equal_the_per_row_network():
     dyn, st, obs, _, nxt = _state_free_model()
     pool = SkillPrior("continuous", 2).sample(jax.random.PRNGKey(5), (7,))
-    shared = dyn.log_prob_shared(st, obs, pool, nxt)
-    per_row = alternatives_log_prob(lambda o, s, x: dyn.log_prob(st, o, s, x), obs,
-                                    jnp.broadcast_to(pool, (len(obs), 7, 2)), nxt, 0)  # fmt: skip
+    shared = jax.jit(dyn.log_prob_shared)(st, obs, pool, nxt)
+    lp = lambda o, s, x: dyn.log_prob(st, o, s, x)  # noqa: E731
+    alt = jnp.broadcast_to(pool, (len(obs), 7, 2))
+    per_row = jax.jit(lambda o, a, x: alternatives_log_prob(lp, o, a, x, 0))(obs, alt, nxt)
     assert shared.shape == (len(obs), 7)
     np.testing.assert_allclose(shared, per_row, rtol=1e-5, atol=1e-5)
 
 
 def test_shared_log_probs_refuse_a_state_input():
     dyn = SkillDynamics(input_dims=(2,), target_dims=(0, 1), skill_dim=2, hidden=8)
-    st = dyn.init(jax.random.PRNGKey(0))
+    st = jax.jit(dyn.init)(jax.random.PRNGKey(0))
     with pytest.raises(ValueError, match="state-free"):
         dyn.log_prob_shared(st, jnp.zeros((3, 3)), jnp.zeros((4, 2)), jnp.zeros((3, 3)))
 
@@ -57,8 +58,8 @@ def test_shared_pool_is_one_draw_for_the_whole_batch():
     lp = lambda o, s, x: dyn.log_prob(st, o, s, x)  # noqa: E731
     slp = lambda o, p, x: dyn.log_prob_shared(st, o, p, x)  # noqa: E731
     key = jax.random.PRNGKey(1)
-    r_shared, _ = skill_rewards(lp, obs, z, nxt, key, prior, 10, shared_log_prob=slp)
-    r_own, _ = skill_rewards(lp, obs, z, nxt, key, prior, 10, block_rows=0)
+    r_shared, _ = jax.jit(lambda k: skill_rewards(lp, obs, z, nxt, k, prior, 10, shared_log_prob=slp))(key)
+    r_own, _ = jax.jit(lambda k: skill_rewards(lp, obs, z, nxt, k, prior, 10, block_rows=0))(key)
     assert np.ptp(np.asarray(r_shared)) < 1e-6
     assert np.ptp(np.asarray(r_own)) > 1e-3
 
@@ -72,8 +73,8 @@ def test_shared_and_per_transition_rewards_have_the_same_distribution():
     slp = lambda o, p, x: dyn.log_prob_shared(st, o, p, x)  # noqa: E731
     L, draws = 5, 3000  # small L: large per-draw variance, so a wrong distribution shows
     keys = jax.random.split(jax.random.PRNGKey(0), 2 * draws)
-    shared = jax.vmap(lambda k: skill_rewards(lp, obs, z, nxt, k, prior, L, shared_log_prob=slp)[0])
-    own = jax.vmap(lambda k: skill_rewards(lp, obs, z, nxt, k, prior, L, block_rows=0)[0])
+    shared = jax.jit(jax.vmap(lambda k: skill_rewards(lp, obs, z, nxt, k, prior, L, shared_log_prob=slp)[0]))
+    own = jax.jit(jax.vmap(lambda k: skill_rewards(lp, obs, z, nxt, k, prior, L, block_rows=0)[0]))
     a, b = np.asarray(shared(keys[:draws])), np.asarray(own(keys[draws:]))  # (draws, N)
     sd = np.sqrt((a.var(0) + b.var(0)) / draws)  # standard error of the difference of means
     assert np.all(b.std(0) > 1e-2)  # the draws really vary
@@ -88,7 +89,7 @@ def test_shared_and_per_transition_rewards_have_the_same_distribution():
 
 def test_shared_discrete_marginal_is_exact():
     dyn = SkillDynamics(input_dims=(), target_dims=(0, 1), skill_dim=4, hidden=16)
-    st = dyn.init(jax.random.PRNGKey(0))
+    st = jax.jit(dyn.init)(jax.random.PRNGKey(0))
     prior = SkillPrior("discrete", 4)
     rng = np.random.default_rng(0)
     obs = jnp.asarray(rng.normal(size=(9, 3)), jnp.float32)
@@ -96,8 +97,9 @@ def test_shared_discrete_marginal_is_exact():
     z = prior.sample(jax.random.PRNGKey(1), (9,))
     lp = lambda o, s, x: dyn.log_prob(st, o, s, x)  # noqa: E731
     slp = lambda o, p, x: dyn.log_prob_shared(st, o, p, x)  # noqa: E731
-    r0, _ = skill_rewards(lp, obs, z, nxt, jax.random.PRNGKey(2), prior, 100)
-    r1, _ = skill_rewards(lp, obs, z, nxt, jax.random.PRNGKey(3), prior, 100, shared_log_prob=slp)
+    r0, _ = jax.jit(lambda k: skill_rewards(lp, obs, z, nxt, k, prior, 100))(jax.random.PRNGKey(2))
+    r1, _ = jax.jit(lambda k: skill_rewards(lp, obs, z, nxt, k, prior, 100, shared_log_prob=slp))(
+        jax.random.PRNGKey(3))
     np.testing.assert_allclose(r1, r0, rtol=1e-5, atol=1e-6)
 
 
@@ -173,7 +175,7 @@ def test_on_policy_minibatches_see_one_fixed_reward_per_transition():
     log: list = []
     models = dataclasses.replace(models, sac=_RecordingSAC(models.sac, log))
     phases = make_phases(models)
-    state = models.init(jax.random.PRNGKey(0))
+    state = models.init_fast(jax.random.PRNGKey(0))
     rng = np.random.default_rng(0)
     n = 50  # fewer transitions than minibatch rows: every transition recurs many times
     data = {"obs": rng.normal(size=(n, 3)), "skill": rng.uniform(-1, 1, (n, 2)),

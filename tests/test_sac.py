@@ -43,13 +43,13 @@ def test_actor_log_std_clipped():
 def test_target_entropy_and_initial_alpha():
     sac = SAC(obs_dim=3, skill_dim=2, act_dim=8)
     assert sac.target_entropy == -4.0
-    assert float(sac.init(jax.random.PRNGKey(0)).log_alpha) == 0.0
+    assert float(jax.jit(sac.init)(jax.random.PRNGKey(0)).log_alpha) == 0.0
 
 
 @pytest.mark.parametrize("alpha_lr", [0.0, 1e-2])
 def test_alpha_lr_zero_keeps_alpha_fixed_at_one(alpha_lr):
     sac = SAC(obs_dim=2, skill_dim=1, act_dim=1, hidden=8, alpha_lr=alpha_lr)
-    st, update = sac.init(jax.random.PRNGKey(0)), jax.jit(sac.update)
+    st, update = jax.jit(sac.init)(jax.random.PRNGKey(0)), jax.jit(sac.update)
     rng = np.random.default_rng(0)
     shapes = [(16, 2), (16, 1), (16, 1), 16, (16, 2)]  # obs, skill, action, reward, next obs
     for i in range(5):
@@ -67,13 +67,14 @@ def test_alpha_lr_zero_is_accepted_and_a_negative_rate_refused(capsys):
 
 def test_truncation_bootstraps_and_termination_cuts():
     sac = SAC(obs_dim=2, skill_dim=1, act_dim=1, hidden=8, gamma=0.9, tau=1.0)
-    st = sac.init(jax.random.PRNGKey(0))
+    st = jax.jit(sac.init)(jax.random.PRNGKey(0))  # jitted: op by op, ~100 small programs compile
     b = dict(obs=jnp.zeros((4, 2)), skill=jnp.zeros((4, 1)), action=jnp.zeros((4, 1)),
              reward=jnp.ones(4), next_obs=jnp.ones((4, 2)))  # fmt: skip
     # with discount 0 the TD target is exactly the reward, whatever the critics say
-    _, info_term = sac.update(st, SACBatch(**b, discount=jnp.zeros(4)), jax.random.PRNGKey(1))
-    _, info_boot = sac.update(st, SACBatch(**b, discount=jnp.ones(4)), jax.random.PRNGKey(1))
-    q = sac.critic_net.apply({"params": st.critic}, b["obs"], b["skill"], b["action"])
+    update = jax.jit(sac.update)
+    _, info_term = update(st, SACBatch(**b, discount=jnp.zeros(4)), jax.random.PRNGKey(1))
+    _, info_boot = update(st, SACBatch(**b, discount=jnp.ones(4)), jax.random.PRNGKey(1))
+    q = jax.jit(sac.critic_net.apply)({"params": st.critic}, b["obs"], b["skill"], b["action"])
     expected = np.sum(0.5 * np.mean((np.asarray(q) - 1.0) ** 2, -1))
     np.testing.assert_allclose(info_term["critic_loss"], expected, rtol=1e-5)
     assert not np.isclose(info_boot["critic_loss"], info_term["critic_loss"])
@@ -84,15 +85,16 @@ def test_bfloat16_sac_shares_parameters_and_stays_close():
     # give values close to float32 but not identical (bf16 really used), and keep the state float32
     f32 = SAC(obs_dim=5, skill_dim=2, act_dim=3, hidden=64)
     bf16 = SAC(obs_dim=5, skill_dim=2, act_dim=3, hidden=64, compute_dtype="bfloat16")
-    st = f32.init(jax.random.PRNGKey(0))
-    assert jax.tree_util.tree_structure(st) == jax.tree_util.tree_structure(bf16.init(jax.random.PRNGKey(0)))
+    st = jax.jit(f32.init)(jax.random.PRNGKey(0))
+    assert jax.tree_util.tree_structure(st) == jax.tree_util.tree_structure(
+        jax.eval_shape(bf16.init, jax.random.PRNGKey(0)))
     rng = np.random.default_rng(0)
     obs, z = jnp.asarray(rng.normal(size=(256, 5))), jnp.asarray(rng.uniform(-1, 1, (256, 2)))
     a = jnp.asarray(rng.uniform(-1, 1, (256, 3)))
-    q32, q16 = (s.critic_net.apply({"params": st.critic}, obs, z, a) for s in (f32, bf16))
+    q32, q16 = (jax.jit(s.critic_net.apply)({"params": st.critic}, obs, z, a) for s in (f32, bf16))
     assert q16.dtype == jnp.float32
     assert 0 < float(jnp.max(jnp.abs(q16 - q32))) < 0.02
-    (m32, _), (m16, _) = (s.actor_net.apply({"params": st.actor}, obs, z) for s in (f32, bf16))
+    (m32, _), (m16, _) = (jax.jit(s.actor_net.apply)({"params": st.actor}, obs, z) for s in (f32, bf16))
     assert 0 < float(jnp.max(jnp.abs(m16 - m32))) < 0.02
     batch = SACBatch(obs, z, a, jnp.ones(256), obs + 0.1, jnp.ones(256))
     (n32, i32), (n16, i16) = (jax.jit(s.update)(st, batch, jax.random.PRNGKey(1)) for s in (f32, bf16))
@@ -111,7 +113,7 @@ def test_sac_learns_pendulum(dtype):
               target_entropy_scale=1.0, actor_lr=1e-3, critic_lr=1e-3, alpha_lr=1e-3,
               compute_dtype=dtype)  # fmt: skip
     key = jax.random.PRNGKey(0)
-    st = sac.init(key)
+    st = jax.jit(sac.init)(key)
 
     @jax.jit
     def update(st, rows, k):  # one row per transition: obs (3), action, reward, next_obs (3), discount

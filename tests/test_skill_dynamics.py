@@ -32,7 +32,7 @@ def _dyn(**kw):
     base = dict(input_dims=(2, 3), target_dims=(0, 1), skill_dim=2, hidden=32)
     base.update(kw)
     d = SkillDynamics(**base)
-    return d, d.init(jax.random.PRNGKey(0))
+    return d, jax.jit(d.init)(jax.random.PRNGKey(0))  # jitted: op by op it compiles ~50 programs
 
 
 def test_bn_training_uses_batch_stats_and_moves_moving_stats():
@@ -41,7 +41,7 @@ def test_bn_training_uses_batch_stats_and_moves_moving_stats():
     obs = jnp.asarray(rng.normal(3.0, 2.0, (64, 4)))
     nxt = obs + jnp.asarray(rng.normal(1.0, 0.5, (64, 4)))
     z = jnp.asarray(rng.uniform(-1, 1, (64, 2)))
-    new, _ = dyn.update(st, obs, z, nxt, jnp.ones(64))
+    new, _ = jax.jit(dyn.update)(st, obs, z, nxt, jnp.ones(64))
     delta = np.asarray(nxt - obs)[:, :2]
     # TF momentum semantics: moving = 0.99 * moving + 0.01 * batch
     np.testing.assert_allclose(new.batch_stats["target_bn"]["mean"], 0.01 * delta.mean(0), rtol=1e-4)
@@ -52,8 +52,9 @@ def test_bn_training_uses_batch_stats_and_moves_moving_stats():
         new.batch_stats["input_bn"]["mean"], 0.01 * np.asarray(obs)[:, 2:].mean(0), rtol=1e-4
     )
     # inference uses the moving statistics: log q changes with them, not with the batch
-    lq_a = dyn.log_prob(new, obs[:5], z[:5], nxt[:5])
-    lq_b = dyn.log_prob(new, obs[:1], z[:1], nxt[:1])
+    log_prob = jax.jit(dyn.log_prob)
+    lq_a = log_prob(new, obs[:5], z[:5], nxt[:5])
+    lq_b = log_prob(new, obs[:1], z[:1], nxt[:1])
     np.testing.assert_allclose(lq_a[:1], lq_b, rtol=1e-5)
 
 
@@ -84,7 +85,7 @@ def test_faithful_xy_prior_has_no_state_input():
     cfg = preset_config("ant-xy-offpolicy")
     dyn = dynamics_for(cfg, _ant_spec())
     assert dyn.input_dims == () and dyn.target_dims == (0, 1)
-    st = dyn.init(jax.random.PRNGKey(0))
+    st = jax.jit(dyn.init)(jax.random.PRNGKey(0))
     assert "input_bn" not in st.params  # no BN on a missing input
     rng = np.random.default_rng(0)
     obs = jnp.asarray(rng.normal(size=(5, 29)))
@@ -92,8 +93,8 @@ def test_faithful_xy_prior_has_no_state_input():
     z = jnp.asarray(rng.uniform(-1, 1, (5, 2)))
     other = obs.at[:, 2:].set(jnp.asarray(rng.normal(size=(5, 27))) * 100)
     nxt_other = nxt.at[:, 2:].set(0.0)
-    np.testing.assert_allclose(dyn.log_prob(st, obs, z, nxt), dyn.log_prob(st, other, z, nxt_other),
-                               rtol=1e-6)  # fmt: skip
+    log_prob = jax.jit(dyn.log_prob)
+    np.testing.assert_allclose(log_prob(st, obs, z, nxt), log_prob(st, other, z, nxt_other), rtol=1e-6)
     # the first layer sees only the skill
     assert st.params["trunk"]["Dense_0"]["kernel"].shape[0] == 2
 
@@ -135,9 +136,9 @@ def test_weighted_loss_and_learning():
     z = jnp.asarray(rng.uniform(-1, 1, (256, 2)))
     obs = jnp.asarray(rng.normal(size=(256, 4)))
     nxt = obs.at[:, :2].add(3 * z)
-    frozen, _ = dyn.update(st, obs, z, nxt, jnp.zeros(256))
-    jax.tree_util.tree_map(np.testing.assert_array_equal, frozen.params, st.params)
     update = jax.jit(dyn.update)
+    frozen, _ = update(st, obs, z, nxt, jnp.zeros(256))
+    jax.tree_util.tree_map(np.testing.assert_array_equal, frozen.params, st.params)
     first = None
     for _ in range(300):
         st, info = update(st, obs, z, nxt, jnp.ones(256))

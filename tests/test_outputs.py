@@ -12,7 +12,7 @@ from pathlib import Path
 import matplotlib.figure
 import numpy as np
 import pytest
-from cli_helpers import refused
+from cli_helpers import TINY, refused
 
 import dads.plots
 from dads.metrics import COLUMNS, MetricsLogger, truncate_metrics
@@ -359,10 +359,7 @@ def test_resume_says_where_it_resumed_and_a_finished_run_says_nothing_to_do(tmp_
     from dads.cli import main
 
     run = tmp_path / "r"
-    tiny = ["--total-env-steps", "300", "--collect-steps", "100", "--initial-collect-steps", "100",
-            "--dynamics-steps", "2", "--agent-steps", "2", "--batch-size", "32", "--num-alt-skills", "8",
-            "--eval-skills", "4", "--no-progress"]  # fmt: skip
-    assert main(["train", *tiny, "--run-dir", str(run)]) == 0
+    assert main(["train", *TINY, "--run-dir", str(run)]) == 0  # the programs of the other tiny runs
     capsys.readouterr()
     assert main(["train", "--resume", str(run), "--total-env-steps", "500"]) == 0
     err = capsys.readouterr().err

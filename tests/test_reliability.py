@@ -27,8 +27,10 @@ from dads.runs import Models, list_checkpoints, load_latest
 from dads.skills import SkillPrior
 from dads.trainer import train
 
-FAST = ["--total-env-steps", "3000", "--checkpoint-every", "1", "--eval-every", "0", "--hidden", "32",
-        "--num-alt-skills", "16", "--no-progress"]  # fmt: skip
+# the width and alternatives of test_reliability_windows's and test_reliability_files's runs: the
+# same programs, compiled once for the three files (the suite shares JAX's compilation cache)
+FAST = ["--total-env-steps", "3000", "--checkpoint-every", "1", "--eval-every", "0", "--hidden", "16",
+        "--num-alt-skills", "4", "--no-progress"]  # fmt: skip
 EXPECTED_STEPS = 3000  # 1000 initial + 5 iterations of 400: the run ends at 3000
 
 
@@ -43,7 +45,7 @@ def _assert_consistent(run):
     assert iters == list(range(1, len(iters) + 1)), iters  # no duplicated or missing rows
     steps = [int(r["env_steps"]) for r in rows]
     assert steps == [1000 + 400 * i for i in iters]
-    cfg = preset_config("point-mass", hidden=32, num_alt_skills=16)
+    cfg = preset_config("point-mass", hidden=16, num_alt_skills=4)
     template = Models.build(cfg, _spec()).template()  # the tree's shapes, nothing compiled
     for p in list_checkpoints(run):
         checkpoint.load(p, template)
@@ -173,7 +175,7 @@ def test_a_run_directory_is_locked_against_a_second_process(tmp_path):
 def test_same_seed_same_metrics(tmp_path):
     def run(name):
         cfg = preset_config("point-mass", run_dir=str(tmp_path / name), total_env_steps=2200,
-                            hidden=32, num_alt_skills=16, eval_every=0, progress=False)  # fmt: skip
+                            hidden=16, num_alt_skills=4, eval_every=0, progress=False)  # fmt: skip
         train(cfg)
         return [{k: v for k, v in r.items() if k != "env_steps_per_s"} for r in _rows(tmp_path / name)]
 

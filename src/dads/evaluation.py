@@ -69,14 +69,19 @@ def rollout(policy, venv, skills: np.ndarray, steps: int, key: jax.Array, seed: 
     return np.stack(traj), np.stack(alive)
 
 
-def skill_quality(dyn, dyn_state, prior, traj, alive, skills, num_alt: int, key, xy_dims) -> dict:
-    """The three eval_* numbers for a batch of rollouts (distinctness over ``xy_dims``)."""
+def alive_transitions(traj, alive, skills) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """(s, z, s') of the rollouts' steps alive, flattened: ``traj`` (T + 1, K, obs), ``alive``
+    (T + 1, K), ``skills`` (K, dim z); a finished episode's later steps left out."""
     obs, nxt = traj[:-1], traj[1:]
     mask = alive[1:].reshape(-1)
-    o = jnp.asarray(obs.reshape(-1, obs.shape[-1])[mask])
-    n = jnp.asarray(nxt.reshape(-1, nxt.shape[-1])[mask])
     z_all = np.broadcast_to(skills, obs.shape[:2] + skills.shape[-1:])
-    z = jnp.asarray(z_all.reshape(-1, skills.shape[-1])[mask])
+    flat = lambda x: jnp.asarray(x.reshape(-1, x.shape[-1])[mask])  # noqa: E731
+    return flat(obs), flat(z_all), flat(nxt)
+
+
+def skill_quality(dyn, dyn_state, prior, traj, alive, skills, num_alt: int, key, xy_dims) -> dict:
+    """The three eval_* numbers for a batch of rollouts (distinctness over ``xy_dims``)."""
+    o, z, n = alive_transitions(traj, alive, skills)
     reward, err = _reward_and_error(dyn, prior, num_alt, dyn_state, o, z, n, key)
     return {
         "eval_reward": float(reward),

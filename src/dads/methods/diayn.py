@@ -41,7 +41,7 @@ from flax import struct
 
 from dads.config import ConfigError, TrainConfig
 from dads.envs import EnvSpec
-from dads.evaluation import distinctness
+from dads.evaluation import alive_transitions, distinctness
 from dads.method import Method
 from dads.methods.dads import no_goal_fields, skill_grid_evaluator, skills_progress, skills_summary
 from dads.metrics import DIAYN_COLUMNS
@@ -208,12 +208,7 @@ def discriminator_for(cfg, spec) -> SkillDiscriminator:
 def discriminator_quality(disc, disc_state, traj, alive, skills, xy_dims) -> dict:
     """DIAYN runs: ``eval_reward`` (mean DIAYN reward log q(z | s') - log p(z) of the evaluation
     transitions) and ``eval_distinctness``; there is no skill dynamics to predict with."""
-    nxt = traj[1:]
-    mask = alive[1:].reshape(-1)
-    n = jnp.asarray(nxt.reshape(-1, nxt.shape[-1])[mask])
-    o = jnp.asarray(traj[:-1].reshape(-1, nxt.shape[-1])[mask])
-    z_all = np.broadcast_to(skills, nxt.shape[:2] + skills.shape[-1:])
-    z = jnp.asarray(z_all.reshape(-1, skills.shape[-1])[mask])
+    o, z, n = alive_transitions(traj, alive, skills)
     return {"eval_reward": float(_mean_reward(disc, disc_state, n, z, o)),
             "eval_distinctness": distinctness(traj[-1][:, list(xy_dims)])}  # fmt: skip
 

@@ -26,7 +26,10 @@ def refused(capsys, needle, *argv) -> bool:
     work): exit status 2 and exactly one stderr line, containing ``needle``."""
     from dads.cli import main
 
-    code = main([str(a) for a in argv])
+    try:
+        code = main([str(a) for a in argv])
+    except SystemExit as e:  # argparse's errors exit from the parser
+        code = e.code
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     return code == 2 and len(err) == 1 and needle in err[0]
 

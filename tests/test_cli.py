@@ -4,7 +4,7 @@ traceback, nothing overwritten)."""
 import json
 
 import pytest
-from cli_helpers import TINY, dads, one_line_error
+from cli_helpers import TINY, dads, one_line_error, refused
 
 
 def test_print_config_applies_overrides():
@@ -54,14 +54,7 @@ def test_bad_input_gives_one_line_and_exit_2(args, needle, tmp_path, capsys):
         r = dads(*argv)
         assert one_line_error(r, needle), r.stderr
     else:  # the others in this process (no Python, JAX and MuJoCo start-up: ~4 s each)
-        from dads.cli import main
-
-        try:
-            code = main(argv)
-        except SystemExit as e:  # argparse's errors
-            code = e.code
-        err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
-        assert code == 2 and len(err) == 1 and needle in err[0], err
+        assert refused(capsys, needle, *argv)
     assert not (tmp_path / "r").exists()
 
 

@@ -17,13 +17,12 @@ Writes bench/results/xla_opt_level-PRESET.json.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import time
 
 import jax
 import numpy as np
-from _common import RESULTS, machine
+from _common import save, timeit
 
 OPTIONS = {
     "default": {},
@@ -74,30 +73,24 @@ def main() -> None:
     args = p.parse_args()
     cfg, progs = programs(args.preset)
     res = {name: {o: {"compile_s": [], "call_s": []} for o in OPTIONS} for name, _, _ in progs}
+    lowered = {name: fn.lower(*a) for name, fn, a in progs}  # once: only the compile is timed
     for r in range(args.rounds):
-        for name, fn, a in progs:
-            lowered = fn.lower(*a)
+        for name, _, a in progs:
             for o, opts in (OPTIONS.items() if r % 2 == 0 else reversed(OPTIONS.items())):
                 jax.clear_caches()  # else the second round's compile is a cache lookup
                 t = time.perf_counter()
-                compiled = lowered.compile(dict(opts))
+                compiled = lowered[name].compile(dict(opts))
                 res[name][o]["compile_s"].append(time.perf_counter() - t)
-                jax.block_until_ready(compiled(*a))
-                calls = []
-                for _ in range(args.calls):
-                    t = time.perf_counter()
-                    jax.block_until_ready(compiled(*a))
-                    calls.append(time.perf_counter() - t)
-                res[name][o]["call_s"].append(statistics.median(calls))
+                res[name][o]["call_s"].append(timeit(lambda c=compiled, a=a: jax.block_until_ready(c(*a)),
+                                                     args.calls))  # fmt: skip
             print(r, name, {o: (round(v["compile_s"][-1], 2), round(v["call_s"][-1], 4))
                             for o, v in res[name].items()}, flush=True)  # fmt: skip
-    out = {"preset": args.preset, "machine": machine(), "options": OPTIONS, "rounds": args.rounds,
+    out = {"preset": args.preset, "options": OPTIONS, "rounds": args.rounds,
            "dynamics_steps": cfg.dynamics_steps, "agent_steps": cfg.agent_steps, "batch_size": cfg.batch_size,
            "results": {name: {o: {"compile_s": statistics.median(v["compile_s"]),
                                   "call_s": statistics.median(v["call_s"])} for o, v in per.items()}
                        for name, per in res.items()}}  # fmt: skip
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / f"xla_opt_level-{args.preset}.json").write_text(json.dumps(out, indent=1))
+    save(f"xla_opt_level-{args.preset}", out)
     for name, per in out["results"].items():
         b = per["default"]
         print(name, "  ".join(f"{o}: compile {v['compile_s']:.2f}s ({v['compile_s'] / b['compile_s']:.2f}x) "

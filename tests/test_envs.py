@@ -185,3 +185,32 @@ def test_recorded_frames_stop_with_the_episode():
     assert positions.shape == (16, 2, 2) and len(frames) == 12  # u_0..u_11: none after the episode's end
     blue = [((f[..., 2].astype(int) - f[..., 0] > 80) & (f[..., 2] > 150)).sum() for f in frames]
     assert blue[0] == 0 and blue[-1] > blue[6] > 0  # the trail grows; no frame of the reset pose
+
+
+def test_mujoco_warnings_reach_python_warnings_not_a_log_file_in_the_cwd(tmp_path):
+    """MuJoCo's own handler prints "WARNING: ..." and appends to MUJOCO_LOG.TXT in the current
+    directory (HalfCheetah-v5's asset warns at every load); dads routes them to ``warnings``: a
+    deprecation of an upstream asset is a DeprecationWarning (hidden by default), the rest a
+    MujocoWarning."""
+    import subprocess
+    import sys
+
+    code = ("from dads.config import preset_config; from dads.envs import make_env; "
+            "venv, _ = make_env(preset_config('halfcheetah', num_envs=1)); "
+            "venv.reset(seed=0); venv.close()")  # fmt: skip
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True,
+                       timeout=120)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+    assert "settotalmass" not in r.stdout + r.stderr
+
+
+def test_an_unstable_mujoco_simulation_warns_with_mujocos_message():
+    from dads.envs import MujocoWarning
+
+    venv, _ = make_env(preset_config("ant-xy-offpolicy", num_envs=1))
+    venv.reset(seed=0)
+    venv.envs[0].unwrapped.data.qvel[:] = np.inf
+    with pytest.warns(MujocoWarning, match="simulation is unstable"):
+        venv.step(np.zeros((1, 8), np.float32))
+    venv.close()

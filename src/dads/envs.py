@@ -10,6 +10,7 @@ crosses an episode boundary.
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -94,8 +95,31 @@ RENDER_SIZE = 320
 """Width and height of a MuJoCo frame (gymnasium's default, 480, makes 3x larger videos)."""
 
 
+class MujocoWarning(RuntimeWarning):
+    """A warning of the MuJoCo engine (e.g. "Nan, Inf or huge value in QVEL ... The simulation is
+    unstable"), with MuJoCo's own message."""
+
+
+def _mujoco_warning(message: str) -> None:
+    # a deprecation of a model's attribute is the asset's (gymnasium's HalfCheetah-v5 warns at every
+    # load): a DeprecationWarning, attributed to this module, which Python hides unless asked
+    # (-W default); gymnasium shows those attributed to its own modules
+    category = DeprecationWarning if "deprecated" in message else MujocoWarning
+    warnings.warn(f"MuJoCo: {message}", category, stacklevel=1)
+
+
+def _route_mujoco_warnings() -> None:
+    """Send MuJoCo's warnings to ``warnings`` instead of its default handler, which prints them and
+    appends them to MUJOCO_LOG.TXT in the current directory. A handler the user set is kept."""
+    import mujoco
+
+    if mujoco.get_mju_user_warning() is None:
+        mujoco.set_mju_user_warning(_mujoco_warning)
+
+
 def _mujoco(env_id: str, **kwargs: Any) -> Factory:
     def make(steps, cfg, render_mode):
+        _route_mujoco_warnings()
         size = {"width": RENDER_SIZE, "height": RENDER_SIZE} if render_mode else {}
         return gym.make(env_id, max_episode_steps=steps, render_mode=render_mode, **kwargs, **size)
 

@@ -103,14 +103,21 @@ def test_bfloat16_sac_shares_parameters_and_stays_close():
 
 
 @pytest.mark.slow
-def test_sac_learns_pendulum(dtype="float32"):
+def test_sac_learns_pendulum():
     """SAC alone on Pendulum-v1: published SAC reaches about -150 to -200; an untrained policy
     scores about -1200. 64-wide networks: at 9,000 steps they scored -146 to -161 on seeds 0-3 in
     float32 and in bf16 (128 wide: -156, ~1.8x the time). The opt-in bf16 matmuls are tested here
     for what they compute (``test_bfloat16_sac_shares_parameters_and_stays_close``); what they do
     to learning is `make bench`'s (bench/bf16_effect.py, guarded at 0.8 of float32 by
-    bench/check.py), not the suite's: a second Pendulum run cost ~50 s of the suite's time (called
-    with ``dtype="bfloat16"`` from Python, this test runs it)."""
+    bench/check.py), not the suite's: a second Pendulum run cost ~50 s of the suite's time
+    (``pendulum_returns("bfloat16")`` runs it by hand)."""
+    returns = pendulum_returns("float32")
+    assert np.mean(returns) > -250, returns
+
+
+def pendulum_returns(dtype: str) -> list[float]:
+    """The returns of 5 deterministic Pendulum-v1 episodes after 9,000 steps of SAC (1,000 random,
+    one update per step) with 64-wide networks computing in ``dtype``."""
     env = gym.make("Pendulum-v1")
     sac = SAC(obs_dim=3, skill_dim=1, act_dim=1, hidden=64, gamma=0.99, reward_scale=1.0,
               target_entropy_scale=1.0, actor_lr=1e-3, critic_lr=1e-3, alpha_lr=1e-3,
@@ -151,4 +158,4 @@ def test_sac_learns_pendulum(dtype="float32"):
             total += r
             done = term or trunc
         returns.append(total)
-    assert np.mean(returns) > -250, returns
+    return returns

@@ -195,9 +195,10 @@ def test_mujoco_warnings_reach_python_warnings_not_a_log_file_in_the_cwd(tmp_pat
     import subprocess
     import sys
 
-    code = ("from dads.config import preset_config; from dads.envs import make_env; "
-            "venv, _ = make_env(preset_config('halfcheetah', num_envs=1)); "
-            "venv.reset(seed=0); venv.close()")  # fmt: skip
+    code = ("from dads.config import preset_config; from dads.envs import make_env\n"
+            "for cfg in (preset_config('halfcheetah', num_envs=1, env='HalfCheetah-v5', xy_dims='0'),\n"
+            "            preset_config('halfcheetah', num_envs=1)):  # gymnasium's id, then dads's name\n"
+            "    venv, _ = make_env(cfg); venv.reset(seed=0); venv.close()")  # fmt: skip
     r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True,
                        timeout=120)  # fmt: skip
     assert r.returncode == 0, r.stderr[-2000:]

@@ -185,9 +185,12 @@ def env_factory(
         )
     if not xdims and cfg.xy_prior:
         raise ConfigError(f"env {cfg.env!r} is not a dads env: give --xy-dims (and --global-dims)")
-    return (
-        lambda: gym.make(cfg.env, max_episode_steps=cfg.episode_length, render_mode=render_mode)
-    ), gdims, xdims
+
+    def make() -> gym.Env:
+        _route_mujoco_warnings()  # any gymnasium id may be a MuJoCo one (Hopper-v5, ...)
+        return gym.make(cfg.env, max_episode_steps=cfg.episode_length, render_mode=render_mode)
+
+    return make, gdims, xdims
 
 
 def make_env(

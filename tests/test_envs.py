@@ -206,6 +206,20 @@ def test_mujoco_warnings_reach_python_warnings_not_a_log_file_in_the_cwd(tmp_pat
     assert "settotalmass" not in r.stdout + r.stderr
 
 
+def test_mujoco_warnings_made_errors_are_printed_not_an_abort(tmp_path):
+    """With -W error a warning raises, and an exception inside MuJoCo's C code aborts the process
+    ("libc++abi: terminating"): the handler prints what it could not raise instead."""
+    import subprocess
+    import sys
+
+    code = ("from dads.config import preset_config; from dads.envs import make_env; "
+            "venv, _ = make_env(preset_config('halfcheetah', num_envs=1)); venv.reset(seed=0)")  # fmt: skip
+    r = subprocess.run([sys.executable, "-W", "error", "-c", code], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=120)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "DeprecationWarning: MuJoCo: compiler attribute 'settotalmass' is deprecated" in r.stderr
+
+
 def test_an_unstable_mujoco_simulation_warns_with_mujocos_message():
     from dads.envs import MujocoWarning
 

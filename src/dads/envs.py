@@ -10,6 +10,7 @@ crosses an episode boundary.
 from __future__ import annotations
 
 import os
+import sys
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -105,7 +106,10 @@ def _mujoco_warning(message: str) -> None:
     # load): a DeprecationWarning, attributed to this module, which Python hides unless asked
     # (-W default); gymnasium shows those attributed to its own modules
     category = DeprecationWarning if "deprecated" in message else MujocoWarning
-    warnings.warn(f"MuJoCo: {message}", category, stacklevel=1)
+    try:
+        warnings.warn(f"MuJoCo: {message}", category, stacklevel=1)
+    except Exception:  # -W error: an exception must not cross MuJoCo's C code (the process aborts)
+        print(f"{category.__name__}: MuJoCo: {message}", file=sys.stderr)
 
 
 def _route_mujoco_warnings() -> None:

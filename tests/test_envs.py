@@ -1,3 +1,6 @@
+import subprocess
+import sys
+
 import jax
 import numpy as np
 import pytest
@@ -187,21 +190,24 @@ def test_recorded_frames_stop_with_the_episode():
     assert blue[0] == 0 and blue[-1] > blue[6] > 0  # the trail grows; no frame of the reset pose
 
 
+def _python(cwd, code: str, *flags: str) -> subprocess.CompletedProcess:
+    """``python FLAGS -c CODE`` in ``cwd``, which must exit 0 (its stderr's tail if not)."""
+    r = subprocess.run([sys.executable, *flags, "-c", code], cwd=cwd, capture_output=True, text=True,
+                       timeout=120)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    return r
+
+
 def test_mujoco_warnings_reach_python_warnings_not_a_log_file_in_the_cwd(tmp_path):
     """MuJoCo's own handler prints "WARNING: ..." and appends to MUJOCO_LOG.TXT in the current
     directory (HalfCheetah-v5's asset warns at every load); dads routes them to ``warnings``: a
     deprecation of an upstream asset is a DeprecationWarning (hidden by default), the rest a
     MujocoWarning."""
-    import subprocess
-    import sys
-
     code = ("from dads.config import preset_config; from dads.envs import make_env\n"
             "for cfg in (preset_config('halfcheetah', num_envs=1, env='HalfCheetah-v5', xy_dims='0'),\n"
             "            preset_config('halfcheetah', num_envs=1)):  # gymnasium's id, then dads's name\n"
             "    venv, _ = make_env(cfg); venv.reset(seed=0); venv.close()")  # fmt: skip
-    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True,
-                       timeout=120)  # fmt: skip
-    assert r.returncode == 0, r.stderr[-2000:]
+    r = _python(tmp_path, code)
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
     assert "settotalmass" not in r.stdout + r.stderr
 
@@ -209,14 +215,9 @@ def test_mujoco_warnings_reach_python_warnings_not_a_log_file_in_the_cwd(tmp_pat
 def test_mujoco_warnings_made_errors_are_printed_not_an_abort(tmp_path):
     """With -W error a warning raises, and an exception inside MuJoCo's C code aborts the process
     ("libc++abi: terminating"): the handler prints what it could not raise instead."""
-    import subprocess
-    import sys
-
     code = ("from dads.config import preset_config; from dads.envs import make_env; "
             "venv, _ = make_env(preset_config('halfcheetah', num_envs=1)); venv.reset(seed=0)")  # fmt: skip
-    r = subprocess.run([sys.executable, "-W", "error", "-c", code], cwd=tmp_path, capture_output=True,
-                       text=True, timeout=120)  # fmt: skip
-    assert r.returncode == 0, r.stderr[-2000:]
+    r = _python(tmp_path, code, "-W", "error")
     assert "DeprecationWarning: MuJoCo: compiler attribute 'settotalmass' is deprecated" in r.stderr
 
 

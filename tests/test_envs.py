@@ -75,6 +75,19 @@ def test_policy_and_critic_never_see_global_coordinates():
     assert st.critic["MLP_0"]["Dense_0"]["kernel"].shape[0] == 27 + 2 + 8
 
 
+def test_global_dims_none_lets_policy_and_critic_see_every_observation():
+    # DIAYN as published: its policy saw the Ant's full state, x-y included (opt-in here)
+    cfg = preset_config("ant-xy-diayn-discrete-offpolicy", hidden=16, global_dims="none").validate()
+    venv, spec = make_env(cfg, num_envs=1)
+    venv.close()
+    assert spec.global_dims == () and spec.local_dims == tuple(range(29)) and spec.xy_dims == (0, 1)
+    st = jax.eval_shape(Models.build(cfg, spec).sac.init, jax.random.PRNGKey(0))
+    assert st.actor["MLP_0"]["Dense_0"]["kernel"].shape[0] == 29 + 20  # x, y and the one-hot skill
+    assert st.critic["MLP_0"]["Dense_0"]["kernel"].shape[0] == 29 + 20 + 8
+    with pytest.raises(ConfigError, match="--xy-dims must be comma-separated"):
+        preset_config("ant-xy-offpolicy", xy_dims="none").validate()
+
+
 def test_any_gymnasium_env_with_declared_dims():
     cfg = preset_config("point-mass", env="Pendulum-v1", xy_dims="0,1", global_dims="")
     venv, spec = make_env(cfg, num_envs=2)

@@ -72,7 +72,8 @@ class TrainConfig:
     """Environments stepped in lockstep, with one batched policy call per step."""
     global_dims: str = ""
     """Comma-separated observation indices holding global coordinates (hidden from the policy).
-    Empty: the environment's declared ones."""
+    Empty: the environment's declared ones. 'none' (opt-in): hide nothing, so policy and critics
+    see the global x-y too (DIAYN's published Ant policy saw its full state)."""
     xy_dims: str = ""
     """Comma-separated observation indices of the x-y (or x) coordinates used by the x-y prior.
     Empty: the environment's declared ones."""
@@ -286,8 +287,9 @@ class TrainConfig:
                               "so a shared pool saves no forward passes")  # fmt: skip
         if self.reward_form not in ("code", "paper"):
             raise ConfigError(f"--reward-form must be 'code' or 'paper', got {self.reward_form!r}")
-        for name in ["global_dims", "xy_dims"]:
-            parse_dims(getattr(self, name), name)
+        if self.global_dims.strip() != NO_GLOBAL_DIMS:
+            parse_dims(self.global_dims, "global_dims")
+        parse_dims(self.xy_dims, "xy_dims")
         if not self.run_dir:
             raise ConfigError("--run-dir must not be empty")
         return self
@@ -337,6 +339,10 @@ def resume_changes(saved: TrainConfig, new: TrainConfig, where: str = "") -> dic
                               f"except {allowed}: drop it, or start a new run")  # fmt: skip
         changes[f.name] = after
     return changes
+
+
+NO_GLOBAL_DIMS = "none"
+"""The ``global_dims`` value that hides no observation from the policy."""
 
 
 def parse_dims(text: str, name: str = "dims") -> tuple[int, ...]:

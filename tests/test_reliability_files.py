@@ -13,6 +13,7 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
+from cli_helpers import refused
 
 from dads import checkpoint
 from dads.checkpoint import CheckpointError, atomic_write_bytes, open_nofollow
@@ -374,6 +375,22 @@ def test_a_damaged_config_file_is_one_config_error(tmp_path, case):
     msg = str(e.value)
     assert msg.startswith(f"{p}: ") and expected in msg, msg
     assert "\n" not in msg and len(msg) < 300
+
+
+@pytest.mark.parametrize("argv", [["plan", "--goal", "1,1"], ["evaluate", "--protocol", "paper-goals"],
+                                  ["analyze"], ["export", "--out", "x"],
+                                  ["analyze", "--compare", "{run}", "{run}", "--out", "x"]])  # fmt: skip
+@pytest.mark.parametrize("case", ["invalid JSON", "5000-digit int", "unknown field", "bad choice"])
+def test_a_command_that_reads_config_json_first_gives_the_loaders_line(tmp_path, capsys, argv, case):
+    """plan, evaluate, analyze and export read config.json before the run loads (to refuse what
+    it settles at once): a damaged one gets the loader's line, which says what is wrong."""
+    run = tmp_path / "run"
+    run.mkdir()
+    _config_file(run, BAD_CONFIGS[case][0])
+    argv = [a.format(run=run) for a in argv]
+    argv = argv if "--compare" in argv else [argv[0], "--run", str(run), *argv[1:]]
+    assert refused(capsys, f"{run / 'config.json'}: ", *argv)  # the file, then what is wrong in it:
+    assert refused(capsys, BAD_CONFIGS[case][1], *argv)  # load_config_file's words
 
 
 def test_a_missing_or_unreadable_config_file_is_a_config_error(tmp_path):

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import os
 import re
@@ -440,19 +439,15 @@ def _checkpoint_file(run: str, checkpoint: str | None) -> Path | None:
 
 def _peek(run: str) -> dict:
     """A run's config.json alone, read before anything is loaded (so that what it settles is
-    refused at once): the same one-line errors as loading for a missing directory or config."""
+    refused at once), as a dict with every field: the same one-line errors as loading the run."""
+    from dads.run_files import load_config_file
+
     path = Path(run)
     if not path.is_dir():
         raise ConfigError(f"--run {run}: no such run directory")
     if not (path / "config.json").is_file():
         raise ConfigError(f"{run} is not a dads run directory (no config.json)")
-    try:
-        cfg = json.loads((path / "config.json").read_text())
-    except (OSError, ValueError):
-        cfg = None
-    if not isinstance(cfg, dict):
-        raise ConfigError(f"{run}: config.json is unreadable")
-    return cfg
+    return dataclasses.asdict(load_config_file(path / "config.json"))
 
 
 def _can_plan(run: str, cfg: dict) -> None:

@@ -20,9 +20,11 @@ test: $(STAMP)
 	$(VENV)/bin/lint-imports
 	$(PY) -m pytest -n 3 --dist loadfile -q --durations=15
 
+# The lint half of `make test`. The layout is by hand (ruff format would rewrap 740 lines of 41
+# files; the lines it must not touch carry `# fmt: skip`), so `ruff format` is not a check here.
 lint: $(STAMP)
 	$(PY) -m ruff check src tests $(wildcard bench)
-	$(PY) -m ruff format --check src tests $(wildcard bench)
+	$(VENV)/bin/lint-imports
 
 # Benchmarks (not tests): a separate venv with Stable-Baselines3 (torch CPU) as the SAC baseline;
 # bench/check.py then fails on any number below its floor.

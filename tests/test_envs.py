@@ -86,6 +86,8 @@ def test_global_dims_none_lets_policy_and_critic_see_every_observation():
     assert st.critic["MLP_0"]["Dense_0"]["kernel"].shape[0] == 29 + 20 + 8
     with pytest.raises(ConfigError, match="--xy-dims must be comma-separated"):
         preset_config("ant-xy-offpolicy", xy_dims="none").validate()
+    with pytest.raises(ConfigError, match=r"--global-dims must be comma-separated .* \(or 'none'"):
+        preset_config("ant-xy-offpolicy", global_dims="nothing").validate()
 
 
 def test_any_gymnasium_env_with_declared_dims():

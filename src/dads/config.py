@@ -287,8 +287,7 @@ class TrainConfig:
                               "so a shared pool saves no forward passes")  # fmt: skip
         if self.reward_form not in ("code", "paper"):
             raise ConfigError(f"--reward-form must be 'code' or 'paper', got {self.reward_form!r}")
-        if self.global_dims.strip() != NO_GLOBAL_DIMS:
-            parse_dims(self.global_dims, "global_dims")
+        parse_global_dims(self.global_dims)
         parse_dims(self.xy_dims, "xy_dims")
         if not self.run_dir:
             raise ConfigError("--run-dir must not be empty")
@@ -341,10 +340,6 @@ def resume_changes(saved: TrainConfig, new: TrainConfig, where: str = "") -> dic
     return changes
 
 
-NO_GLOBAL_DIMS = "none"
-"""The ``global_dims`` value that hides no observation from the policy."""
-
-
 def parse_dims(text: str, name: str = "dims") -> tuple[int, ...]:
     """Parse '0,1' into (0, 1); '' into (). Raises ConfigError for anything else."""
     if text.strip() == "":
@@ -358,6 +353,19 @@ def parse_dims(text: str, name: str = "dims") -> tuple[int, ...]:
     if any(d < 0 for d in dims) or len(set(dims)) != len(dims):
         raise ConfigError(f"--{_flag(name)} must be distinct non-negative integers, got {text!r}")
     return dims
+
+
+def parse_global_dims(text: str) -> tuple[int, ...] | None:
+    """``--global-dims``: None for '' (the environment's declared ones), () for 'none' (hide
+    nothing), else ``parse_dims``'s indices."""
+    if text.strip() == "":
+        return None
+    if text.strip() == "none":
+        return ()
+    try:
+        return parse_dims(text, "global_dims")
+    except ConfigError as e:
+        raise ConfigError(f"{e} (or 'none': hide nothing)") from None
 
 
 @cache

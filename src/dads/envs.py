@@ -20,7 +20,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
-from dads.config import NO_GLOBAL_DIMS, ConfigError, TrainConfig, parse_dims
+from dads.config import ConfigError, TrainConfig, parse_dims, parse_global_dims
 from dads.tasks import REACH_RADIUS
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless offscreen rendering (read at first render)
@@ -178,12 +178,11 @@ def env_factory(
 ) -> tuple[Callable[[], gym.Env], tuple[int, ...], tuple[int, ...]]:
     """(make() -> one env of ``cfg.env``, its global dims, its x-y dims): the config's dims, else
     the environment's declared ones."""
-    hide_none = cfg.global_dims.strip() == NO_GLOBAL_DIMS
-    gdims = () if hide_none else parse_dims(cfg.global_dims, "global_dims")
+    given = parse_global_dims(cfg.global_dims)
     xdims = parse_dims(cfg.xy_dims, "xy_dims")
     if cfg.env in ENVS:
         make, g0, x0 = ENVS[cfg.env]
-        gdims = gdims if (gdims or hide_none) else g0
+        gdims = g0 if given is None else given
         return (lambda: make(cfg.episode_length, cfg, render_mode)), gdims, xdims or x0
     if cfg.env not in gym.registry:
         raise ConfigError(
@@ -196,7 +195,7 @@ def env_factory(
         _route_mujoco_warnings()  # any gymnasium id may be a MuJoCo one (Hopper-v5, ...)
         return gym.make(cfg.env, max_episode_steps=cfg.episode_length, render_mode=render_mode)
 
-    return make, gdims, xdims
+    return make, given or (), xdims
 
 
 def make_env(

@@ -15,9 +15,7 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/dads demo --run-dir runs/demo
 
-test: $(STAMP)
-	$(PY) -m ruff check src tests $(wildcard bench)
-	$(VENV)/bin/lint-imports
+test: lint
 	$(PY) -m pytest -n 3 --dist loadfile -q --durations=15
 
 # The lint half of `make test`. The layout is by hand (ruff format would rewrap 740 lines of 41

@@ -358,9 +358,10 @@ def parse_dims(text: str, name: str = "dims") -> tuple[int, ...]:
 def parse_global_dims(text: str) -> tuple[int, ...] | None:
     """``--global-dims``: None for '' (the environment's declared ones), () for 'none' (hide
     nothing), else ``parse_dims``'s indices."""
-    if text.strip() == "":
+    given = text.strip()
+    if given == "":
         return None
-    if text.strip() == "none":
+    if given == "none":
         return ()
     try:
         return parse_dims(text, "global_dims")

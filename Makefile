@@ -6,10 +6,15 @@ STAMP  := $(VENV)/.installed
 
 .PHONY: demo test lint bench clean
 
+# The install: uv (one pinned wheel, put into the venv by pip) resolves and installs the pinned
+# versions in ~13 s where pip takes ~65 s (2 cores, docs/benchmarks.md section 21); where uv
+# cannot be had or fails, pip installs the same pins.
+UV_VERSION := 0.13.8
+
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev,sweep]'
+	( $(PY) -m pip install -q uv==$(UV_VERSION) && $(VENV)/bin/uv pip install -q --python $(PY) -e '.[dev,sweep]' ) \
+	  || ( $(PY) -m pip install -q --upgrade pip && $(PY) -m pip install -q -e '.[dev,sweep]' )
 	@touch $(STAMP)
 
 demo: $(STAMP)

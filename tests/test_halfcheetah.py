@@ -1,22 +1,22 @@
 """HalfCheetah skills (paper: running forward and backward with different gaits): the preset
-trains from the CLI, and ``dads analyze`` measures what a skill does on a one-dimensional x: the
-mean x-velocity of each skill of a z grid, in m/s from the env's own time step."""
+trains from the CLI (tests/test_cli_presets.py), and ``dads analyze`` measures what a skill does on
+a one-dimensional x (of the shipped skills, pretrained/halfcheetah): the mean x-velocity of each
+skill of a z grid, in m/s from the env's own time step."""
 
 import csv
 import json
+import shutil
+from pathlib import Path
 
 import imageio.v2 as imageio
 import numpy as np
 import pytest
-from cli_helpers import TINY, dads, refused
+from cli_helpers import dads, refused
 
 
 def test_analyze_reports_each_skills_x_velocity_in_metres_per_second(tmp_path):
-    from dads.cli import main
-
-    run = tmp_path / "cheetah"  # trained in-process (the CLI test is analyze's, below)
-    assert main(["train", "--preset", "halfcheetah", *TINY, "--num-envs", "2", "--hidden", "16",
-                 "--run-dir", str(run)]) == 0  # fmt: skip
+    run = tmp_path / "cheetah"  # a copy of the shipped skills (analyze writes into the run)
+    shutil.copytree(Path(__file__).parents[1] / "pretrained" / "halfcheetah", run)
     r = dads("analyze", "--run", run, "--steps", "12", "--video-skills", "0.9,0;-0.9,0")
     assert r.returncode == 0, r.stderr[-2000:]
     result = json.loads(r.stdout)

@@ -14,79 +14,33 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_helpers import dads, no_jax_cache_env, refused
+from cli_helpers import no_jax_cache_env, refused
 
 from dads.config import ConfigError
 from dads.metrics import read_metrics
 from dads.statistics import iqm, mean_ci
 from dads.sweep import Sweep, check_existing, parse_assignment, parse_seeds, report, trial_config, trial_name
 
-TINY = ["--set", "total_env_steps=300", "--set", "collect_steps=100", "--set", "initial_collect_steps=100",
-        "--set", "dynamics_steps=2", "--set", "agent_steps=2", "--set", "batch_size=32",
-        "--set", "eval_skills=4", "--set", "episode_length=60", "--set", "eval_every=1",
-        "--set", "hidden=32"]  # fmt: skip
-
 
 def _iterations(run: Path) -> list[int]:
     return [int(r["iteration"]) for r in read_metrics(run)]
 
 
-def test_local_sweep_writes_one_run_per_trial_and_a_report_of_their_metrics(tmp_path, capsys):
+def test_local_sweep_retries_a_killed_trial_and_reports_the_trials_metrics(tmp_path, capsys):
+    """Two trials (one grid point, two seeds: the report's statistics over seeds) on a local Ray
+    cluster, one at a time; the first trial's worker is SIGKILLed after its second checkpoint,
+    retried, and resumes from that checkpoint. The grid's product and trial names are tested
+    without training below. One sweep for both (each `dads sweep` starts Ray: ~15 s of the suite)."""
     out = tmp_path / "sw"
-    # two trials (one grid point, two seeds: the report's statistics over seeds); the grid's
-    # product and trial names are tested without training below. One trial at a time: the second
-    # loads what the first compiled from the suite's compilation cache (17 s cold, 4 s warm)
-    r = dads("sweep", "--seeds", "0-1", "--grid", "num_alt_skills=4", *TINY, "--max-concurrent", "1",
-             "--run-dir", out, timeout=600)  # fmt: skip
-    assert r.returncode == 0, r.stderr[-3000:]
-    result = json.loads(r.stdout)
     names = ["num_alt_skills=4_seed=0", "num_alt_skills=4_seed=1"]
-    assert result["trials"] == names and sorted(result["trained"]) == names and not result["failed"]
-    finals = {}
-    for n in names:  # ordinary run directories: config, metrics, TensorBoard, checkpoints, summary
-        run = out / n
-        cfg = json.loads((run / "config.json").read_text())
-        assert cfg["num_alt_skills"] == int(n[15]) and cfg["seed"] == int(n[-1]) and cfg["hidden"] == 32
-        assert (run / "tb").is_dir() and list((run / "checkpoints").glob("ckpt_*.npz"))
-        assert json.loads((run / "summary.json").read_text())["env_steps"] >= 300
-        finals[n] = [r["eval_reward"] for r in read_metrics(run) if math.isfinite(r["eval_reward"])][-1]
-    # the report: one row (the grid point), the statistics of its 2 seeds' metrics.csv
-    with open(out / "report" / "report.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
-    assert [(r["num_alt_skills"], r["seeds"]) for r in rows] == [("4", "2")]
-    seeds = np.array([finals[f"num_alt_skills=4_seed={s}"] for s in (0, 1)])
-    assert float(rows[0]["mean"]) == pytest.approx(seeds.mean(), rel=1e-5)
-    assert float(rows[0]["iqm"]) == pytest.approx(seeds.mean(), rel=1e-5)  # 2 seeds: nothing trimmed
-    assert float(rows[0]["ci_low"]) <= float(rows[0]["mean"]) <= float(rows[0]["ci_high"])
-    assert (out / "report" / "curves.png").stat().st_size > 5000
-    assert "| num_alt_skills | seeds |" in (out / "report" / "report.md").read_text()
-    assert json.loads((out / "sweep.json").read_text())["grid"] == {"num_alt_skills": [4]}
-
-    # the same command again (on the sweep moved elsewhere): every trial is finished, so nothing
-    # trains (Ray is not started)
-    out = Path(shutil.move(out, tmp_path / "moved"))
-    before = {n: (out / n / "metrics.csv").read_text() for n in names}
-    from dads.cli import main
-
-    argv = ["sweep", "--seeds", "0-1", "--grid", "num_alt_skills=4", *TINY, "--run-dir", str(out)]
-    assert main(argv) == 0
-    again = json.loads(capsys.readouterr().out)
-    assert again["trained"] == [] and again["finished_before"] == names
-    assert {n: (out / n / "metrics.csv").read_text() for n in names} == before
-    # a trial directory that holds a run of another config is refused, before anything runs
-    assert refused(capsys, "holds a run with hidden=32", "sweep", "--seeds", "0",
-                   "--grid", "num_alt_skills=4", *TINY, "--set", "hidden=64", "--run-dir", out)  # fmt: skip
-
-
-def test_a_trial_whose_worker_is_killed_is_retried_and_resumes_from_its_checkpoint(tmp_path):
-    out = tmp_path / "sw"
-    run = out / "seed=0"
-    fast = ["--set", "total_env_steps=3000", "--set", "checkpoint_every=1", "--set", "eval_every=0",
-            "--set", "hidden=32", "--set", "num_alt_skills=16"]  # fmt: skip
+    run = out / names[0]
+    fast = ["--set", "total_env_steps=3000", "--set", "checkpoint_every=1", "--set", "eval_every=1",
+            "--set", "eval_skills=4", "--set", "episode_length=60", "--set", "hidden=32"]  # fmt: skip
+    argv = ["sweep", "--seeds", "0-1", "--grid", "num_alt_skills=4", *fast, "--max-concurrent", "1"]
     # not the suite's compilation cache (a killed process could leave a torn entry in it, see
     # conftest): the CLI's own, in a directory of this test, whose torn entries the next process
-    # drops at its start; the retried trial loads what the killed one compiled
-    proc = subprocess.Popen([sys.executable, "-m", "dads.cli", "sweep", *fast, "--run-dir", str(out)],
+    # drops at its start; the retried trial and the second one load what the killed one compiled
+    proc = subprocess.Popen([sys.executable, "-m", "dads.cli", *argv, "--run-dir", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=no_jax_cache_env(tmp_path / "jax-cache"), start_new_session=True)  # fmt: skip
     try:
@@ -107,8 +61,9 @@ def test_a_trial_whose_worker_is_killed_is_retried_and_resumes_from_its_checkpoi
             os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 0, stderr[-3000:]
     result = json.loads(stdout)
-    assert result["retries"] == {"seed=0": 1} and result["trained"] == ["seed=0"], stderr[-3000:]
-    assert "retry  seed=0" in stderr
+    assert result["trials"] == names and sorted(result["trained"]) == names and not result["failed"]
+    assert result["retries"] == {names[0]: 1}, stderr[-3000:]
+    assert f"retry  {names[0]}" in stderr
     rows = read_metrics(run)
     assert _iterations(run) == list(range(1, len(rows) + 1))  # consecutive: none lost, none twice
     steps = [r["env_steps"] for r in rows]
@@ -117,8 +72,41 @@ def test_a_trial_whose_worker_is_killed_is_retried_and_resumes_from_its_checkpoi
     # from zero would write the same numbers but another throughput)
     kept = len(before) - 1  # the newest row may be newer than the newest checkpoint
     assert [r["env_steps_per_s"] for r in rows[:kept]] == [r["env_steps_per_s"] for r in before[:kept]]
-    assert json.loads((run / "summary.json").read_text())["env_steps"] == 3000
     assert list((tmp_path / "jax-cache").glob("*-cache"))  # the trials compiled into the CLI's cache
+
+    finals = {}
+    for n in names:  # ordinary run directories: config, metrics, TensorBoard, checkpoints, summary
+        trial = out / n
+        cfg = json.loads((trial / "config.json").read_text())
+        assert cfg["num_alt_skills"] == int(n[15]) and cfg["seed"] == int(n[-1]) and cfg["hidden"] == 32
+        assert (trial / "tb").is_dir() and list((trial / "checkpoints").glob("ckpt_*.npz"))
+        assert json.loads((trial / "summary.json").read_text())["env_steps"] == 3000
+        finals[n] = [r["eval_reward"] for r in read_metrics(trial) if math.isfinite(r["eval_reward"])][-1]
+    # the report: one row (the grid point), the statistics of its 2 seeds' metrics.csv
+    with open(out / "report" / "report.csv", newline="") as f:
+        rep = list(csv.DictReader(f))
+    assert [(r["num_alt_skills"], r["seeds"]) for r in rep] == [("4", "2")]
+    seeds = np.array([finals[f"num_alt_skills=4_seed={s}"] for s in (0, 1)])
+    assert float(rep[0]["mean"]) == pytest.approx(seeds.mean(), rel=1e-5)
+    assert float(rep[0]["iqm"]) == pytest.approx(seeds.mean(), rel=1e-5)  # 2 seeds: nothing trimmed
+    assert float(rep[0]["ci_low"]) <= float(rep[0]["mean"]) <= float(rep[0]["ci_high"])
+    assert (out / "report" / "curves.png").stat().st_size > 5000
+    assert "| num_alt_skills | seeds |" in (out / "report" / "report.md").read_text()
+    assert json.loads((out / "sweep.json").read_text())["grid"] == {"num_alt_skills": [4]}
+
+    # the same command again (on the sweep moved elsewhere): every trial is finished, so nothing
+    # trains (Ray is not started)
+    out = Path(shutil.move(out, tmp_path / "moved"))
+    before_again = {n: (out / n / "metrics.csv").read_text() for n in names}
+    from dads.cli import main
+
+    assert main([*argv, "--run-dir", str(out)]) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert again["trained"] == [] and again["finished_before"] == names
+    assert {n: (out / n / "metrics.csv").read_text() for n in names} == before_again
+    # a trial directory that holds a run of another config is refused, before anything runs
+    assert refused(capsys, "holds a run with hidden=32", "sweep", "--seeds", "0",
+                   "--grid", "num_alt_skills=4", *fast, "--set", "hidden=64", "--run-dir", out)  # fmt: skip
 
 
 @pytest.mark.parametrize("argv,needle", [

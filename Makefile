@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 .PHONY: demo test lint bench clean
 
 # The install: uv (one pinned wheel, put into the venv by pip) resolves and installs the pinned
-# versions in ~13 s where pip takes ~65 s (2 cores, docs/benchmarks.md section 21); where uv
+# versions in ~15 s where pip takes ~65 s (2 cores, docs/benchmarks.md section 21); where uv
 # cannot be had or fails, pip installs the same pins.
 UV_VERSION := 0.13.8
 

@@ -30,7 +30,8 @@ def test_local_sweep_retries_a_killed_trial_and_reports_the_trials_metrics(tmp_p
     """Two trials (one grid point, two seeds: the report's statistics over seeds) on a local Ray
     cluster, one at a time; the first trial's worker is SIGKILLed after its second checkpoint,
     retried, and resumes from that checkpoint. The grid's product and trial names are tested
-    without training below. One sweep for both (each `dads sweep` starts Ray: ~15 s of the suite)."""
+    without training below. One sweep for both: each `dads sweep` starts a Ray cluster and a JAX
+    process (alone 60.6 s against 53.8 + 46.0 s for the two sweeps before, benchmarks section 21)."""
     out = tmp_path / "sw"
     names = ["num_alt_skills=4_seed=0", "num_alt_skills=4_seed=1"]
     run = out / names[0]

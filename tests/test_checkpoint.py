@@ -117,3 +117,29 @@ def test_the_jitted_init_of_a_run_gives_the_op_by_op_numbers_exactly(method):
     shapes = [(t.shape, t.dtype) for t in jax.tree_util.tree_leaves(template)]
     assert shapes == [(y.shape, y.dtype) for y in b]
     assert all(isinstance(t, jax.ShapeDtypeStruct) for t in jax.tree_util.tree_leaves(template))
+
+
+def test_the_jitted_init_is_traced_once_per_models_and_gives_each_key_its_own_numbers(monkeypatch):
+    """``Models.init_fast`` keeps one jitted program per ``Models``: a call with another key runs
+    it again (a fresh ``jax.jit`` of the bound method per call traced and lowered it every time,
+    ~1 s each) and gives the numbers of a fresh jitted init of that key."""
+    from dads.config import preset_config
+    from dads.envs import EnvSpec
+    from dads.runs import Models
+
+    traced, real_init = [], Models.init
+
+    def counting_init(self, key):
+        traced.append(1)  # runs only while jax.jit traces
+        return real_init(self, key)
+
+    monkeypatch.setattr(Models, "init", counting_init)
+    models = Models.build(preset_config("point-mass", hidden=16), EnvSpec("point-mass", 2, 2, (0, 1), (0, 1)))
+    a, b = models.init_fast(jax.random.PRNGKey(1)), models.init_fast(jax.random.PRNGKey(2))
+    assert len(traced) == 1
+    for key, got in ((1, a), (2, b)):
+        want = jax.jit(models.init)(jax.random.PRNGKey(key))
+        for x, y in zip(jax.tree_util.tree_leaves(want), jax.tree_util.tree_leaves(got), strict=True):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    leaves = zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b), strict=True)
+    assert any(not np.array_equal(x, y) for x, y in leaves)  # another key, other numbers

@@ -1,7 +1,9 @@
-"""``dads plan``, ``dads evaluate`` and ``dads analyze`` on tiny runs, in a subprocess."""
+"""``dads plan``, ``dads evaluate`` and ``dads analyze`` on tiny runs (discrete skills: the shipped
+point-mass ones), in a subprocess."""
 
 import csv
 import json
+import shutil
 from pathlib import Path
 
 import imageio.v2 as imageio
@@ -22,8 +24,7 @@ def runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("runs")  # trained in-process (the tests below run the CLI in subprocesses)
     for preset in ("point-mass", "ant-xy-offpolicy"):
         assert main(["train", "--preset", preset, "--run-dir", str(root / preset), *TINY]) == 0
-    assert main(["train", "--run-dir", str(root / "discrete"), "--skill-type", "discrete", "--skill-dim", "5",
-                 *TINY]) == 0  # fmt: skip
+    shutil.copytree(PRETRAINED / "point-mass-discrete", root / "discrete")  # plan writes into the run
     return root
 
 
@@ -32,7 +33,7 @@ def test_discrete_skills_plan_with_the_enumeration_planner(runs):
     assert r.returncode == 0, r.stderr[-2000:]
     assert json.loads(r.stdout)["final_distance"] >= 0
     cfg = json.loads((runs / "discrete" / "config.json").read_text())
-    assert cfg["skill_type"] == "discrete" and cfg["skill_dim"] == 5
+    assert cfg["skill_type"] == "discrete" and cfg["skill_dim"] == 8
 
 
 def test_plan_prints_metrics_and_writes_a_figure(runs):

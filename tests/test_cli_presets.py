@@ -11,7 +11,7 @@ from dads.config import PRESETS
 VARIANTS_OF_TRAINED_PRESETS = ("ant-xy-discrete-offpolicy", "point-mass-discrete", "ant-xy-fast",
                                "ant-xy-diayn-discrete-offpolicy", "point-mass-diayn-discrete")
 """Presets that only swap the skill prior (discrete skills are trained on the point-mass in
-test_cli_planning, a discrete DIAYN discriminator in test_diayn) or the width and alternative
+test_training, a discrete DIAYN discriminator in test_diayn) or the width and alternative
 sharing of a preset trained here; their configs are validated in test_config."""
 
 

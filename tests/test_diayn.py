@@ -278,16 +278,13 @@ def test_analyze_compare_dads_and_diayn(tmp_path, capsys):
     assert refused(capsys, "--out", "analyze", "--compare", *runs)
     assert refused(capsys, "either", "analyze", "--run", runs[0], "--compare", *runs, "--out", out)
     # continuous against discrete skills (fig. 6's DIAYN-d): each run on its own prior's skills
-    disc = tmp_path / "discrete"
-    # the discrete run of test_cli_planning's fixture (its programs, from the suite's cache)
-    assert main(["train", "--run-dir", str(disc), "--skill-type", "discrete", "--skill-dim", "5", *TINY]) == 0
-    capsys.readouterr()
+    disc = runs[0].parent / "point-mass-discrete"  # the shipped discrete skills (8)
     mixed = tmp_path / "mixed"  # in-process (the subprocess is the call above)
     assert main(["analyze", "--compare", str(runs[0]), str(disc), "--steps", "10", "--labels", "c,d",
                  "--out", str(mixed)]) == 0  # fmt: skip
     got = json.loads(capsys.readouterr().out)
     assert set(got["final_normalised_std"]) == {"c", "d"}
-    assert got["skill_variance_protocol"] == "20 skills x 10 rollouts; 5 skills x 10 rollouts"
+    assert got["skill_variance_protocol"] == "20 skills x 10 rollouts; 8 skills x 10 rollouts"
     assert (mixed / "traces.png").stat().st_size > 1000
 
 

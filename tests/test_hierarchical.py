@@ -20,6 +20,7 @@ from dads.trainer import train
 from dads.zero_shot import navigate
 
 SKILLS = Path(__file__).parents[1] / "pretrained" / "point-mass-dads"
+DISCRETE_SKILLS = SKILLS.parent / "point-mass-discrete"
 GOAL = (6.0, 6.0)
 
 
@@ -195,20 +196,14 @@ def test_meta_controller_refusals_are_one_line(meta_run, tmp_path, capsys, argv,
 
 
 def test_meta_controller_on_discrete_skills_trains_and_picks_one_hots(tmp_path):
-    from dads.config import preset_config
-
-    skills = preset_config("point-mass", skill_type="discrete", skill_dim=4, total_env_steps=300,
-                           collect_steps=100, initial_collect_steps=100, agent_steps=2,
-                           dynamics_steps=2, batch_size=32, eval_skills=4, progress=False,
-                           run_dir=str(tmp_path / "skills"))  # fmt: skip
-    train(skills)
-    cfg = hierarchical_config(tmp_path / "skills", "2,2", run_dir=str(tmp_path / "meta"),
+    # the shipped discrete point-mass skills (8 of them; training discrete skills is test_training's)
+    cfg = hierarchical_config(DISCRETE_SKILLS, "2,2", run_dir=str(tmp_path / "meta"),
                               total_env_steps=1200, initial_collect_steps=400, progress=False)  # fmt: skip
     summary = train(cfg)
     assert summary["env_steps"] == 1200 and np.isfinite(summary["eval_delta"])
-    assert cfg.skill_type == "discrete" and cfg.skill_dim == 4
+    assert cfg.skill_type == "discrete" and cfg.skill_dim == 8
     from dads.methods.hierarchical import make_meta_env as make_env  # the method's env (Method.make_env)
 
     venv, spec = make_env(cfg, num_envs=1)
-    assert spec.act_dim == 4 and venv.envs[0].discrete  # a 4-vector meta-action, argmax skill
+    assert spec.act_dim == 8 and venv.envs[0].discrete  # an 8-vector meta-action, argmax skill
     venv.close()

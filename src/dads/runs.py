@@ -19,10 +19,12 @@ plans or analyses reads them, and building them from the shapes compiles nothing
 
 from __future__ import annotations
 
+import functools
 import json
 import re
 import shutil
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -111,8 +113,14 @@ class Models:
     def init_fast(self, key: jax.Array) -> dict[str, Any]:
         """``init`` as one jitted program, what a new run starts from (the same numbers as the
         op-by-op ``init``, tested): one program, cached by JAX's persistent compilation cache,
-        starts in milliseconds where the op-by-op initialisation takes seconds."""
-        return jax.jit(self.init)(key)
+        starts in milliseconds where the op-by-op initialisation takes seconds. Traced once per
+        ``Models``: a second call with another key runs the same program (a new ``jax.jit`` of
+        the bound method each call traced, lowered and looked it up again, ~1 s each)."""
+        return self._init_program(key)
+
+    @functools.cached_property
+    def _init_program(self) -> Callable[[jax.Array], dict[str, Any]]:
+        return jax.jit(self.init)
 
     def template(self) -> dict[str, Any]:
         """The structure, shapes and dtypes of ``init``'s tree (``jax.ShapeDtypeStruct`` leaves),

@@ -115,7 +115,7 @@ class Models:
         op-by-op ``init``, tested): one program, cached by JAX's persistent compilation cache,
         starts in milliseconds where the op-by-op initialisation takes seconds. Traced once per
         ``Models``: a second call with another key runs the same program (a new ``jax.jit`` of
-        the bound method each call traced, lowered and looked it up again, ~1 s each)."""
+        the bound method each call traced, lowered and compiled or loaded it again, ~1 s each)."""
         return self._init_program(key)
 
     @functools.cached_property

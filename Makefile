@@ -30,7 +30,9 @@ lint: $(STAMP)
 	$(VENV)/bin/lint-imports
 
 # Benchmarks (not tests): a separate venv with Stable-Baselines3 (torch CPU) as the SAC baseline;
-# bench/check.py then fails on any number below its floor.
+# bench/check.py then fails on any number below its floor. pip, not uv as in $(STAMP): on the
+# project's machines torch 2.13.0's CPU wheel lies in pip's find-links (PIP_FIND_LINKS=/opt/wheels),
+# which uv does not read, so uv would download a CUDA build of several GB from PyPI.
 BENCH_VENV := .venv-bench
 $(BENCH_VENV)/.installed: pyproject.toml
 	@test -x $(BENCH_VENV)/bin/python || $(PYTHON) -m venv $(BENCH_VENV) || python3 -m venv $(BENCH_VENV)

@@ -259,13 +259,15 @@ def test_paper_scale_skills_runs_share_the_shipped_schedule(tmp_path, monkeypatc
 
 def test_paper_hours_follow_from_the_budgets_and_throughputs():
     """By hand: fig8-gcrl = one 2,002,000-step skills run at 370 steps/s + GCRL dense and sparse,
-    2M steps each at 300; fig7 = two skills runs + rMBRL 300k at 200 + WO 150k and 2 SO 150k at 60."""
+    2M steps each at 300; fig7 = two skills runs + rMBRL 300k at 200 + WO 150k and 2 SO 150k at 60;
+    fig6 = four skills runs at 370 + DADS without the prior (per-transition L = 100) at 80."""
     from dads.reproduce import HOURS, paper_hours
 
     assert paper_hours("fig8-gcrl") == pytest.approx((2.002e6 / 370 + 4e6 / 300) / 3600)
     assert paper_hours("fig7-mbrl") == pytest.approx((4.004e6 / 370 + 3e5 / 200 + 4.5e5 / 60) / 3600)
     assert paper_hours("fig8-hierarchical") == pytest.approx((6.006e6 / 370 + 3 * 6 * 2e5 / 600) / 3600)
-    assert HOURS["fig6-variance"] == round(5 * 2.002e6 / 370 / 3600, 1)
+    assert paper_hours("fig6-variance") == pytest.approx((4 * 2.002e6 / 370 + 2.002e6 / 80) / 3600)
+    assert HOURS["fig6-variance"] == 13.0
 
 
 def test_fig8_gcrl_reports_delta_inside_and_outside_the_gcrl_training_box(tmp_path, monkeypatch):

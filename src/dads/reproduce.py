@@ -120,11 +120,14 @@ none): rMBRL 300k random steps (cheap to collect), the planner variants 150k (th
 env steps/s), SO-MBRL on 2 of the 6 test goals (one run per goal); GCRL 2M steps or until its
 training-time Delta has been flat for 0.5M (``--stop-when-flat``)."""
 
-THROUGHPUT = {"skills": 370, "gcrl": 300, "meta": 600, "mbrl-random": 200, "mbrl-planner": 60}
+THROUGHPUT = {"skills": 370, "skills-per-transition": 80, "gcrl": 300, "meta": 600, "mbrl-random": 200,
+              "mbrl-planner": 60}  # fmt: skip
 """Env steps per second of each kind of paper-scale run on 2 CPU cores, measured
 (docs/reproduction.md): DADS/DIAYN Ant skills on the 256-wide schedule ~370 (DIAYN-d 372, DADS with
 L = 500 468: medians of metrics.csv's env_steps_per_s, three runs sharing the cores; the 512-wide
-pretrained/ant-xy-diayn-1.5m made ~230: 1.5M steps in 6,564 s),
+pretrained/ant-xy-diayn-1.5m made ~230: 1.5M steps in 6,564 s), DADS without the x-y prior ~80
+(per-transition L = 100 alternatives, each SAC batch of 256 through the skill dynamics 101 times:
+median 83.5 over its first 77 iterations beside one DIAYN run, 2026-12-22; 68-81 beside two runs),
 GCRL ~300 (SAC on Ant at DADS's update ratio, without the skill model), meta-controllers ~600,
 rMBRL ~200 (random actions plus the ensemble's fits), the MBRL planner variants ~60 (K = 64,
 R = 2, member-grouped rollouts)."""
@@ -133,13 +136,18 @@ SKILLS_RUNS = {
 }  # fmt: skip
 """Skills runs one seed of a figure trains (fig. 6: DADS, DIAYN, DIAYN-d with the x-y prior, DADS
 and DIAYN without it; fig. 8 left: DADS, DIAYN, DIAYN-d)."""
+PER_TRANSITION_RUNS = {"fig6-variance": 1}
+"""Of those, the runs with per-transition alternatives (DADS without the x-y prior), at
+``THROUGHPUT["skills-per-transition"]``."""
 
 
 def paper_hours(figure: str) -> float:
     """Training hours of one seed of ``figure`` at ``--scale paper`` on 2 CPU cores, from the
     scale's budgets and ``THROUGHPUT`` (evaluations not counted)."""
     s, t = SCALES["paper"], THROUGHPUT
-    seconds = SKILLS_RUNS[figure] * s.skills_steps / t["skills"]
+    slow = PER_TRANSITION_RUNS.get(figure, 0)
+    seconds = ((SKILLS_RUNS[figure] - slow) * s.skills_steps / t["skills"]
+               + slow * s.skills_steps / t["skills-per-transition"])  # fmt: skip
     if figure == "fig7-mbrl":
         planner = s.mbrl_steps["weak-oracle"] + (s.so_goals or s.goals) * s.mbrl_steps["strong-oracle"]
         seconds += s.mbrl_steps["random"] / t["mbrl-random"] + planner / t["mbrl-planner"]

@@ -127,7 +127,7 @@ THROUGHPUT = {"skills": 370, "skills-per-transition": 80, "gcrl": 300, "meta": 6
 L = 500 468: medians of metrics.csv's env_steps_per_s, three runs sharing the cores; the 512-wide
 pretrained/ant-xy-diayn-1.5m made ~230: 1.5M steps in 6,564 s), DADS without the x-y prior ~80
 (per-transition L = 100 alternatives, each SAC batch of 256 through the skill dynamics 101 times:
-median 83.5 over its first 77 iterations beside one DIAYN run, 2026-12-22; 68-81 beside two runs),
+median 79.1 over its first 1,001 iterations, to 500k, beside one DIAYN run, 2026-12-22),
 GCRL ~300 (SAC on Ant at DADS's update ratio, without the skill model), meta-controllers ~600,
 rMBRL ~200 (random actions plus the ensemble's fits), the MBRL planner variants ~60 (K = 64,
 R = 2, member-grouped rollouts)."""

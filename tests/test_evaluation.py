@@ -9,6 +9,7 @@ import json
 import math
 import os
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,6 +25,8 @@ from dads.evaluation import (
 )
 from dads.skills import SkillPrior
 from dads.tasks import navigation_metrics, speed_floor_delta
+
+PM = Path(__file__).parents[1] / "pretrained" / "point-mass-dads"  # exported: no kept checkpoints
 
 # ---- pure functions, hand-computed -----------------------------------------------------------
 
@@ -401,6 +404,58 @@ def test_analyze_a_kept_checkpoint(kept_run, capsys):
     report = _cli_json(capsys, "analyze", "--run", kept_run, "--checkpoint", kept, "--steps", "10")
     assert report["out"] == str(kept_run / "analysis-ckpt_000001")
     assert (kept_run / "analysis-ckpt_000001" / "skill_ends_polar.png").stat().st_size > 1000
+
+
+def test_analyze_at_env_steps_takes_the_first_checkpoint_kept_at_or_past_them(kept_run, tmp_path, capsys):
+    """Kept at 208 and 416 env steps (iterations 1 and 3): --at 208 is the first, 209-416 the second."""
+    from dads.checkpoint import read_meta
+    from dads.runs import kept_at, list_kept
+
+    first, second = list_kept(kept_run)
+    assert read_meta(first)["env_steps"] == 208 and read_meta(second)["iteration"] == 3
+    assert [kept_at(kept_run, n) for n in (1, 208, 209, 416)] == [first, first, second, second]
+    report = _cli_json(capsys, "analyze", "--run", kept_run, "--at", "300", "--steps", "10")
+    assert report["out"] == str(kept_run / "analysis-ckpt_000003")
+    # --compare: every run at its checkpoint kept at ENV_STEPS, said per run with how far its skills go
+    both = _cli_json(capsys, "analyze", "--compare", kept_run, kept_run, "--at", "100", "--labels", "a,b",
+                     "--steps", "10", "--out", tmp_path / "c")  # fmt: skip
+    newest = _cli_json(capsys, "analyze", "--compare", kept_run, "--labels", "n", "--steps", "10",
+                       "--out", tmp_path / "n")  # fmt: skip
+    assert [r["env_steps"] for r in both["runs"]] == [208, 208] and newest["runs"][0]["env_steps"] == 520
+    assert both["runs"][0] == both["runs"][1] | {"label": "a"}  # the same checkpoint, the same numbers
+    assert both["final_normalised_std"]["a"] == both["runs"][0]["final_normalised_std"]
+    assert both["final_normalised_std"]["a"] != newest["final_normalised_std"]["n"]  # another state
+    t = both["runs"][0]["travelled_m"]
+    assert 0 < t["min"] <= t["median"] <= t["max"] < 10  # point-mass: at most 1 m per step
+    assert json.loads((tmp_path / "c" / "compare.json").read_text())["runs"] == both["runs"]
+    x, kept = tmp_path / "x", "checkpoints/kept/ckpt_000001.npz"
+    for argv, needle in (
+        (["--run", kept_run, "--at", "417"], "kept at or past 417 env steps; those kept are at 208, 416"),
+        (["--run", kept_run, "--at", "0"], "--at must be > 0"),
+        (["--run", kept_run, "--at", "208", "--checkpoint", kept], "give one of them"),
+        (["--compare", kept_run, PM, "--at", "1", "--out", x], f"{PM}: no checkpoint kept at or past 1 env"),
+        (["--figure", "hierarchical", "--compare", kept_run, "--at", "1", "--out", x], "--at picks"),
+    ):  # fmt: skip
+        assert refused(capsys, needle, "analyze", *argv)
+    assert not (tmp_path / "x").exists()  # refused before anything is written
+
+
+def test_compare_reports_the_distance_each_runs_variance_skills_travel(tmp_path):
+    """The median and range over the variance skills of ||x-y at the end - x-y at the start||,
+    averaged over each skill's rollouts: recomputed here from the rollouts it measures."""
+    from dads.analysis import VARIANCE_REPEATS, compare, rollout_skills, variance_skills
+    from dads.runs import load_run
+
+    run = load_run(PM)
+    res = compare([run], ["d"], tmp_path, steps=6, seed=3)
+    skills = variance_skills(run.models.prior, 3)
+    obs, _ = rollout_skills(run, np.repeat(skills, VARIANCE_REPEATS, 0), 6, 4)  # compare's seed + 1
+    xy = list(run.models.spec.xy_dims)
+    per_skill = np.linalg.norm(obs[-1][:, xy] - obs[0][:, xy], axis=-1).reshape(len(skills), VARIANCE_REPEATS)
+    want = per_skill.mean(1)
+    got = res["runs"][0]["travelled_m"]
+    assert got == pytest.approx({"median": np.median(want), "min": want.min(), "max": want.max()})
+    assert res["runs"][0]["env_steps"] == run.meta["env_steps"] > 0
 
 
 def test_a_checkpoint_that_is_not_the_runs_is_refused(kept_run, tmp_path, capsys):

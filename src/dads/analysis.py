@@ -32,7 +32,9 @@ per given skill, one after another, the camera following the agent, each frame l
 skill and how far it has gone.
 
 ``compare`` (``dads analyze --compare RUN ...``) puts several runs side by side (paper fig. 6:
-DADS against DIAYN): the skill variance of each, on the same skills, and their x-y traces.
+DADS against DIAYN): the skill variance of each, on the same skills, how far those skills
+travel, and their x-y traces; ``dads analyze --compare ... --at ENV_STEPS`` measures each run at
+its checkpoint kept at those env steps (``dads.runs.kept_at``).
 
 ``hierarchical_figure`` (``dads analyze --figure hierarchical --compare RUN ...``, paper fig. 8
 left): Delta against meta-training environment steps of meta-controller runs, with zero-shot
@@ -144,7 +146,7 @@ def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int =
 
     # skill variance over time (repeated stochastic rollouts of the same skills), compare's protocol
     base = variance_skills(prior, seed)
-    per_skill, spread = _skill_variance(run, base, repeats, steps, seed + 1)  # (T+1, skills) each
+    per_skill, spread, travelled = _skill_variance(run, base, repeats, steps, seed + 1)  # (T+1, skills)
     normalised = per_skill.mean(1)
     med, q25, q75 = np.percentile(per_skill, [50, 25, 75], axis=1)
     t = np.arange(steps + 1)
@@ -155,6 +157,7 @@ def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int =
                zip(t, normalised, spread.mean(1), med, q25, q75, strict=True))  # fmt: skip
     results["final_normalised_std"] = float(normalised[-1])
     results["skill_variance_protocol"] = f"{len(base)} skills x {repeats} rollouts"
+    results["variance_skills_travelled_m"] = _travelled(travelled)
 
     # interpolation between two skills
     if prior.discrete:  # mixtures of the one-hot vectors of skills 0 and 1
@@ -344,14 +347,24 @@ def _prediction_error(run: LoadedRun, out: Path, steps: int, seed: int, xy: list
 
 
 def _skill_variance(run: LoadedRun, skills: np.ndarray, repeats: int, steps: int,
-                    seed: int) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """Per skill, (steps + 1, n) each: the normalised std (below) and the raw std of x-y."""
+                    seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """Per skill: the normalised std (below) and the raw std of x-y, (steps + 1, n) each, and
+    (n,) how far the skill travels, the x-y distance from start to end averaged over its
+    rollouts (what tells a low normalised std of skills that move from one of skills that
+    stay: the ratio divides by the mean position's norm)."""
     xy = list(run.models.spec.xy_dims)
     tr, _ = rollout_skills(run, np.repeat(skills, repeats, 0), steps, seed)
     pos = tr[:, :, xy].reshape(steps + 1, len(skills), repeats, len(xy))
     spread = np.linalg.norm(pos.std(2), axis=-1)
     norm = np.linalg.norm(pos.mean(2), axis=-1)
-    return np.where(norm > 1e-6, spread / np.maximum(norm, 1e-6), 0.0), spread
+    travelled = np.linalg.norm(pos[-1] - pos[0], axis=-1).mean(1)
+    return np.where(norm > 1e-6, spread / np.maximum(norm, 1e-6), 0.0), spread, travelled
+
+
+def _travelled(per_skill: np.ndarray) -> dict[str, float]:
+    """The median and range over skills of ``_skill_variance``'s distance travelled, in m."""
+    return {"median": float(np.median(per_skill)), "min": float(per_skill.min()),
+            "max": float(per_skill.max())}  # fmt: skip
 
 
 def skill_variance(run: LoadedRun, skills: np.ndarray, repeats: int, steps: int, seed: int) -> np.ndarray:
@@ -370,14 +383,18 @@ def compare(runs: list[LoadedRun], labels: list[str], out_dir: Path, steps: int 
     seeded continuous draws; ``dads reproduce fig6-variance`` does the same).
 
     Writes ``skill_variance.png|csv`` (one row per run, label and step) and ``traces.png`` (a
-    3 x 3 skill grid, one panel per run). Returns the final normalised std per label."""
+    3 x 3 skill grid, one panel per run). Returns the final normalised std per label and, per run
+    (in the order given), its label, the env steps of the checkpoint measured, its final
+    normalised std and how far its variance skills travel (median and range over them of the
+    start-to-end x-y distance, averaged over each skill's rollouts)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if any(r.models.spec.xy_dims != runs[0].models.spec.xy_dims for r in runs):
         raise ConfigError("--compare needs runs with the same x-y dims")
     steps = steps or runs[0].models.cfg.episode_length
     bases = [variance_skills(r.models.prior, seed, skills) for r in runs]  # the same for the same prior
-    curves = [skill_variance(r, b, repeats, steps, seed + 1) for r, b in zip(runs, bases, strict=True)]
+    measured = [_skill_variance(r, b, repeats, steps, seed + 1) for r, b in zip(runs, bases, strict=True)]
+    curves = [m[0].mean(1) for m in measured]  # skill_variance's
     t = np.arange(steps + 1)
     grouped: dict[str, tuple[np.ndarray, ...]] = {}
     for label in dict.fromkeys(labels):
@@ -400,9 +417,12 @@ def compare(runs: list[LoadedRun], labels: list[str], out_dir: Path, steps: int 
     result = {lab: float(np.mean([v[-1] for v, x in zip(curves, labels, strict=True) if x == lab]))
               for lab in dict.fromkeys(labels)}  # fmt: skip
     protocol = "; ".join(dict.fromkeys(f"{len(b)} skills x {repeats} rollouts" for b in bases))
-    summary = {"final_normalised_std": result, "skill_variance_protocol": protocol, "labels": labels}
-    (out / "compare.json").write_text(dumps(summary, indent=2))
-    return {"final_normalised_std": result, "skill_variance_protocol": protocol}
+    per_run = [{"label": lab, "env_steps": r.meta.get("env_steps"), "final_normalised_std": float(v[-1]),
+                "travelled_m": _travelled(m[2])}
+               for r, lab, v, m in zip(runs, labels, curves, measured, strict=True)]  # fmt: skip
+    summary = {"final_normalised_std": result, "skill_variance_protocol": protocol, "runs": per_run}
+    (out / "compare.json").write_text(dumps({**summary, "labels": labels}, indent=2))
+    return summary
 
 
 def eval_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:

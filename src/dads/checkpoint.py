@@ -144,6 +144,24 @@ def _read_meta(path: Path, raw: np.ndarray) -> dict[str, Any]:
     return meta
 
 
+def read_meta(path: Path) -> dict[str, Any]:
+    """The metadata of a checkpoint (``env_steps``, ``iteration``, ...) without reading its arrays
+    or checking its checksum (``load`` does both): what a choice among checkpoints reads."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            if META_KEY not in f.files:
+                raise CheckpointError(f"{path} is not a dads checkpoint (no metadata)")
+            raw = f[META_KEY]
+    except CheckpointError:
+        raise
+    except Exception as e:  # a torn or foreign file: zipfile, OSError, ValueError, ...
+        raise CheckpointError(f"cannot read checkpoint {path}: {type(e).__name__}: {e}") from None
+    meta = _read_meta(path, raw)
+    _check_meta(path, meta, ())
+    return meta
+
+
 def _check_meta(path: Path, meta: dict[str, Any], require: tuple[str, ...]) -> None:
     """The fields a resume reads, each of the right type when present; those in ``require``
     present."""

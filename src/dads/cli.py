@@ -170,6 +170,10 @@ def build_parser() -> argparse.ArgumentParser:
     an = sub.add_parser("analyze", help="figures about the skills (paper fig. 5, 6, appendix)")
     an.add_argument("--run", default=None, help="a training run directory")
     an.add_argument("--checkpoint", default=None, metavar="CKPT", help="with --run: " + _CHECKPOINT_HELP)
+    an.add_argument("--at", type=int, default=None, metavar="ENV_STEPS",
+                    help="each run at the first checkpoint kept along it (dads train --keep-every) at "
+                         "or past ENV_STEPS env steps, instead of its newest: runs compared at equal "
+                         "env steps (with --run: out defaults to RUN/analysis-CKPT)")  # fmt: skip
     an.add_argument("--compare", nargs="+", metavar="RUN", default=None,
                     help="instead of --run: skill variance and traces of several runs side by side "
                          "(paper fig. 6); runs with the same label are averaged")
@@ -437,6 +441,14 @@ def _checkpoint_file(run: str, checkpoint: str | None) -> Path | None:
     return path
 
 
+def _kept_at(run: str, env_steps: int) -> Path:
+    """``--at``: the run's first kept checkpoint at or past ``env_steps`` (``runs.kept_at``)."""
+    _positive("at", env_steps)
+    from dads.runs import kept_at
+
+    return kept_at(Path(run), env_steps)
+
+
 def _peek(run: str) -> dict:
     """A run's config.json alone, read before anything is loaded (so that what it settles is
     refused at once), as a dict with every field: the same one-line errors as loading the run."""
@@ -576,6 +588,9 @@ def cmd_analyze(ns: argparse.Namespace) -> int:
         if ns.checkpoint is not None:
             raise ConfigError("--checkpoint needs --run RUN (one run's checkpoint)")
         return _compare(ns)
+    if ns.at is not None and ns.checkpoint is not None:
+        raise ConfigError("--checkpoint names one checkpoint, --at the one kept at ENV_STEPS: give one of "
+                          "them")  # fmt: skip
     saved = _peek(ns.run)
     _skills_run_only(ns.run, saved.get("algorithm", "dads"))
     from dads.analysis import analyze, parse_skills, skills_video
@@ -588,7 +603,7 @@ def cmd_analyze(ns: argparse.Namespace) -> int:
         except (TypeError, ValueError):
             prior = None  # a config.json that loading refuses below, in one line
         video_skills = None if prior is None else parse_skills(ns.video_skills, prior)
-    checkpoint = _checkpoint_file(ns.run, ns.checkpoint)
+    checkpoint = _checkpoint_file(ns.run, ns.checkpoint) if ns.at is None else _kept_at(ns.run, ns.at)
     out = Path(ns.out or Path(ns.run) / ("analysis" if checkpoint is None else f"analysis-{checkpoint.stem}"))
     _writable(out)
     run = _load(ns.run, checkpoint)
@@ -646,9 +661,10 @@ def _compare(ns: argparse.Namespace) -> int:
         raise ConfigError(f"--labels must give one non-empty label per run ({len(saved)}), got {ns.labels!r}")
     if ns.out is None:
         raise ConfigError("--compare needs --out DIR")
+    checkpoints = [None if ns.at is None else _kept_at(r, ns.at) for r in ns.compare]
     out = Path(ns.out)
     _writable(out)
-    runs = [_load(r) for r in ns.compare]
+    runs = [_load(r, c) for r, c in zip(ns.compare, checkpoints, strict=True)]
     from dads.analysis import compare
 
     print(dumps({"out": str(out), **compare(runs, labels, out, ns.steps, ns.seed)}, indent=2))
@@ -657,6 +673,9 @@ def _compare(ns: argparse.Namespace) -> int:
 
 def _hierarchical_figure(ns: argparse.Namespace) -> int:
     _positive("seeds", ns.seeds)
+    if ns.at is not None:
+        raise ConfigError("--at picks a skills run's checkpoint; --figure hierarchical reads the "
+                          "meta-controllers' metrics.csv")  # fmt: skip
     for r in ns.compare:  # their configs and metrics are all the figure reads (no checkpoints)
         if not Path(r).is_dir():
             raise ConfigError(f"--run {r}: no such run directory")

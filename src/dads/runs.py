@@ -67,6 +67,19 @@ def list_kept(run_dir: Path) -> list[Path]:
     return sorted(found, key=lambda p: int(CKPT_RE.search(p.name).group(1)))
 
 
+def kept_at(run_dir: Path, env_steps: int) -> Path:
+    """The first checkpoint kept along a run (``list_kept``) at or past ``env_steps`` env steps
+    (read from each one's metadata, oldest first); ConfigError naming the kept ones if none is."""
+    seen = []
+    for path in list_kept(Path(run_dir)):
+        steps = checkpoint.read_meta(path).get("env_steps", 0)
+        if steps >= env_steps:
+            return path
+        seen.append(steps)
+    kept = f"those kept are at {', '.join(map(str, seen))}" if seen else "none is (dads train --keep-every)"
+    raise ConfigError(f"{run_dir}: no checkpoint kept at or past {env_steps} env steps; {kept}")
+
+
 def list_checkpoints(run_dir: Path) -> list[Path]:
     """Checkpoints of a run, newest first."""
     d = checkpoint_dir(run_dir)

@@ -76,7 +76,8 @@ def kept_at(run_dir: Path, env_steps: int) -> Path:
         if steps >= env_steps:
             return path
         seen.append(steps)
-    kept = f"those kept are at {', '.join(map(str, seen))}" if seen else "none is (dads train --keep-every)"
+    kept = (f"those kept are at {', '.join(map(str, seen))}" if seen
+            else "none is kept (dads train --keep-every)")  # fmt: skip
     raise ConfigError(f"{run_dir}: no checkpoint kept at or past {env_steps} env steps; {kept}")
 
 

@@ -182,10 +182,13 @@ def _stub_figure(monkeypatch, r):
     from dads.skills import SkillPrior
 
     asked = {"mbrl": [], "skills": [], "variance": []}
+    dims = {}  # a continuous run's skill dimension, as its overrides set it (the presets': 2)
 
     def skills(method, seed, **over):
         asked["skills"].append(method)
-        return Path(f"/runs/{method}")
+        path = Path(f"/runs/{method}{'-noxy' if over.get('xy_prior') is False else ''}")
+        dims[path] = over.get("skill_dim", 2)
+        return path
 
     def mbrl(variant, seed, goal=""):
         asked["mbrl"].append((variant, goal))
@@ -193,7 +196,7 @@ def _stub_figure(monkeypatch, r):
 
     def load_run(path):
         discrete = Path(path).name in ("dads-d", "diayn-d")  # the runs skills() names
-        prior = SkillPrior("discrete", 5) if discrete else SkillPrior("continuous", 2)
+        prior = SkillPrior("discrete", 5) if discrete else SkillPrior("continuous", dims.get(Path(path), 2))
         return SimpleNamespace(models=SimpleNamespace(prior=prior))
 
     def variance(run, skills, repeats, steps, seed):
@@ -237,6 +240,23 @@ def test_fig6_measures_discrete_diayn_on_each_of_its_skills(tmp_path, monkeypatc
     assert "DIAYN-d (x-y prior, discrete skills)" in out["result"]["final_normalised_std"]
 
 
+def test_fig6_on_the_ant_learns_three_dimensional_skills_without_the_prior(tmp_path, monkeypatch):
+    """The paper's appendix: D = 3 for the Ant learnt without the x-y prior (full observation),
+    D = 2 with it; the no-prior arms are measured on 20 seeded 3-D skills, the draws of
+    ``variance_skills`` (``dads analyze --compare``'s)."""
+    from dads.analysis import variance_skills
+    from dads.reproduce import RUNNERS, Reproduction
+    from dads.skills import SkillPrior
+
+    r = Reproduction("fig6-variance", "paper", 1, tmp_path)
+    asked = _stub_figure(monkeypatch, r)
+    RUNNERS["fig6-variance"](r)
+    assert [v.shape for v in asked["variance"]] == [(20, 2), (20, 2), (5, 5), (20, 3), (20, 3)]
+    np.testing.assert_array_equal(asked["variance"][3], variance_skills(SkillPrior("continuous", 3), 0))
+    before = np.random.default_rng(0).uniform(-1, 1, (20, 2)).astype(np.float32)  # the 2-D draws as they were
+    np.testing.assert_array_equal(asked["variance"][0], before)
+
+
 def test_paper_scale_skills_runs_share_the_shipped_schedule(tmp_path, monkeypatch):
     """--scale paper, fig. 6's five skills runs: every one on pretrained/ant-xy's schedule (256 wide,
     2,002,000 env steps), DADS with its L = 500 shared pool, and each config valid (DADS without
@@ -249,9 +269,10 @@ def test_paper_scale_skills_runs_share_the_shipped_schedule(tmp_path, monkeypatc
     configs = []
     monkeypatch.setattr(r, "_finish", lambda cfg: configs.append(cfg.validate()) or Path(cfg.run_dir))
     RUNNERS["fig6-variance"](r)
-    got = [(c.algorithm, c.skill_type, c.xy_prior, c.hidden, c.total_env_steps) for c in configs]
-    kinds = [("dads", "continuous", True), ("diayn", "continuous", True), ("diayn", "discrete", True),
-             ("dads", "continuous", False), ("diayn", "continuous", False)]  # fmt: skip
+    got = [(c.algorithm, c.skill_type, c.skill_dim, c.xy_prior, c.hidden, c.total_env_steps) for c in configs]
+    kinds = [("dads", "continuous", 2, True), ("diayn", "continuous", 2, True),
+             ("diayn", "discrete", 20, True), ("dads", "continuous", 3, False),
+             ("diayn", "continuous", 3, False)]  # D = 3 without the prior: the paper's appendix
     assert got == [(*k, 256, 2_002_000) for k in kinds]
     assert (configs[0].alt_sharing, configs[0].num_alt_skills) == ("batch", 500)
     assert (configs[3].alt_sharing, configs[3].num_alt_skills) == ("per-transition", 100)

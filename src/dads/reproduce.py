@@ -91,6 +91,9 @@ class Scale:
     keep_every: dict[str, int] = field(default_factory=dict)
     """``--keep-every`` of the skills, gcrl and mbrl runs (0 or absent: none), so that a long run
     can be evaluated along the way (``dads evaluate --run RUN --along``)."""
+    no_prior_skill_dim: int | None = None
+    """The skill dimension of fig. 6's runs without the x-y prior (None: the preset's). The paper's
+    appendix: D = 3 for the Ant learnt without the x-y prior (its full observation), D = 2 with it."""
 
 
 SCALES = {
@@ -110,7 +113,7 @@ SCALES = {
         gcrl_steps=2_000_000, meta_steps=200_000, goals=6, goal_scale=1.0, so_goals=2, meta_goal_scale=1.0,
         sweep_scale=1.0, eval_steps=200,
         keep_every={"skills": 500_000, "gcrl": 250_000, "mbrl": 25_000},
-        overrides={"gcrl": dict(stop_when_flat=500_000)},
+        overrides={"gcrl": dict(stop_when_flat=500_000)}, no_prior_skill_dim=3,
     ),
 }  # fmt: skip
 """``paper``: the schedule of pretrained/ant-xy (``ant-xy-fast``: 256-wide networks, 2,002,000 env
@@ -376,23 +379,24 @@ def fig5(r: Reproduction) -> dict:
 
 
 def fig6(r: Reproduction) -> dict:
-    from dads.analysis import skill_variance
+    from dads.analysis import skill_variance, variance_skills
     from dads.plots import plot_bands
     from dads.runs import load_run
 
+    no_prior = {"xy_prior": False}
+    if r.scale.no_prior_skill_dim is not None:  # the Ant's D = 3 (paper appendix)
+        no_prior["skill_dim"] = r.scale.no_prior_skill_dim
     methods = {"DADS (x-y prior)": ("dads", {}), "DIAYN (x-y prior)": ("diayn", {}),
                "DIAYN-d (x-y prior, discrete skills)": ("diayn-d", {}),
                # a shared pool of alternatives needs the x-y prior: without it, the released
                # per-transition alternatives (L = 100)
-               "DADS (no prior)": ("dads", {"xy_prior": False, "alt_sharing": "per-transition",
+               "DADS (no prior)": ("dads", {**no_prior, "alt_sharing": "per-transition",
                                             "num_alt_skills": 100}),
-               "DIAYN (no prior)": ("diayn", {"xy_prior": False})}  # fmt: skip
+               "DIAYN (no prior)": ("diayn", no_prior)}  # fmt: skip
     steps = r.scale.eval_steps
-    base = np.random.default_rng(0).uniform(-1, 1, (20, 2)).astype(np.float32)
 
     def variance(run):  # 20 seeded continuous skills, or each of the D discrete ones, 10 rollouts each
-        skills = run.models.prior.grid(0) if run.models.prior.discrete else base
-        return skill_variance(run, skills, 10, steps, 1)
+        return skill_variance(run, variance_skills(run.models.prior, 0), 10, steps, 1)  # --compare's
 
     curves, table, result, rows = {}, [], {}, ["| method | normalised std at t = T |", "|---|---|"]
     for label, (method, over) in methods.items():

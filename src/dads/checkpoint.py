@@ -144,20 +144,24 @@ def _read_meta(path: Path, raw: np.ndarray) -> dict[str, Any]:
     return meta
 
 
+def _read_file(path: Path, meta_only: bool = False) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """(metadata, the other arrays by name) of a checkpoint file, no array but the metadata read
+    when ``meta_only``; CheckpointError for a file that cannot be read or holds no metadata."""
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            arrays = {k: f[k] for k in f.files if not meta_only or k == META_KEY}
+    except Exception as e:  # a torn or foreign file: zipfile, OSError, ValueError, ...
+        raise CheckpointError(f"cannot read checkpoint {path}: {type(e).__name__}: {e}") from None
+    if META_KEY not in arrays:
+        raise CheckpointError(f"{path} is not a dads checkpoint (no metadata)")
+    return _read_meta(path, arrays.pop(META_KEY)), arrays
+
+
 def read_meta(path: Path) -> dict[str, Any]:
     """The metadata of a checkpoint (``env_steps``, ``iteration``, ...) without reading its arrays
     or checking its checksum (``load`` does both): what a choice among checkpoints reads."""
     path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            if META_KEY not in f.files:
-                raise CheckpointError(f"{path} is not a dads checkpoint (no metadata)")
-            raw = f[META_KEY]
-    except CheckpointError:
-        raise
-    except Exception as e:  # a torn or foreign file: zipfile, OSError, ValueError, ...
-        raise CheckpointError(f"cannot read checkpoint {path}: {type(e).__name__}: {e}") from None
-    meta = _read_meta(path, raw)
+    meta, _ = _read_file(path, meta_only=True)
     _check_meta(path, meta, ())
     return meta
 
@@ -201,14 +205,7 @@ def load(path: Path, template: Any, require: tuple[str, ...] | None = None
     path = Path(path)
     if require is None:
         require = TRAINING_META if _CKPT_NAME.fullmatch(path.name) else ()
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            arrays = {k: f[k] for k in f.files}
-    except Exception as e:  # a torn or foreign file: zipfile, OSError, ValueError, ...
-        raise CheckpointError(f"cannot read checkpoint {path}: {type(e).__name__}: {e}") from None
-    if META_KEY not in arrays:
-        raise CheckpointError(f"{path} is not a dads checkpoint (no metadata)")
-    meta = _read_meta(path, arrays.pop(META_KEY))
+    meta, arrays = _read_file(path)
     if meta.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(
             f"{path} has format version {meta.get('format_version')!r:.40}, expected {FORMAT_VERSION}"

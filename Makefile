@@ -4,30 +4,39 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint docs docs-check bench clean
 
 # The install: uv (one pinned wheel, put into the venv by pip) resolves and installs the pinned
-# versions in ~15 s where pip takes ~65 s (2 cores, docs/benchmarks.md section 21); where uv
+# versions in ~15 s where pip takes ~65 s (2 cores); where uv
 # cannot be had or fails, pip installs the same pins.
 UV_VERSION := 0.13.8
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
-	( $(PY) -m pip install -q uv==$(UV_VERSION) && $(VENV)/bin/uv pip install -q --python $(PY) -e '.[dev,sweep]' ) \
-	  || ( $(PY) -m pip install -q --upgrade pip && $(PY) -m pip install -q -e '.[dev,sweep]' )
+	( $(PY) -m pip install -q uv==$(UV_VERSION) && $(VENV)/bin/uv pip install -q --python $(PY) -e '.[dev,sweep,docs]' ) \
+	  || ( $(PY) -m pip install -q --upgrade pip && $(PY) -m pip install -q -e '.[dev,sweep,docs]' )
 	@touch $(STAMP)
 
 demo: $(STAMP)
 	$(VENV)/bin/dads demo --run-dir runs/demo
 
-test: lint
+test: lint docs-check
 	$(PY) -m pytest -n 3 --dist loadfile -q --durations=15
 
 # The lint half of `make test`. The layout is by hand (ruff format would rewrap 740 lines of 41
 # files; the lines it must not touch carry `# fmt: skip`), so `ruff format` is not a check here.
 lint: $(STAMP)
-	$(PY) -m ruff check src tests $(wildcard bench)
+	$(PY) -m ruff check src tests $(wildcard bench) docs/hooks
 	$(VENV)/bin/lint-imports
+
+# The documentation site (mkdocs.yml): `--strict` turns every warning (a broken link or anchor, a
+# page missing from the nav, an unresolved `::: name` of the API reference) into a failure.
+export NO_MKDOCS_2_WARNING := 1
+docs: $(STAMP)
+	$(VENV)/bin/mkdocs build --strict --site-dir site
+
+docs-check: $(STAMP)
+	$(VENV)/bin/mkdocs build --strict --quiet --site-dir site
 
 # Benchmarks (not tests): a separate venv with Stable-Baselines3 (torch CPU) as the SAC baseline;
 # bench/check.py then fails on any number below its floor. pip, not uv as in $(STAMP): on the
@@ -45,4 +54,4 @@ bench: $(BENCH_VENV)/.installed
 	$(BENCH_VENV)/bin/python bench/check.py
 
 clean:
-	rm -rf $(VENV) $(BENCH_VENV) runs .pytest_cache
+	rm -rf $(VENV) $(BENCH_VENV) runs site .pytest_cache

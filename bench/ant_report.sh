@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Everything the README's Ant section shows, from one trained (or exported) Ant x-y run:
+# Everything the docs' Ant results (docs/methods/off-dads.md) show, from one trained (or exported) Ant x-y run:
 #   bash bench/ant_report.sh RUN OUT [ARCHIVE]
 # RUN: a run directory (e.g. pretrained/ant-xy); OUT: where the evaluations go; ARCHIVE: optional
 # directory of checkpoints saved along the training run (for the Delta-vs-env-steps curve; needs

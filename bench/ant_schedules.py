@@ -1,5 +1,5 @@
-"""Ant skills along several training runs in one figure (docs/benchmarks.md section 10: "time to
-navigable Ant skills"): each run's `dads evaluate --run RUN --along --protocol paper-goals
+"""Ant skills along several training runs in one figure (docs/ant/schedules.png of the off-DADS
+page of the docs): each run's `dads evaluate --run RUN --along --protocol paper-goals
 --seeds 3` curve (RUN/eval/along-paper-goals/curve.json, made first) drawn against env steps and
 against training hours: dense Delta (with the skills' speed floor), the fraction of episodes that
 reached the goal (dense and sparse), heading coverage (16 sectors, the 5 x 5 coverage grid) and
@@ -14,7 +14,7 @@ Several runs under one label are training seeds of one schedule: each seed is dr
 their mean at the env steps every seed kept a checkpoint at (``--keep-every``) bold; the report
 adds, per such env step, the mean over seeds with its 95% bootstrap interval
 (``dads.statistics.mean_ci``, from 3 seeds on) and names the best seed (lowest dense Delta at a
-kept checkpoint: the one to ship). ``--markdown`` prints docs/benchmarks.md section 10's table
+kept checkpoint: the one to ship). ``--markdown`` prints the schedules table
 rows (one per checkpoint and seed) instead of the JSON report.
 
 Training hours are ``dads.protocols.training_seconds``' estimate (collection and updates from the
@@ -121,7 +121,7 @@ def best_seed(runs: list[Path], seeds: list[list[dict]]) -> dict | None:
 
 
 def markdown_row(label: str, e: dict) -> str:
-    """One row of docs/benchmarks.md section 10's table."""
+    """One row of the schedules table."""
     d, sp = dense(e), e["results"].get("sparse/planner", {})
     tag = "" if is_kept(e) else " (newest)"
     cov = e.get("coverage")
@@ -137,7 +137,7 @@ def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("runs", nargs="+", help="LABEL=RUN_DIR[,RUN_DIR...] (several: training seeds)")
     p.add_argument("--out", default="docs/ant/schedules.png")
-    p.add_argument("--markdown", action="store_true", help="print section 10's table rows, not JSON")
+    p.add_argument("--markdown", action="store_true", help="print the schedules table's rows, not JSON")
     ns = p.parse_args()
     runs: dict[str, list[Path]] = {}
     for arg in ns.runs:

@@ -2,7 +2,7 @@
 # Same seed, same numbers: short runs of every method (and four plans) with two source trees,
 # then their metrics.csv rows compared column by column (the timing columns env_steps_per_s and
 # plan_ms excluded; columns only one side has are listed, not compared). For refactors that must
-# not change behaviour (issue 19).
+# not change behaviour.
 #   bench/behaviour_check.sh BEFORE_SRC AFTER_SRC OUT     e.g. a `git worktree` of main's src/
 set -euo pipefail
 BEFORE=$1; AFTER=$2; OUT=$3

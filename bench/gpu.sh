@@ -4,8 +4,8 @@
 #   bash bench/gpu.sh [NAME ...]     # default: sac_throughput reward_throughput loop_throughput planner_latency
 # Python: $PYTHON (default python3) when its JAX already sees a GPU (the project's device image),
 # else a new .venv-gpu with jax[cuda12] from the index. The packages that Python lacks go to
-# $DADS_SITE (default /tmp/dads-site): from ./.whl when it exists (no index there: fill it first,
-# elsewhere, with bench/gpu_wheels.sh), else from the index. DADS_BENCH_ALLOW_CPU=1 runs the same
+# $DADS_SITE (default /tmp/dads-site): from ./.whl when it exists (wheels put there beforehand,
+# for a machine with no package index), else from the index. DADS_BENCH_ALLOW_CPU=1 runs the same
 # steps on a CPU-only JAX (to check this script where there is no GPU).
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -1,5 +1,5 @@
 """The MBRL action planner before and after its exact speed-up, and the opt-in bf16 rollouts
-(issue 22, part 2), all measured in one process on the same machine:
+all measured in one process on the same machine:
 
 - ``before``: the rollout as it was (``all_members_returns`` below): every ensemble member on
   every candidate, candidate k keeping member k mod 3's draw;

@@ -3,8 +3,8 @@
 analyze``'s polar plot) are rolled out for one episode, and per heading sector (16 of 22.5
 degrees, ``dads.evaluation.sector_of``) the farthest end is recorded. The figure is one heatmap
 per run (sector against env steps, colour: the farthest skill end in that sector, white under 5 m:
-a hole), so one sees when a direction opens or closes as the run trains (docs/benchmarks.md
-section 10, "where the Delta goes").
+a hole), so one sees when a direction opens or closes as the run trains (the heading-coverage
+study behind the off-DADS results of the docs).
 
     python bench/skill_ends_along.py LABEL=RUN [LABEL=RUN ...] [--grid 400] [--steps 200]
         [--out docs/ant/skill_ends_along.png]

@@ -205,5 +205,5 @@ def test_meta_controller_on_discrete_skills_trains_and_picks_one_hots(tmp_path):
     from dads.methods.hierarchical import make_meta_env as make_env  # the method's env (Method.make_env)
 
     venv, spec = make_env(cfg, num_envs=1)
-    assert spec.act_dim == 8 and venv.envs[0].discrete  # an 8-vector meta-action, argmax skill
+    assert spec.act_dim == 8 and venv.envs[0].unwrapped.discrete  # an 8-vector meta-action, argmax skill
     venv.close()

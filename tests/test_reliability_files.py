@@ -517,9 +517,10 @@ def test_cutting_back_metrics_replaces_a_symlink_and_leaves_its_target(outside):
     run, target = outside
     target.write_text("iteration,env_steps\n1,100\n2,200\n")
     (run / "metrics.csv").symlink_to(target)
-    truncate_metrics(run, 1)
+    with pytest.warns(UserWarning, match="symbolic link"):  # one reader policy: a link is never read
+        truncate_metrics(run, 1, columns=["iteration", "env_steps"])
     assert target.read_text() == "iteration,env_steps\n1,100\n2,200\n"
-    assert not (run / "metrics.csv").is_symlink() and _iterations(run / "metrics.csv") == [1]
+    assert not (run / "metrics.csv").is_symlink() and _iterations(run / "metrics.csv") == []
 
 
 # ---- 12. set-aside corrupt checkpoints ----------------------------------------------------------

@@ -44,6 +44,7 @@ MPPI on the DADS skills runs they use, on the same goals and episode length, for
 from __future__ import annotations
 
 import csv
+import io
 from pathlib import Path
 
 import jax
@@ -61,6 +62,7 @@ from dads.evaluation import (
 )
 from dads.jsonio import dumps
 from dads.method import method_for
+from dads.metrics import read_metrics_text
 from dads.plots import (
     plot_bands,
     plot_heatmap,
@@ -71,6 +73,7 @@ from dads.plots import (
 )
 from dads.run_files import load_config_file
 from dads.runs import LoadedRun, load_run
+from dads.safe_io import write_text
 from dads.tasks import parse_goal
 from dads.zero_shot import dynamics_predictor, navigate, rollout_run
 
@@ -94,10 +97,12 @@ def variance_skills(prior, seed: int, n: int = VARIANCE_SKILLS) -> np.ndarray:
 
 
 def _write_csv(path: Path, header: list[str], rows) -> None:
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(header)
-        w.writerows(rows)
+    """A CSV file, atomically and never through a symlink (``safe_io.write_text``)."""
+    text = io.StringIO()
+    w = csv.writer(text, lineterminator="\n")
+    w.writerow(header)
+    w.writerows(rows)
+    write_text(path, text.getvalue())
 
 
 def _trace_rows(traj, skills, xy):
@@ -187,7 +192,7 @@ def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int =
     title = f"coverage: {len(cells)} distinct 1x1 cells, {coverage_title(distinct, coverage_skills)}"
     plot_traces(tr, al, xy, zc, out / "coverage.png", title)
     _write_csv(out / "coverage.csv", [f"cell_{c}" for c in pos_cols], cells.tolist())
-    (out / "analysis.json").write_text(dumps(results, indent=2))
+    write_text(out / "analysis.json", dumps(results, indent=2))
     return results
 
 
@@ -421,14 +426,19 @@ def compare(runs: list[LoadedRun], labels: list[str], out_dir: Path, steps: int 
                 "travelled_m": _travelled(m[2])}
                for r, lab, v, m in zip(runs, labels, curves, measured, strict=True)]  # fmt: skip
     summary = {"final_normalised_std": result, "skill_variance_protocol": protocol, "runs": per_run}
-    (out / "compare.json").write_text(dumps({**summary, "labels": labels}, indent=2))
+    write_text(out / "compare.json", dumps({**summary, "labels": labels}, indent=2))
     return summary
 
 
 def eval_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
     """(env_steps, eval_delta) of a meta-controller run's evaluation rows."""
-    with open(run_dir / "metrics.csv", newline="") as f:
-        rows = [r for r in csv.DictReader(f) if r.get("eval_delta")]
+    try:  # a regular file of bounded size, in UTF-8 and CSV
+        rows = [r for r in csv.DictReader(io.StringIO(read_metrics_text(run_dir), newline=""))
+                if r.get("eval_delta")]  # fmt: skip
+    except FileNotFoundError:
+        raise ConfigError(f"{run_dir} has no metrics.csv") from None
+    except (OSError, UnicodeDecodeError, csv.Error) as e:
+        raise ConfigError(f"{run_dir}/metrics.csv: cannot read the metrics: {str(e)[:200]}") from None
     if not rows:
         raise ConfigError(f"{run_dir} has no evaluation rows yet (eval_delta) in metrics.csv")
     return (np.array([float(r["env_steps"]) for r in rows]),
@@ -502,5 +512,5 @@ def hierarchical_figure(run_dirs: list[Path], out_dir: Path, labels: list[str] |
                ["label", "env_steps", "delta_mean", "delta_std", "skills_runs", "runs"], table)  # fmt: skip
     summary = {"final_delta": final, "references": references, "runs": [str(d) for d in run_dirs],
                "labels": labels, "seeds": list(seeds)}  # fmt: skip
-    (out / "hierarchical.json").write_text(dumps(summary, indent=2))
+    write_text(out / "hierarchical.json", dumps(summary, indent=2))
     return {"final_delta": final, "references": references}

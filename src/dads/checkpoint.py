@@ -3,17 +3,18 @@ version, the config and a checksum; written atomically (temporary file, fsync, r
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 import os
 import re
+import zipfile
 from pathlib import Path
 from typing import Any
 
 import jax
 import numpy as np
 
+from dads import safe_io
 from dads.errors import DISK_FULL_ERRNOS, CheckpointError, CheckpointMismatch, DiskFullError, disk_full
 
 __all__ = ["CheckpointError", "CheckpointMismatch", "DiskFullError", "atomic_write_bytes", "load",
@@ -36,42 +37,8 @@ def _digest(arrays: dict[str, np.ndarray]) -> str:
     return h.hexdigest()
 
 
-_NOFOLLOW_FLAGS = {"r": os.O_RDONLY, "w": os.O_WRONLY | os.O_CREAT | os.O_TRUNC,
-                   "a": os.O_WRONLY | os.O_CREAT | os.O_APPEND,
-                   "x": os.O_WRONLY | os.O_CREAT | os.O_EXCL}  # fmt: skip
-
-
-def open_nofollow(path: Path, mode: str = "w", **kwargs):
-    """``open(path, mode)`` that never follows a symbolic link at ``path`` (OSError ELOOP): a link
-    planted in a run directory does not get its target overwritten. For files written in place
-    (the lock file, an appended log); ``kwargs`` go to ``open`` (``newline``, ``encoding``)."""
-    base = mode.replace("b", "").replace("t", "")
-    flags = _NOFOLLOW_FLAGS[base.rstrip("+")]
-    if base.endswith("+"):
-        flags = (flags & ~os.O_WRONLY) | os.O_RDWR
-    fd = os.open(path, flags | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0), 0o666)
-    try:
-        return os.fdopen(fd, mode, **kwargs)
-    except BaseException:
-        os.close(fd)
-        raise
-
-
-def _create_exclusive(tmp: Path) -> int:
-    """A new file at ``tmp`` (O_CREAT | O_EXCL | O_NOFOLLOW). A stale one left by a crashed writer,
-    or a symlink planted there, is unlinked first (the link itself, never its target)."""
-    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
-    for attempt in range(3):
-        try:
-            return os.open(tmp, flags, 0o666)
-        except FileExistsError:
-            if attempt == 2:
-                raise
-            try:
-                os.unlink(tmp)  # a directory there is an OSError: not ours to remove
-            except FileNotFoundError:
-                pass
-    raise AssertionError("unreachable")
+open_nofollow = safe_io.open_nofollow
+_create_exclusive = safe_io.create_exclusive
 
 
 def atomic_write_bytes(path: Path, write) -> None:
@@ -83,24 +50,8 @@ def atomic_write_bytes(path: Path, write) -> None:
     out of space (ENOSPC, EDQUOT) raises ``DiskFullError`` with one line naming ``path`` and the
     run's last good checkpoint."""
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
     try:
-        fd = _create_exclusive(tmp)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                write(f)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
-            raise
-        dir_fd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(dir_fd)
-        finally:
-            os.close(dir_fd)
+        safe_io.atomic_write(path, write)
     except OSError as e:
         if e.errno in DISK_FULL_ERRNOS and not isinstance(e, DiskFullError):
             raise disk_full(path) from None
@@ -144,12 +95,68 @@ def _read_meta(path: Path, raw: np.ndarray) -> dict[str, Any]:
     return meta
 
 
-def _read_file(path: Path, meta_only: bool = False) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+MAX_META_BYTES = 1 << 20
+"""A checkpoint's metadata (config, counters, generator states) is a few KB."""
+MAX_ENTRIES = 10_000
+"""A checkpoint holds a few dozen arrays; a zip directory of more is no checkpoint."""
+
+
+def _entry_shapes(path: Path, f, disk_size: int) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """The (shape, dtype) each array entry of the npz ``f`` declares, read from the zip directory
+    and each entry's .npy header before any array is inflated. ``save`` stores entries
+    uncompressed, so no entry of a checkpoint inflates to more than the file's ``disk_size``; an
+    entry that would (a zip bomb), an entry whose declared shape does not fill exactly its
+    inflated size, an object array, or metadata over ``MAX_META_BYTES`` is a CheckpointError:
+    reading a hostile file takes no more memory than its size on disk."""
+    with zipfile.ZipFile(f) as zf:
+        infos = zf.infolist()
+        if len(infos) > MAX_ENTRIES:
+            raise CheckpointError(f"{path} is not a dads checkpoint ({len(infos)} entries)")
+        shapes = {}
+        for info in infos:
+            name = info.filename.removesuffix(".npy")
+            bound = MAX_META_BYTES if name == META_KEY else disk_size
+            if info.file_size > bound:
+                raise CheckpointError(f"{path}: entry {name[:80]} inflates to {info.file_size} bytes, more "
+                                      f"than {bound} (a checkpoint is stored uncompressed)")  # fmt: skip
+            with zf.open(info) as entry:
+                version = np.lib.format.read_magic(entry)
+                if version == (1, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_1_0(entry)
+                elif version == (2, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_2_0(entry)
+                else:
+                    raise ValueError(f"npy format version {version}")
+                header = entry.tell()
+            if dtype.hasobject:
+                raise CheckpointError(f"{path}: entry {name[:80]} is an array of Python objects")
+            if header + int(np.prod(shape, dtype=object)) * dtype.itemsize != info.file_size:
+                raise CheckpointError(f"{path}: entry {name[:80]} declares shape {shape} of {dtype}, which "
+                                      f"does not fit its {info.file_size} bytes")  # fmt: skip
+            shapes[name] = (tuple(shape), dtype)
+    return shapes
+
+
+def _read_file(path: Path, meta_only: bool = False, template_shapes: dict[str, tuple] | None = None
+               ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:  # fmt: skip
     """(metadata, the other arrays by name) of a checkpoint file, no array but the metadata read
-    when ``meta_only``; CheckpointError for a file that cannot be read or holds no metadata."""
+    when ``meta_only``; CheckpointError for a file that cannot be read or holds no metadata. The
+    file must be a regular file (``safe_io.open_regular``: a FIFO or a symlink there is refused,
+    never waited on or followed); its entries are checked before inflating (``_entry_shapes``),
+    and those named in ``template_shapes`` (name: shape) must have that shape
+    (CheckpointMismatch, before any array is read)."""
     try:
-        with np.load(path, allow_pickle=False) as f:
-            arrays = {k: f[k] for k in f.files if not meta_only or k == META_KEY}
+        with safe_io.open_regular(path) as f:
+            shapes = _entry_shapes(path, f, os.fstat(f.fileno()).st_size)
+            for name, want in (template_shapes or {}).items():
+                if name in shapes and shapes[name][0] != tuple(want):
+                    raise CheckpointMismatch(f"{path} does not fit this model: {name} has shape "
+                                             f"{shapes[name][0]}, the model needs {tuple(want)}")  # fmt: skip
+            f.seek(0)
+            with np.load(f, allow_pickle=False) as npz:
+                arrays = {k: npz[k] for k in npz.files if not meta_only or k == META_KEY}
+    except CheckpointError:
+        raise
     except Exception as e:  # a torn or foreign file: zipfile, OSError, ValueError, ...
         raise CheckpointError(f"cannot read checkpoint {path}: {type(e).__name__}: {e}") from None
     if META_KEY not in arrays:
@@ -205,7 +212,8 @@ def load(path: Path, template: Any, require: tuple[str, ...] | None = None
     path = Path(path)
     if require is None:
         require = TRAINING_META if _CKPT_NAME.fullmatch(path.name) else ()
-    meta, arrays = _read_file(path)
+    leaves, treedef = jax.tree_util.tree_flatten_with_path(template)
+    meta, arrays = _read_file(path, template_shapes={jax.tree_util.keystr(p): np.shape(v) for p, v in leaves})
     if meta.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(
             f"{path} has format version {meta.get('format_version')!r:.40}, expected {FORMAT_VERSION}"
@@ -214,7 +222,6 @@ def load(path: Path, template: Any, require: tuple[str, ...] | None = None
         raise CheckpointError(f"{path} is corrupt (checksum mismatch)")
     _check_meta(path, meta, require)
     extra = {k[len("extra/"):]: v for k, v in arrays.items() if k.startswith("extra/")}
-    leaves, treedef = jax.tree_util.tree_flatten_with_path(template)
     restored = []
     for p, leaf in leaves:
         name = jax.tree_util.keystr(p)

@@ -15,7 +15,7 @@ import re
 import sys
 from pathlib import Path
 
-from dads.config import PRESETS, TrainConfig, field_docs, preset_config
+from dads.config import PRESETS, TrainConfig, field_docs
 from dads.errors import (
     DISK_FULL_ERRNOS,
     CheckpointError,
@@ -25,14 +25,20 @@ from dads.errors import (
     NumericsError,
     disk_full,
 )
-from dads.jsonio import dumps
-from dads.method import get_method, method_for, method_names
+from dads.method import get_method, method_for
 
 EXIT_USAGE = 2
 EXIT_NUMERICS = 3
 EXIT_DISK_FULL = 4
 """No space left on the device (or quota) writing a run file: the last good checkpoint stays, no
 temporary file is left; free space and ``--resume``."""
+
+
+def dumps(obj, **kwargs) -> str:
+    """``dads.jsonio.dumps``, imported when first used (it imports numpy: parsing does not)."""
+    from dads.jsonio import dumps as _dumps
+
+    return _dumps(obj, **kwargs)
 
 
 def _one_line(message: str) -> str:
@@ -113,7 +119,10 @@ def _add_config_flags(p: argparse.ArgumentParser, only: tuple[str, ...] | None =
             p.add_argument(flag, type=typ, metavar=f.name.upper(), **kw)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(reproduce_details: bool = True) -> argparse.ArgumentParser:
+    """The ``dads`` parser. ``reproduce_details=False`` leaves out what only ``dads reproduce``
+    needs (its figure names and hours, from ``dads.reproduce``, which imports JAX), so that every
+    other command parses, and refuses a bad flag, before JAX is imported."""
     p = _Parser(prog="dads", description="DADS skill discovery and zero-shot planning.",
                 epilog="Compiled programs are cached in $XDG_CACHE_HOME/dads/jax (~/.cache/dads/jax): "
                 "DADS_JAX_CACHE=DIR moves the cache, DADS_JAX_CACHE=off turns it off.")  # fmt: skip
@@ -219,12 +228,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="continue the MBRL run in RUN from its newest good checkpoint")
     m.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
     _add_config_flags(m, MBRL_FLAGS)
-    from dads.reproduce import FIGURES, HOURS
+    if reproduce_details:  # the figures and their hours come from dads.reproduce (it imports JAX)
+        from dads.reproduce import FIGURES, HOURS
 
-    hours = ", ".join(f"{f} ~{h} h" for f, h in HOURS.items())
+        hours, figures = ", ".join(f"{f} ~{h} h" for f, h in HOURS.items()), list(FIGURES)
+    else:
+        hours, figures = "see dads reproduce --help", None
     rp = sub.add_parser("reproduce", help="one paper figure: train what is missing, evaluate every method "
                         "the same way, write PNG + CSV + summary.md")  # fmt: skip
-    rp.add_argument("figure", choices=list(FIGURES))
+    rp.add_argument("figure", choices=figures)
     rp.add_argument("--scale", default="quick", choices=["quick", "paper"],
                     help="quick: the point-mass, minutes on 2 cores; paper: Ant at the budgets of "
                          f"dads.reproduce.SCALES, per seed on 2 CPU cores: {hours}")  # fmt: skip
@@ -251,8 +263,9 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--set", action="append", default=[], metavar="FIELD=V",
                     help="a TrainConfig field fixed for every trial (e.g. --set total_env_steps=20000, "
                          "--set algorithm=diayn)")  # fmt: skip
-    sw.add_argument("--algorithm", default=None, choices=list(method_names()),
-                    help="the same as --set algorithm=... (a baseline takes its own defaults)")
+    sw.add_argument("--algorithm", default=None,
+                    help="the same as --set algorithm=... (a baseline takes its own defaults): dads, diayn, "
+                         "hierarchical, gcrl, mbrl or a method you registered")  # fmt: skip
     sw.add_argument("--run-dir", default=None, help="the sweep's directory: one run directory per trial")
     sw.add_argument("--address", default=None, help="a running Ray cluster: auto or HOST:PORT (default: "
                     "start Ray on this machine for the sweep)")  # fmt: skip
@@ -304,6 +317,11 @@ def _resume_config(resume: str, overrides: dict) -> TrainConfig:
     ``config.CHANGEABLE_ON_RESUME`` may change a value (any other: one line naming it)."""
     cfg_path = Path(resume) / "config.json"
     if not cfg_path.is_file():
+        from dads.run_files import stopped_before_config
+
+        if stopped_before_config(resume):  # killed between its lock and its config.json
+            raise ConfigError(f"--resume {resume}: this run was stopped before it wrote its config.json "
+                              f"(nothing was trained): start it again with dads train --run-dir {resume}")
         raise ConfigError(f"--resume {resume}: not a dads run directory (no config.json)")
     from dads.config import resume_changes
     from dads.run_files import load_config_file
@@ -340,10 +358,13 @@ def cmd_train(ns: argparse.Namespace) -> int:
                               f"(dads train --resume {ns.resume} without --preset)")  # fmt: skip
         cfg = _resume_config(ns.resume, overrides)
     else:
-        cfg = preset_config(ns.preset or "point-mass", **overrides)
-        if method_for(cfg).trained_by:  # a method with its own command
-            raise ConfigError(method_for(cfg).trained_by)
-        cfg.validate()
+        from dads.experiment import DEFAULT_PRESET, resolve_config
+
+        preset = PRESETS[ns.preset or DEFAULT_PRESET]
+        algorithm = overrides.get("algorithm") or preset.get("algorithm", "dads")
+        if get_method(algorithm).trained_by:  # a method with its own command
+            raise ConfigError(get_method(algorithm).trained_by)
+        cfg = resolve_config(ns.preset, **overrides)  # the resolver of dads.train: the same config
     return _run_training(cfg, ns)
 
 
@@ -449,6 +470,23 @@ def _kept_at(run: str, env_steps: int) -> Path:
     return kept_at(Path(run), env_steps)
 
 
+def _shipped_run(ns: argparse.Namespace) -> None:
+    """``--run NAME`` of a shipped skill set (``dads.shipped``): the run is the package's copy, and
+    the outputs go to ``dads-out/NAME/`` (``_out_base``), never into the installed package."""
+    from dads.shipped import OUT_ROOT, find
+
+    run = getattr(ns, "run", None)
+    found = find(run) if isinstance(run, str) and run else None
+    if found is not None:
+        ns.out_base, ns.run = OUT_ROOT / run, str(found)
+
+
+def _out_base(ns: argparse.Namespace) -> Path:
+    """Where a command's default outputs go: the run directory, or for a shipped skill set
+    ``dads-out/NAME``."""
+    return Path(getattr(ns, "out_base", None) or ns.run)
+
+
 def _peek(run: str) -> dict:
     """A run's config.json alone, read before anything is loaded (so that what it settles is
     refused at once), as a dict with every field: the same one-line errors as loading the run."""
@@ -488,7 +526,7 @@ def cmd_plan(ns: argparse.Namespace) -> int:
     saved = _peek(ns.run)
     _can_plan(ns.run, saved)
     _reachable(saved, [goal], f"--goal {ns.goal}")
-    out = Path(ns.out or Path(ns.run) / "plans")
+    out = Path(ns.out or _out_base(ns) / "plans")
     _writable(out)
     run = _load(ns.run)
     from dads.plots import plot_navigation
@@ -529,7 +567,9 @@ def cmd_plan(ns: argparse.Namespace) -> int:
         frames = compose(res.frames, res.positions[:, 0], res.goals[0], res.skills[:, 0], res.skill_steps,
                          top_view=arena is None, reach=REACH_RADIUS)  # fmt: skip
         report["video"] = str(write_mp4(frames, out / f"{stem}.mp4"))
-    (out / f"{stem}.json").write_text(dumps(report, indent=2))
+    from dads.safe_io import write_text
+
+    write_text(out / f"{stem}.json", dumps(report, indent=2))  # atomic, never through a link
     print(dumps(report, indent=2))
     return 0
 
@@ -555,7 +595,7 @@ def cmd_evaluate(ns: argparse.Namespace) -> int:
         from dads.protocols import along_checkpoints, evaluate_along
 
         checkpoints = along_checkpoints(Path(ns.run))  # refused in one line before any work
-        out = Path(ns.out or Path(ns.run) / "eval" / f"along-{ns.protocol}")
+        out = Path(ns.out or _out_base(ns) / "eval" / f"along-{ns.protocol}")
         _writable(out)
         curve = evaluate_along(Path(ns.run), ns.protocol, out, rewards, tuple(range(ns.seeds)), ns.steps,
                                ns.scale, ns.random_baseline, ns.num_random, checkpoints,
@@ -564,7 +604,7 @@ def cmd_evaluate(ns: argparse.Namespace) -> int:
         return 0
     checkpoint = _checkpoint_file(ns.run, ns.checkpoint)
     default = ns.protocol if checkpoint is None else f"{ns.protocol}-{checkpoint.stem}"
-    out = Path(ns.out or Path(ns.run) / "eval" / default)
+    out = Path(ns.out or _out_base(ns) / "eval" / default)
     _writable(out)
     run = _load(ns.run, checkpoint)
     from dads.protocols import evaluate_protocol
@@ -604,7 +644,8 @@ def cmd_analyze(ns: argparse.Namespace) -> int:
             prior = None  # a config.json that loading refuses below, in one line
         video_skills = None if prior is None else parse_skills(ns.video_skills, prior)
     checkpoint = _checkpoint_file(ns.run, ns.checkpoint) if ns.at is None else _kept_at(ns.run, ns.at)
-    out = Path(ns.out or Path(ns.run) / ("analysis" if checkpoint is None else f"analysis-{checkpoint.stem}"))
+    default = "analysis" if checkpoint is None else f"analysis-{checkpoint.stem}"
+    out = Path(ns.out or _out_base(ns) / default)
     _writable(out)
     run = _load(ns.run, checkpoint)
     if ns.video_skills is not None and video_skills is None:
@@ -760,7 +801,9 @@ def cmd_demo(ns: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MPLBACKEND", "Agg")
-    ns = build_parser().parse_args(argv)
+    args = sys.argv[1:] if argv is None else list(argv)
+    ns = build_parser(reproduce_details="reproduce" in args).parse_args(args)
+    _shipped_run(ns)
     from dads.jax_cache import enable
 
     enable()  # before anything compiles: DADS_JAX_CACHE=DIR moves it, =off turns it off

@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dads.envs import EnvSpec, to_env_action, true_next_obs
+from dads.errors import NumericsError
 from dads.replay import FIELDS
 from dads.skills import SkillPrior
 
@@ -34,6 +35,12 @@ class Trajectories:
         return {k: getattr(self, k) for k in FIELDS}
 
 
+MAX_NONFINITE_STEPS = 100
+"""An environment whose transitions are non-finite on this many consecutive steps (reset after
+each) is broken, not unlucky: collection stops with a NumericsError (``dads train``: one line, exit
+3, the checkpoints before kept). A simulator that blows up now and then is reset and goes on."""
+
+
 @dataclass
 class Collector:
     """Steps a vector env with the current actor. ``act(params, local_obs, skill, key)`` must
@@ -52,11 +59,13 @@ class Collector:
     resample_min_steps: int = 0
     fixed_skills: np.ndarray | None = None
     policy: Callable | None = None
+    max_nonfinite_steps: int = MAX_NONFINITE_STEPS
     rng: np.random.Generator = field(init=False)
 
     def __post_init__(self):
         self.rng = np.random.default_rng(self.seed)
         self.n = self.venv.num_envs
+        self.nonfinite_streak = np.zeros(self.n, int)  # consecutive non-finite steps of each env
         local = jnp.asarray(self.spec.local_dims, int)
         self._policy = jax.jit(lambda p, o, z, k: self.act(p, o[:, local], z, k))
         self.reset()
@@ -93,6 +102,12 @@ class Collector:
             done = term | trunc
             true_next = true_next_obs(next_obs, done, info)
             ok = np.isfinite(true_next).all(-1) & np.isfinite(self.obs).all(-1)
+            self.nonfinite_streak = np.where(ok, 0, self.nonfinite_streak + 1)
+            if self.nonfinite_streak.max() >= self.max_nonfinite_steps:
+                i = int(self.nonfinite_streak.argmax())
+                raise NumericsError(f"the environment returned non-finite observations on "
+                                    f"{self.max_nonfinite_steps} consecutive steps (env {i} of {self.n}, "
+                                    "reset after each): it is broken")  # fmt: skip
             for name, v in (("obs", self.obs), ("skill", self.skill), ("action", a),
                             ("logp", logp), ("next_obs", true_next), ("terminated", term),
                             ("reward", reward)):  # fmt: skip

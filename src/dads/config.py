@@ -64,8 +64,14 @@ class TrainConfig:
 
     # ---- environment -------------------------------------------------------------------------
     env: str = "point-mass"
-    """Environment: point-mass, ant, halfcheetah, humanoid, or any gymnasium id (then give
-    --global-dims and --xy-dims)."""
+    """Environment: point-mass, ant, halfcheetah, humanoid, any registered gymnasium id, or your
+    own as 'module:EnvId' (gymnasium's convention: the module is imported, which registers EnvId)
+    or 'module:factory' (a module-level function returning a gymnasium env; keyword arguments
+    from --env-kwargs). For an env that is not one of dads' own, give --xy-dims (and
+    --global-dims). The run records it, so every later command rebuilds the env without flags."""
+    env_kwargs: str = ""
+    """Keyword arguments for the environment's constructor as a JSON object, e.g.
+    '{"ctrl_cost_weight": 0.1}' (they override dads' own for its envs). Recorded with the run."""
     episode_length: int = 50
     """Environment steps per episode (time-limit truncation, bootstrapped through)."""
     num_envs: int = 4
@@ -254,6 +260,7 @@ class TrainConfig:
                               f"{self.discriminator_noise_anneal_steps}")  # fmt: skip
         if not self.is_clip >= 1.0:
             raise ConfigError(f"--is-clip (eps) must be >= 1, got {self.is_clip}")
+        parse_env_kwargs(self.env_kwargs)
         if self.skill_type not in ("continuous", "discrete"):
             raise ConfigError(
                 f"--skill-type must be 'continuous' or 'discrete', got {self.skill_type!r}"
@@ -338,6 +345,20 @@ def resume_changes(saved: TrainConfig, new: TrainConfig, where: str = "") -> dic
                               f"except {allowed}: drop it, or start a new run")  # fmt: skip
         changes[f.name] = after
     return changes
+
+
+def parse_env_kwargs(text: str) -> dict[str, Any]:
+    """``--env-kwargs`` as a dict: '' is {}; otherwise a JSON object (ConfigError, one line)."""
+    if not text:
+        return {}
+    try:
+        value = json.loads(text)
+    except (ValueError, RecursionError):
+        raise ConfigError(f"--env-kwargs must be a JSON object, e.g. '{{\"ctrl_cost_weight\": 0.1}}', "
+                          f"got {text[:60]!r}") from None  # fmt: skip
+    if not isinstance(value, dict):
+        raise ConfigError(f"--env-kwargs must be a JSON object, got {text[:60]!r}")
+    return value
 
 
 def parse_dims(text: str, name: str = "dims") -> tuple[int, ...]:

@@ -14,6 +14,7 @@ import numpy as np
 
 from dads.config import ConfigError, preset_config
 from dads.jsonio import dumps
+from dads.safe_io import MAX_FIGURE_BYTES, read_bytes, write_bytes, write_text
 
 MARKER = ".dads-demo"
 QUADRANT_GOALS = np.array([[6.0, 6.0], [-6.0, 6.0], [-6.0, -6.0], [6.0, -6.0]])
@@ -33,9 +34,9 @@ def run_demo(run_dir: Path, total_env_steps: int | None = None, seed: int = 0) -
         overrides["total_env_steps"] = total_env_steps
     cfg = preset_config("point-mass", **overrides).validate()
     run_dir.mkdir(parents=True)
-    (run_dir / MARKER).write_text("written by `dads demo`; safe to delete\n")
+    write_text(run_dir / MARKER, "written by `dads demo`; safe to delete\n")
     summary = train(cfg)
-    shutil.copy(run_dir / "plots" / "traces_final.png", run_dir / "skills.png")
+    write_bytes(run_dir / "skills.png", read_bytes(run_dir / "plots" / "traces_final.png", MAX_FIGURE_BYTES))
     plan = _plan_quadrants(run_dir, seed)
     text = "\n".join([
         f"DADS demo: {cfg.env}, {summary['env_steps']} env steps in {summary['seconds']} s",
@@ -50,7 +51,7 @@ def run_demo(run_dir: Path, total_env_steps: int | None = None, seed: int = 0) -
         f"reached {plan['reached']}/4",
         f"figures: {run_dir / 'skills.png'}, {run_dir / 'planning.png'}",
     ])  # fmt: skip
-    (run_dir / "summary.txt").write_text(text + "\n")
+    write_text(run_dir / "summary.txt", text + "\n")
     print(text)
     return summary
 
@@ -74,5 +75,5 @@ def _plan_quadrants(run_dir: Path, seed: int) -> dict:
         "random_delta": float(np.mean([m["delta"] for m in rnd.metrics])),
         "reached": int(sum(m["success"] for m in res.metrics)),
     }
-    (run_dir / "planning.json").write_text(dumps(out, indent=2))
+    write_text(run_dir / "planning.json", dumps(out, indent=2))
     return out

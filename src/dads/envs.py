@@ -9,6 +9,7 @@ crosses an episode boundary.
 
 from __future__ import annotations
 
+import importlib
 import os
 import sys
 import warnings
@@ -20,7 +21,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
-from dads.config import ConfigError, TrainConfig, parse_dims, parse_global_dims
+from dads.config import ConfigError, TrainConfig, parse_dims, parse_env_kwargs, parse_global_dims
 from dads.tasks import REACH_RADIUS
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless offscreen rendering (read at first render)
@@ -125,8 +126,11 @@ def _mujoco(env_id: str, **kwargs: Any) -> Factory:
     def make(steps, cfg, render_mode):
         _route_mujoco_warnings()
         size = {"width": RENDER_SIZE, "height": RENDER_SIZE} if render_mode else {}
-        return gym.make(env_id, max_episode_steps=steps, render_mode=render_mode, **kwargs, **size)
+        given = parse_env_kwargs(cfg.env_kwargs)
+        return gym.make(env_id, max_episode_steps=steps, render_mode=render_mode,
+                        **{**kwargs, **given}, **size)  # fmt: skip
 
+    make.gym_id, make.kwargs = env_id, kwargs  # what ``gym_equivalent`` reports
     return make
 
 
@@ -134,7 +138,8 @@ def _mujoco(env_id: str, **kwargs: Any) -> Factory:
 ENVS: dict[str, tuple[Factory, tuple[int, ...], tuple[int, ...]]] = {
     "point-mass": (
         lambda steps, cfg, render_mode: gym.wrappers.TimeLimit(
-            PointMass(cfg.arena_size, render_mode), steps
+            PointMass(render_mode=render_mode, **{"arena_size": cfg.arena_size,
+                                                  **parse_env_kwargs(cfg.env_kwargs)}), steps
         ),
         (0, 1),
         (0, 1),
@@ -173,6 +178,55 @@ ENVS: dict[str, tuple[Factory, tuple[int, ...], tuple[int, ...]]] = {
 }
 
 
+def gym_equivalent(name: str) -> tuple[str, dict[str, Any]] | None:
+    """(gymnasium id, keyword arguments) that make dads' env ``name`` with ``gym.make`` (its
+    observation layout), or None for one that is not a gymnasium id of its own (the point-mass)."""
+    make = ENVS[name][0] if name in ENVS else None
+    return (make.gym_id, dict(make.kwargs)) if hasattr(make, "gym_id") else None
+
+
+UNKNOWN_ENV_HINT = ("dads' own are {own}; your own: register it with gymnasium.register(id, "
+                    "entry_point) in a module and give --env module:EnvId, or --env module:factory for "
+                    "a module-level function that returns the env")  # fmt: skip
+
+
+def resolve_env(env: str) -> Callable[..., gym.Env]:
+    """``make(max_episode_steps=..., render_mode=..., **kwargs) -> gym.Env`` for an env name that
+    is not one of dads' own: a registered gymnasium id, 'module:EnvId' (the module is imported
+    first, as ``gym.make`` does) or 'module:factory' (a module-level callable returning an env).
+    ConfigError (one line) saying how to make it visible otherwise."""
+    hint = UNKNOWN_ENV_HINT.format(own=", ".join(ENVS))
+    module, _, name = env.rpartition(":")
+    if module:
+        try:
+            mod = importlib.import_module(module)
+        except Exception as e:  # ModuleNotFoundError, or the user's module failing on import
+            raise ConfigError(f"--env {env}: cannot import module {module!r} ({type(e).__name__}: {e}); "
+                              f"{hint}") from None  # fmt: skip
+        if name not in gym.registry:
+            factory = getattr(mod, name, None)
+            if not callable(factory):
+                raise ConfigError(f"--env {env}: module {module!r} registers no gymnasium id {name!r} "
+                                  f"and has no function {name!r}; {hint}")  # fmt: skip
+
+            def make_from_factory(max_episode_steps=None, render_mode=None, **kwargs):
+                made = factory(**({"render_mode": render_mode} if render_mode else {}), **kwargs)
+                if not isinstance(made, gym.Env):
+                    raise ConfigError(f"--env {env}: {name}() returned {type(made).__name__}, not a "
+                                      "gymnasium env")  # fmt: skip
+                return gym.wrappers.TimeLimit(made, max_episode_steps) if max_episode_steps else made
+
+            return make_from_factory
+    elif name not in gym.registry:
+        raise ConfigError(f"unknown env {env!r}: not a registered gymnasium id; {hint}")
+
+    def make_registered(max_episode_steps=None, render_mode=None, **kwargs):
+        _route_mujoco_warnings()  # any gymnasium id may be a MuJoCo one (Hopper-v5, ...)
+        return gym.make(name, max_episode_steps=max_episode_steps, render_mode=render_mode, **kwargs)
+
+    return make_registered
+
+
 def env_factory(
     cfg: TrainConfig, render_mode: str | None = None
 ) -> tuple[Callable[[], gym.Env], tuple[int, ...], tuple[int, ...]]:
@@ -184,16 +238,13 @@ def env_factory(
         make, g0, x0 = ENVS[cfg.env]
         gdims = g0 if given is None else given
         return (lambda: make(cfg.episode_length, cfg, render_mode)), gdims, xdims or x0
-    if cfg.env not in gym.registry:
-        raise ConfigError(
-            f"unknown env {cfg.env!r}; choose one of {', '.join(ENVS)} or a registered gymnasium id"
-        )
+    maker = resolve_env(cfg.env)
     if not xdims and cfg.xy_prior:
         raise ConfigError(f"env {cfg.env!r} is not a dads env: give --xy-dims (and --global-dims)")
+    kwargs = parse_env_kwargs(cfg.env_kwargs)
 
     def make() -> gym.Env:
-        _route_mujoco_warnings()  # any gymnasium id may be a MuJoCo one (Hopper-v5, ...)
-        return gym.make(cfg.env, max_episode_steps=cfg.episode_length, render_mode=render_mode)
+        return maker(max_episode_steps=cfg.episode_length, render_mode=render_mode, **kwargs)
 
     return make, given or (), xdims
 

@@ -2,7 +2,7 @@
 become ``null`` (standard JSON has no NaN; ``json.loads`` of other tools, ``jq`` and JavaScript
 refuse it), numpy scalars and arrays become numbers and lists, and ``allow_nan=False`` makes any
 non-finite number that slipped through an error instead of a bare ``NaN``. A leaf module: it
-imports nothing of the package."""
+imports only ``dads.safe_io``."""
 
 from __future__ import annotations
 
@@ -12,6 +12,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from dads.safe_io import write_text
 
 
 def finite(obj: Any) -> Any:
@@ -37,8 +39,9 @@ def dumps(obj: Any, **kwargs: Any) -> str:
 
 
 def write_json(path: str | Path, obj: Any, **kwargs: Any) -> None:
-    """Write ``dumps(obj)`` to ``path``."""
-    Path(path).write_text(dumps(obj, **kwargs))
+    """Write ``dumps(obj)`` to ``path``, atomically and never through a symlink
+    (``safe_io.write_text``)."""
+    write_text(Path(path), dumps(obj, **kwargs))
 
 
 __all__ = ["dumps", "finite", "write_json"]

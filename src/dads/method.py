@@ -109,27 +109,45 @@ class Method:
 
 
 _REGISTRY: dict[str, Method] = {}
+_BUILTINS: list[Callable[[], object]] = []
+"""What registers the built-in methods (``dads/__init__.py`` puts the import of ``dads.methods``
+here): run once, the first time the registry is used, so that ``import dads`` and parsing the
+command line do not import JAX."""
+
+
+def set_builtins(load: Callable[[], object]) -> None:
+    """``load()`` registers the built-in methods the first time the registry is used."""
+    _BUILTINS.append(load)
+
+
+def _ensure_builtins() -> None:
+    while _BUILTINS:
+        _BUILTINS.pop()()  # popped first: a built-in registering itself does not come back here
 
 
 def register(method: Method) -> Method:
     """Make ``method`` the one of ``--algorithm method.name`` (a later one of the same name
     replaces it). Returns it."""
+    _ensure_builtins()
     _REGISTRY[method.name] = method
     return method
 
 
 def unregister(name: str) -> None:
     """Forget the method ``name`` (tests that register their own)."""
+    _ensure_builtins()
     _REGISTRY.pop(name, None)
 
 
 def method_names() -> tuple[str, ...]:
     """The registered methods' names, in registration order."""
+    _ensure_builtins()
     return tuple(_REGISTRY)
 
 
 def get_method(name: str) -> Method:
     """The method registered as ``name``; ConfigError (one line) for an unknown one."""
+    _ensure_builtins()
     if name not in _REGISTRY:
         raise ConfigError(f"--algorithm must be one of {', '.join(_REGISTRY)}, got {name!r}")
     return _REGISTRY[name]

@@ -30,6 +30,7 @@ from __future__ import annotations
 import bisect
 import contextlib
 import csv
+import errno
 import io
 import math
 import os
@@ -37,7 +38,13 @@ import warnings
 from collections.abc import Callable
 from pathlib import Path
 
-from dads.errors import DISK_FULL_ERRNOS, DiskFullError, disk_full
+from dads.errors import DISK_FULL_ERRNOS, ConfigError, DiskFullError, disk_full
+from dads.safe_io import UnsafeFile, read_bytes
+
+MAX_METRICS_BYTES = 256 << 20
+"""A metrics.csv holds a few hundred bytes per iteration (an Ant run of 10^4 iterations: ~3 MB);
+one over 256 MiB is no run's. Every reader reads it with ``safe_io.read_bytes`` under this bound:
+a FIFO, a device or a symlink there is refused, never waited on or followed."""
 
 COLUMNS = [
     "iteration", "env_steps", "episodes", "intrinsic_reward", "log_q_true", "log_q_alt",
@@ -152,10 +159,15 @@ def _file_columns(path: Path, columns: list[str]) -> list[str]:
     """The columns to append with to an existing metrics.csv: its own header, so rows never land
     under other names; a header that is a prefix of ``columns`` (a run from before columns were
     added at the end) is first extended to ``columns``, its rows left blank there."""
-    if not path.is_file() or path.stat().st_size == 0:
+    try:
+        text = read_bytes(path, MAX_METRICS_BYTES).decode("utf-8", "replace")
+        rows = list(csv.reader(io.StringIO(text, newline="")))
+    except FileNotFoundError:
         return columns
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
+    except csv.Error as e:  # a line over the csv field limit (a FIFO or a link: UnsafeFile, an OSError)
+        raise ConfigError(f"{path}: cannot append to it: {e}") from None
+    if not rows:
+        return columns
     header = rows[0] if rows else []
     if header == columns or not header or header[:1] != ["iteration"]:
         return columns if not header else header
@@ -184,10 +196,24 @@ def fsync_metrics(run_dir: Path) -> None:
         os.close(fd)
 
 
+def read_metrics_text(run_dir: Path) -> str:
+    """``RUN/metrics.csv`` as text: a regular file of at most ``MAX_METRICS_BYTES`` (OSError,
+    ``safe_io.UnsafeFile``, otherwise), in UTF-8 (UnicodeDecodeError otherwise)."""
+    return read_bytes(Path(run_dir) / "metrics.csv", MAX_METRICS_BYTES).decode("utf-8")
+
+
 def read_metrics(run_dir: Path) -> list[dict[str, float]]:
-    """The metrics CSV as a list of rows of floats (empty cells become NaN)."""
-    with open(Path(run_dir) / "metrics.csv") as f:
-        return [{k: float(v) if v != "" else math.nan for k, v in r.items()} for r in csv.DictReader(f)]
+    """The metrics CSV as a list of rows of floats (empty cells become NaN). A metrics.csv that is
+    not a regular file of bounded size, not UTF-8, not CSV (a line over the csv field limit) or
+    with a non-number cell is a ConfigError (one line)."""
+    path = Path(run_dir) / "metrics.csv"
+    try:
+        rows = csv.DictReader(io.StringIO(read_metrics_text(run_dir), newline=""))
+        return [{k: float(v) if v != "" else math.nan for k, v in r.items()} for r in rows]
+    except FileNotFoundError:
+        raise
+    except (OSError, UnicodeDecodeError, csv.Error, ValueError, TypeError) as e:
+        raise ConfigError(f"{path}: cannot read the metrics: {str(e)[:200]}") from None
 
 
 def _ranges(numbers: list[int]) -> str:
@@ -224,6 +250,22 @@ def _longest_increasing(values: list[int]) -> list[int]:
     return out[::-1]
 
 
+def whole_rows(run_dir: Path) -> set[int]:
+    """The iterations that have a whole row in ``RUN/metrics.csv`` (a line with its line end and
+    the header's number of fields, its first an iteration number); empty when the file cannot be
+    read. A resume starts from the newest checkpoint whose row is whole (``runs.load_latest``)."""
+    try:
+        lines = read_bytes(Path(run_dir) / "metrics.csv", MAX_METRICS_BYTES).splitlines(keepends=True)
+        reader = [next(csv.reader([ln.decode("utf-8", "replace")]), []) for ln in lines
+                  if ln.endswith((b"\n", b"\r"))]  # fmt: skip
+    except (OSError, csv.Error):
+        return set()
+    if not reader or reader[0][:1] != ["iteration"]:
+        return set()
+    width = len(reader[0])
+    return {int(r[0]) for r in reader[1:] if len(r) == width and r[0].isascii() and r[0].isdigit()}
+
+
 def truncate_metrics(run_dir: Path, iteration: int, columns: list[str] | None = None) -> None:
     """Repair ``metrics.csv`` for a resume from the checkpoint of ``iteration`` N: keep the file's
     header (the run's own columns: DADS, DIAYN, meta-controller, MBRL) and exactly the rows of
@@ -236,9 +278,20 @@ def truncate_metrics(run_dir: Path, iteration: int, columns: list[str] | None = 
     from dads.checkpoint import atomic_write_bytes
 
     path = Path(run_dir) / "metrics.csv"
-    data = path.read_bytes() if path.exists() else None
+    try:  # a regular file of bounded size; a FIFO, device or symlink there is replaced, never read
+        data = read_bytes(path, MAX_METRICS_BYTES)
+    except FileNotFoundError:
+        data = None
+    except UnsafeFile as e:
+        if e.errno == errno.EFBIG:
+            raise ConfigError(f"{path}: {e.strerror}") from None
+        warnings.warn(f"{path} {e.strerror}: replaced by the run's own rows (none)", stacklevel=2)
+        data = None  # rewritten below whatever it becomes: the link or FIFO is replaced
     lines = (data or b"").splitlines(keepends=True)
-    header = next(csv.reader([lines[0].decode("utf-8", "replace")]), []) if lines else []
+    try:
+        header = next(csv.reader([lines[0].decode("utf-8", "replace")]), []) if lines else []
+    except csv.Error:  # a first line over the csv field limit: no header
+        header = []
     if not (lines and lines[0].endswith((b"\n", b"\r")) and header[:1] == ["iteration"] and all(header)):
         header, body = (list(columns) if columns else []), lines[1:] if lines else []
     else:
@@ -252,7 +305,10 @@ def truncate_metrics(run_dir: Path, iteration: int, columns: list[str] | None = 
         if n == len(body) - 1 and not line.endswith((b"\n", b"\r")):
             torn = True
             continue
-        r = next(csv.reader([text]), [])
+        try:
+            r = next(csv.reader([text]), [])
+        except csv.Error:  # a line over the csv field limit, a NUL byte
+            r = []
         if not (header and len(r) == len(header) and r[0].isascii() and r[0].isdigit()):
             bad += 1
         elif int(r[0]) > iteration:
@@ -282,7 +338,7 @@ def truncate_metrics(run_dir: Path, iteration: int, columns: list[str] | None = 
         writer.writerow(header)
         writer.writerows(keep)
     new = out.getvalue().encode()
-    if data is None and not new:
+    if data is None and not new and not os.path.lexists(path):
         return
     if new != data:
         atomic_write_bytes(path, lambda f: f.write(new))

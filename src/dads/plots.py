@@ -5,9 +5,6 @@ metres ("x (m)"); skills are labelled "z = (0.0, -1.0)" or, one-hot, "skill 3"."
 
 from __future__ import annotations
 
-import contextlib
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -33,19 +30,15 @@ plt = _Pyplot()
 
 def _save(fig, path: Path) -> None:
     """Write the figure to ``path`` through a temporary file in the same directory and
-    ``os.replace`` (atomic): never a zero-byte or half-written PNG, whatever kills the process."""
+    ``os.replace`` (``safe_io.atomic_write``): never a zero-byte or half-written PNG, whatever kills
+    the process, and never written through a symlink planted at ``path``."""
+    from dads.safe_io import atomic_write
+
     path = Path(path)
     try:
         fig.tight_layout()
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                fig.savefig(f, dpi=110, format=path.suffix.lstrip(".") or "png", bbox_inches="tight")
-            os.replace(tmp, path)
-        except BaseException:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
-            raise
+        atomic_write(path, lambda f: fig.savefig(f, dpi=110, format=path.suffix.lstrip(".") or "png",
+                                                 bbox_inches="tight"))  # fmt: skip
     finally:
         plt.close(fig)
 

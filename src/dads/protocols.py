@@ -23,17 +23,22 @@ run (``--keep-every``) and the newest one, and writes the curve in ``RUN/eval/al
 from __future__ import annotations
 
 import csv
+import io
 import json
+import os
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
-from dads.errors import ConfigError
+from dads.errors import CheckpointError, ConfigError, Interrupted
 from dads.jsonio import dumps
 from dads.method import method_for
+from dads.metrics import MAX_METRICS_BYTES
 from dads.plots import plot_along_curve, plot_navigation, plot_points
 from dads.runs import CKPT_RE, LoadedRun, checkpoint_dir, list_checkpoints, list_kept, load_run
+from dads.safe_io import read_text, write_csv, write_text
 from dads.tasks import REACH_RADIUS, speed_floor_delta
 from dads.zero_shot import navigate, skills_reach
 
@@ -112,10 +117,7 @@ def evaluate_protocol(run: LoadedRun, protocol: str, out_dir: Path,
     if speed is not None:
         for r in rows:
             r["delta_floor"] = speed_floor_delta(r["goal_distance"], speed, steps)
-    with open(out_dir / "episodes.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]), lineterminator="\n")
-        w.writeheader()
-        w.writerows(rows)
+    write_csv(out_dir / "episodes.csv", list(rows[0]), rows)
     summary = {"protocol": protocol, "steps": steps, "scale": scale, "seeds": list(seeds),
                "goals": goals.tolist(), "results": {}}  # fmt: skip
     if reach is not None:
@@ -127,7 +129,7 @@ def evaluate_protocol(run: LoadedRun, protocol: str, out_dir: Path,
             if speed is not None:
                 summary["results"][f"{reward}/{mode}"]["delta_floor"] = float(np.mean([r["delta_floor"]
                                                                                        for r in sel]))
-    (out_dir / "summary.json").write_text(dumps(summary, indent=2))
+    write_text(out_dir / "summary.json", dumps(summary, indent=2))
     _delta_vs_distance(rows, out_dir)
     return summary
 
@@ -150,10 +152,7 @@ def _delta_vs_distance(rows: list[dict], out_dir: Path) -> None:
     sweep = rows[0]["protocol"] == "distance-sweep"
     plot_points(xs, curves, out_dir / "delta_vs_distance.png", "goal distance (m)", "Delta (lower is better)",
                 "Delta per goal distance (mean +- std over goals and seeds)", joined=sweep)  # fmt: skip
-    with open(out_dir / "delta_vs_distance.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(table[0]), lineterminator="\n")
-        w.writeheader()
-        w.writerows(table)
+    write_csv(out_dir / "delta_vs_distance.csv", list(table[0]), table)
 
 
 def along_checkpoints(run_dir: Path) -> list[Path]:
@@ -178,10 +177,12 @@ def training_seconds(run_dir: Path) -> tuple[np.ndarray, np.ndarray] | None:
     collection; a row slower than 5x the median (a paused or suspended process) counts as the
     median. Rows are read by column name, so a run resumed across a change of columns reads too."""
     path = Path(run_dir) / "metrics.csv"
-    if not path.is_file():
+    try:  # a regular file of bounded size (a FIFO, a link, binary bytes or a huge line: no estimate)
+        text = read_text(path, MAX_METRICS_BYTES)
+        rows = [(r.get("env_steps"), r.get("env_steps_per_s"))  # by name: a row longer than an older
+                for r in csv.DictReader(io.StringIO(text, newline=""))]  # header still reads
+    except (OSError, UnicodeDecodeError, csv.Error):
         return None
-    with open(path, newline="") as f:  # by name: a row longer than an older header still reads
-        rows = [(r.get("env_steps"), r.get("env_steps_per_s")) for r in csv.DictReader(f)]
     try:
         pairs = np.array([(float(a), float(b) if b else np.nan) for a, b in rows if a], float)
     except (TypeError, ValueError):
@@ -223,7 +224,17 @@ def evaluate_along(run_dir: Path, protocol: str, out_dir: Path | None = None,
     A checkpoint already in curve.json with the same key (its path in the run's checkpoints/,
     its mtime and the protocol options) is not evaluated again; checkpoints no longer there drop
     out of the curve. Returns the curve with ``evaluated`` (checkpoints evaluated by this call) and
-    ``reused``."""
+    ``reused``.
+
+    Beside a run still training: a checkpoint that vanished before or while it was read (the
+    rotation deleted it) is skipped with a line on ``log``; a rotating one is replaced by the
+    run's newest rotating checkpoint then (up to ``RELIST`` times). Each evaluated checkpoint is
+    saved to curve.json at once (atomically), so a killed evaluation loses only the checkpoint it
+    was evaluating and the next call reuses the others; a torn or damaged curve.json is
+    recomputed (one warning). SIGINT and SIGTERM stop it after the checkpoint being evaluated
+    (``Interrupted``: exit 130 / 143, its rows saved)."""
+    from dads.run_dir import INTERRUPT_EXIT, stop_on_signals
+
     run_dir = Path(run_dir)
     paths = list(checkpoints) if checkpoints is not None else along_checkpoints(run_dir)
     out = Path(out_dir) if out_dir is not None else run_dir / "eval" / f"along-{protocol}"
@@ -231,51 +242,117 @@ def evaluate_along(run_dir: Path, protocol: str, out_dir: Path | None = None,
     options = {"protocol": protocol, "rewards": list(rewards), "seeds": list(seeds), "steps": steps,
                "scale": scale, "random_baseline": random_baseline, "num_random": num_random}  # fmt: skip
     cache_path = out / "curve.json"
-    cached = json.loads(cache_path.read_text()).get("checkpoints", []) if cache_path.is_file() else []
-    by_key = {c["key"]: c for c in cached}
+    by_key = {c["key"]: c for c in _read_cache(cache_path)}
     seconds = training_seconds(run_dir)
-    entries, evaluated = [], 0
-    for path in paths:
-        path = Path(path)
-        try:  # kept/ckpt_000010.npz, ckpt_000012.npz; a file elsewhere: its absolute path
-            name = path.resolve().relative_to(checkpoint_dir(run_dir).resolve()).as_posix()
-            sub = out / name.replace("/", "_").removesuffix(".npz")
-        except ValueError:
-            name = str(path.resolve())
-            sub = out / f"{path.parent.name}_{path.stem}"
-        key = f"{name}@{path.stat().st_mtime_ns}|{json.dumps(options, sort_keys=True)}"
-        entry = by_key.get(key)
-        if entry is None:
-            run = load_run(run_dir, checkpoint=path)
-            summary = evaluate_protocol(run, protocol, sub, rewards, seeds, steps, scale, random_baseline,
-                                        num_random)  # fmt: skip
-            results = {k: {"delta_mean": v["delta"]["mean"], "delta_std": v["delta"]["std"],
-                           "reached": v["success"]["mean"], "episodes": v["success"]["n"],
-                           "delta_floor": v.get("delta_floor")}
-                       for k, v in summary["results"].items()}  # fmt: skip
-            entry = {"key": key, "checkpoint": name, "iteration": int(run.meta["iteration"]),
-                     "env_steps": int(run.meta["env_steps"]), "median_speed": summary.get("median_speed"),
-                     "coverage": summary.get("coverage"), "results": results}  # fmt: skip
-            evaluated += 1
-            if log:
-                log(f"{name}: {run.meta['env_steps']} env steps, "
-                    + ", ".join(f"{k} Delta {v['delta_mean']:.3f}" for k, v in results.items()))  # fmt: skip
-        entries.append({**entry, "train_hours": _hours_at(seconds, entry["env_steps"])})
+    entries, evaluated, seen = [], 0, set()
+    say = log or (lambda m: None)
+    with stop_on_signals() as stop:
+        queue = [Path(p) for p in paths]
+        kept_iterations = {int(CKPT_RE.search(p.name).group(1)) for p in queue if p.parent.name == "kept"}
+        relisted = 0
+        while queue:
+            path = queue.pop(0)
+            name, sub = _along_name(run_dir, out, path)
+            if name in seen:
+                continue
+            entry = None
+            try:
+                key = f"{name}@{path.stat().st_mtime_ns}|{json.dumps(options, sort_keys=True)}"
+                entry = by_key.get(key)
+                if entry is None:
+                    entry = _evaluate_one(run_dir, path, key, name, sub, protocol, rewards, seeds, steps,
+                                          scale, random_baseline, num_random)  # fmt: skip
+                    evaluated += 1
+                    say(f"{name}: {entry['env_steps']} env steps, " + ", ".join(
+                        f"{k} Delta {v['delta_mean']:.3f}" for k, v in entry["results"].items()))  # fmt: skip
+                    by_key[key] = entry
+                    _write_cache(cache_path, run_dir, options, list(by_key.values()))  # saved as it goes
+            except (FileNotFoundError, CheckpointError):
+                if path.exists():
+                    raise
+                say(f"{name}: the checkpoint vanished (rotated away by the run training): skipped")
+                newest = [p for p in list_checkpoints(run_dir)[:1]
+                          if int(CKPT_RE.search(p.name).group(1)) not in kept_iterations]
+                if path.parent == checkpoint_dir(run_dir) and newest and relisted < RELIST:
+                    relisted += 1
+                    queue.insert(0, newest[0])
+            if entry is not None:
+                seen.add(name)
+                entries.append({**entry, "train_hours": _hours_at(seconds, entry["env_steps"])})
+            if stop.signum is not None and queue:
+                raise Interrupted(f"interrupted: {len(entries)} checkpoint evaluations saved in "
+                                  f"{cache_path}; the same command goes on from there",
+                                  INTERRUPT_EXIT[stop.signum])  # fmt: skip
     entries.sort(key=lambda e: (e["env_steps"], e["iteration"]))
     table = [{"checkpoint": e["checkpoint"], "iteration": e["iteration"], "env_steps": e["env_steps"],
               "train_hours": e["train_hours"], "result": k, **v, "median_speed": e.get("median_speed"),
               "coverage": e.get("coverage")}
              for e in entries for k, v in e["results"].items()]  # fmt: skip
-    with open(out / "curve.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=["checkpoint", "iteration", "env_steps", "train_hours", "result",
-                                          "delta_mean", "delta_std", "reached", "delta_floor", "episodes",
-                                          "median_speed", "coverage"])
-        w.writeheader()
-        w.writerows(table)
-    curve = {"run": str(run_dir), "options": options, "checkpoints": entries, "evaluated": evaluated,
-             "reused": len(entries) - evaluated}  # fmt: skip
-    cache_path.write_text(dumps(curve, indent=2))
+    columns = ["checkpoint", "iteration", "env_steps", "train_hours", "result", "delta_mean", "delta_std",
+               "reached", "delta_floor", "episodes", "median_speed", "coverage"]  # fmt: skip
+    write_csv(out / "curve.csv", columns, table, lineterminator="\r\n")
+    curve = _write_cache(cache_path, run_dir, options, entries, evaluated=evaluated,
+                         reused=len(entries) - evaluated)  # fmt: skip
     _plot_along(entries, out / "curve.png", f"{protocol} along {run_dir.name}")
+    return curve
+
+
+RELIST = 5
+"""How many times ``evaluate_along`` takes the run's newest rotating checkpoint in place of one
+that vanished."""
+MAX_CACHE_BYTES = 64 << 20
+"""curve.json holds a few KB per checkpoint."""
+
+
+def _along_name(run_dir: Path, out: Path, path: Path) -> tuple[str, Path]:
+    """A checkpoint's name in the curve and its output directory: kept/ckpt_000010.npz,
+    ckpt_000012.npz; a file elsewhere: its absolute path."""
+    try:
+        name = path.resolve().relative_to(checkpoint_dir(run_dir).resolve()).as_posix()
+        return name, out / name.replace("/", "_").removesuffix(".npz")
+    except ValueError:
+        return str(path.resolve()), out / f"{path.parent.name}_{path.stem}"
+
+
+def _evaluate_one(run_dir: Path, path: Path, key: str, name: str, sub: Path, protocol: str, rewards, seeds,
+                  steps, scale, random_baseline, num_random) -> dict:  # fmt: skip
+    run = load_run(run_dir, checkpoint=path)
+    summary = evaluate_protocol(run, protocol, sub, rewards, seeds, steps, scale, random_baseline, num_random)
+    results = {k: {"delta_mean": v["delta"]["mean"], "delta_std": v["delta"]["std"],
+                   "reached": v["success"]["mean"], "episodes": v["success"]["n"],
+                   "delta_floor": v.get("delta_floor")}
+               for k, v in summary["results"].items()}  # fmt: skip
+    return {"key": key, "checkpoint": name, "iteration": int(run.meta["iteration"]),
+            "env_steps": int(run.meta["env_steps"]), "median_speed": summary.get("median_speed"),
+            "coverage": summary.get("coverage"), "results": results}  # fmt: skip
+
+
+_ENTRY_FIELDS = {"key": str, "checkpoint": str, "iteration": int, "env_steps": int, "results": dict}
+
+
+def _read_cache(path: Path) -> list[dict]:
+    """The entries of a curve.json; a torn, damaged or foreign one (or a FIFO, a link) warns and
+    counts as none (everything is recomputed); entries without their fields are dropped."""
+    if not os.path.lexists(path):
+        return []
+    try:
+        data = json.loads(read_text(path, MAX_CACHE_BYTES))
+        entries = data.get("checkpoints", []) if isinstance(data, dict) else None
+        if not isinstance(entries, list):
+            raise ValueError("no list of checkpoints")
+    except (OSError, ValueError, RecursionError) as e:  # JSONDecodeError, UnicodeDecodeError: ValueErrors
+        warnings.warn(f"{path} is damaged ({type(e).__name__}: {str(e)[:80]}): every checkpoint is "
+                      "evaluated again", stacklevel=3)  # fmt: skip
+        return []
+    return [e for e in entries if isinstance(e, dict) and all(
+        isinstance(e.get(k), t) and not isinstance(e.get(k), bool) for k, t in _ENTRY_FIELDS.items())]
+
+
+def _write_cache(path: Path, run_dir: Path, options: dict, entries: list[dict], **counts: int) -> dict:
+    """curve.json, atomically: its ``entries`` (those of a call so far while it runs, then the
+    curve's), with the counts of the finished call."""
+    curve = {"run": str(run_dir), "options": options, "checkpoints": entries, **counts}
+    write_text(path, dumps(curve, indent=2))
     return curve
 
 

@@ -32,8 +32,8 @@ measured throughputs). ``budget_factor`` multiplies every training budget (smoke
 from __future__ import annotations
 
 import csv
+import io
 import json
-import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -47,6 +47,7 @@ from dads.jsonio import dumps, finite
 from dads.methods.gcrl import gcrl_config
 from dads.methods.hierarchical import hierarchical_config
 from dads.methods.mbrl import mbrl_config
+from dads.safe_io import MAX_FIGURE_BYTES, read_bytes, write_bytes, write_csv, write_text
 from dads.statistics import MIN_CI_SEEDS
 from dads.statistics import mean_ci as _mean_ci
 
@@ -285,24 +286,21 @@ class Reproduction:
         if not fresh:
             evaluate_protocol(load_run(run_dir), protocol, out, rewards, (0,), self.scale.eval_steps,
                               goals_scale, num_random=num_random, min_distance=min_distance)  # fmt: skip
-            cache.write_text(dumps(key))
+            write_text(cache, dumps(key))
         with open(out / "episodes.csv", newline="") as f:
             return [{k: _num(v) for k, v in r.items()} for r in csv.DictReader(f)]
 
     # ---- outputs ------------------------------------------------------------------------------
     def write(self, result: dict, table: list[dict], markdown_rows: list[str]) -> dict:
         self.out.mkdir(parents=True, exist_ok=True)
-        with open(self.out / f"{self.figure}.csv", "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(table[0]), lineterminator="\n")
-            w.writeheader()
-            w.writerows(table)
+        write_csv(self.out / f"{self.figure}.csv", list(table[0]), table)
         steps = {k: v.get("env_steps") for k, v in self.trained.items()}
         given = [k for k, v in self.trained.items() if v.get("given")]
         seconds = sum(v.get("seconds", 0.0) for v in self.trained.values())
         full = {"figure": self.figure, "scale": self.scale_name, "env": self.scale.env,
                 "seeds": list(self.seeds), "budget_factor": self.factor, "runs": steps,
                 "training_seconds_this_call": seconds, **result}  # fmt: skip
-        (self.out / f"{self.figure}.json").write_text(dumps(full, indent=2, default=float))
+        write_text(self.out / f"{self.figure}.json", dumps(full, indent=2, default=float))
         title = f"# {self.figure} ({self.scale_name} scale, {self.scale.env}, {len(self.seeds)} seed(s))"
         if len(self.seeds) >= MIN_CI_SEEDS:
             stats = "Mean over training seeds [95% bootstrap CI]."
@@ -321,7 +319,7 @@ class Reproduction:
                  f"Runs ({len(steps)}), env steps each: {runs}", ""]  # fmt: skip
         if given:
             lines += [f"Given with --use (not trained here): {', '.join(given)}", ""]
-        (self.out / "summary.md").write_text("\n".join(lines))
+        write_text(self.out / "summary.md", "\n".join(lines))
         return finite(full)  # what the JSON holds: no interval is null there and here
 
 
@@ -369,7 +367,8 @@ def fig5(r: Reproduction) -> dict:
         tr, al = rollout_skills(run, z, r.scale.eval_steps, 0)
         panels.append((tr, al, title, z))
     plot_traces_side_by_side(panels, list(run.models.spec.xy_dims), None, r.out / f"{r.figure}.png")
-    shutil.copyfile(r.out / "runs" / "dads-s0" / "analysis" / "orientation.png", r.out / "orientation.png")
+    write_bytes(r.out / "orientation.png",
+                read_bytes(r.out / "runs" / "dads-s0" / "analysis" / "orientation.png", MAX_FIGURE_BYTES))
     result = {k: dict(zip(("mean", "lo", "hi"), map(float, mean_ci(np.array(v))), strict=True))
               for k, v in cells.items()}  # fmt: skip
     rows = ["| skills | coverage (1x1 cells; 48 rollouts: 48 continuous skills, or each discrete skill "
@@ -448,9 +447,10 @@ def fig7(r: Reproduction) -> dict:
     rows = ["| method | Delta (lower is better) |", "|---|---|"]
     rows += [f"| {k} | {_fmt(*v)} |" for k, v in stats.items()]
     result = {k: {"mean": float(m), "lo": float(lo), "hi": float(hi)} for k, (m, lo, hi) in stats.items()}
-    with open(r.out / f"{r.figure}-so-curve.csv", "w", newline="") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerows([["env_steps", "delta_mean", "lo", "hi"], *zip(x, *curve, strict=True)])
+    text = io.StringIO()
+    csv.writer(text, lineterminator="\n").writerows([["env_steps", "delta_mean", "lo", "hi"],
+                                                     *zip(x, *curve, strict=True)])  # fmt: skip
+    write_text(r.out / f"{r.figure}-so-curve.csv", text.getvalue())
     return r.write({"delta": result, "goals": goals.tolist()}, table, rows)
 
 

@@ -12,10 +12,12 @@ import csv
 import dataclasses
 import datetime
 import fcntl
+import io
 import json
 import os
 import shutil
 import signal
+import stat
 import sys
 import threading
 import warnings
@@ -27,11 +29,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dads import checkpoint
+from dads import checkpoint, safe_io
 from dads.config import ConfigError, TrainConfig, resume_changes
-from dads.errors import Interrupted, NumericsError
+from dads.errors import DISK_FULL_ERRNOS, DiskFullError, Interrupted, NumericsError
 from dads.jsonio import dumps
-from dads.metrics import read_metrics, truncate_metrics
+from dads.metrics import read_metrics, read_metrics_text, truncate_metrics
 from dads.run_files import load_config_file, set_aside_corrupt
 from dads.runs import CKPT_RE, MODEL_FILE, checkpoint_dir, checkpoint_path, kept_dir, list_checkpoints
 
@@ -72,13 +74,13 @@ def _no_checkpoint_why(run_dir: Path) -> str | None:
     if (run_dir / "summary.json").is_file():
         return "summary.json (a finished run whose checkpoints are gone)"
     metrics = run_dir / "metrics.csv"
-    if metrics.is_file() or metrics.is_symlink():
-        try:
-            with open(metrics, newline="") as f:
-                lines = [ln for ln in f.read().splitlines() if ln.strip()]
-        except (OSError, UnicodeDecodeError):
+    if os.path.lexists(metrics):
+        try:  # a regular file of bounded size (a FIFO is refused, never waited on)
+            lines = [ln for ln in read_metrics_text(run_dir).splitlines() if ln.strip()]
+            header = next(csv.reader(lines[:1]), [])[:1]
+        except (OSError, UnicodeDecodeError, csv.Error):
             return "an unreadable metrics.csv"
-        if lines and next(csv.reader(lines[:1]), [])[:1] != ["iteration"]:
+        if lines and header != ["iteration"]:
             return "a metrics.csv of no dads run"
         if len(lines) > 1:
             return "a metrics.csv with rows"
@@ -142,8 +144,13 @@ def prepare_run_dir(cfg: TrainConfig, resume: bool) -> Prepared:
                 elif name != "config.json":  # rewritten by the new run (a resume reads it first)
                     path.unlink()
             resume = False
+        if not resume:  # at once: a new run killed from here on has its config.json (a resume reads it)
+            checkpoint.atomic_write_bytes(run_dir / "config.json", lambda f: f.write(cfg.to_json().encode()))
         for sub in ("checkpoints", "plots"):
             (run_dir / sub).mkdir(parents=True, exist_ok=True)
+    except DiskFullError:
+        lock.close()
+        raise
     except OSError as e:
         lock.close()
         raise ConfigError(f"cannot write run directory {run_dir}: {e.strerror}") from None
@@ -166,10 +173,20 @@ def record_resume(run_dir: Path, iteration: int, env_steps: int, changes: dict[s
     line = {"time": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
             "from_iteration": iteration, "env_steps": env_steps, "overrides": changes,
             "before": {k: saved.get(k) for k in changes}}  # fmt: skip
-    with checkpoint.open_nofollow(Path(run_dir) / RESUMES_FILE, "a") as f:
-        f.write(dumps(line, indent=None) + "\n")
-        f.flush()
-        os.fsync(f.fileno())
+    path = Path(run_dir) / RESUMES_FILE
+    if os.path.lexists(path) and not stat.S_ISREG(os.lstat(path).st_mode):  # a link or FIFO planted
+        warnings.warn(f"{path} is not a regular file (a link or a FIFO): replaced by a new history",
+                      stacklevel=2)  # fmt: skip
+        os.unlink(path)  # the entry itself, never a link's target
+    try:
+        with checkpoint.open_nofollow(path, "a") as f:
+            f.write(dumps(line, indent=None) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError as e:
+        if e.errno in DISK_FULL_ERRNOS:
+            raise
+        raise ConfigError(f"cannot write {path}: {e.strerror}") from None
 
 
 def notice(message: str) -> None:
@@ -302,8 +319,8 @@ def metrics_row(run_dir: Path, iteration: int) -> dict[str, Any]:
     """The row of ``iteration`` in metrics.csv, read back as ``as_written`` gives it (empty cells
     left out), or {} if there is none."""
     try:
-        with open(Path(run_dir) / "metrics.csv", newline="") as f:
-            rows = [r for r in csv.DictReader(f) if r.get("iteration") == str(iteration)]
+        rows = [r for r in csv.DictReader(io.StringIO(read_metrics_text(run_dir), newline=""))
+                if r.get("iteration") == str(iteration)]  # fmt: skip
     except (OSError, UnicodeDecodeError, csv.Error):
         return {}
     if not rows:
@@ -319,8 +336,8 @@ def finish(run_dir: Path, iteration: int, row: dict[str, Any], summary_of: Calla
     but for ``seconds``, the time of this process."""
     path = Path(run_dir) / "summary.json"
     if not row:
-        if path.is_file():
-            done = json.loads(path.read_text())
+        done = read_summary(run_dir)
+        if done is not None:
             notice(f"{run_dir} already finished ({done.get('env_steps')} env steps): nothing to do")
             return done
         row = metrics_row(run_dir, iteration)
@@ -330,6 +347,27 @@ def finish(run_dir: Path, iteration: int, row: dict[str, Any], summary_of: Calla
     summary = summary_of(as_written(row))
     write_json(path, summary)
     return summary
+
+
+MAX_SUMMARY_BYTES = 1 << 20
+
+
+def read_summary(run_dir: Path) -> dict | None:
+    """``RUN/summary.json`` as a dict, or None when there is none. A damaged one (not a regular
+    file of at most 1 MiB, not UTF-8 JSON, nested too deeply, not an object, no integer
+    ``env_steps``) warns once and counts as none: a resume rebuilds it from metrics.csv."""
+    path = Path(run_dir) / "summary.json"
+    if not os.path.lexists(path):
+        return None
+    try:
+        done = json.loads(safe_io.read_text(path, MAX_SUMMARY_BYTES))
+        steps = done.get("env_steps") if isinstance(done, dict) else None
+        if isinstance(steps, bool) or not isinstance(steps, int):
+            raise ValueError("no integer env_steps")
+        return done
+    except (OSError, ValueError, RecursionError) as e:  # JSONDecodeError, UnicodeDecodeError: ValueErrors
+        warnings.warn(f"{path} is damaged ({type(e).__name__}: {str(e)[:80]}): it is rebuilt", stacklevel=2)
+        return None
 
 
 INTERRUPT_EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143}

@@ -2,12 +2,14 @@
 checked field by field (one ConfigError line for anything damaged or hand-edited wrongly, never a
 traceback), and ``*.corrupt`` checkpoints set aside with only the newest few kept.
 
-A leaf module: it imports only ``dads.config`` and ``dads.errors``.
+A leaf module: it imports only ``dads.config``, ``dads.errors`` and ``dads.safe_io`` (every file
+is read with ``safe_io.read_bytes``: a regular file of bounded size).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import errno
 import json
 import math
 import os
@@ -18,6 +20,7 @@ from typing import Any
 
 from dads.config import TrainConfig
 from dads.errors import ConfigError
+from dads.safe_io import UnsafeFile, read_bytes
 
 __all__ = ["ENV_SPEC_KEYS", "MAX_FILE_BYTES", "load_config_file", "load_env_spec_file", "set_aside_corrupt"]
 
@@ -64,15 +67,16 @@ def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
 def _read_json_object(path: Path, what: str) -> dict[str, Any]:
     """The JSON object in ``path``; ConfigError "PATH: ..." (one line) for anything else."""
     path = Path(path)
-    try:
-        with open(path, "rb") as f:
-            data = f.read(MAX_FILE_BYTES + 1)
+    try:  # a regular file (a FIFO is refused, never waited on; a symlink never followed), bounded
+        data = read_bytes(path, MAX_FILE_BYTES)
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such file (a run directory has its {what})") from None
+    except UnsafeFile as e:
+        if e.errno == errno.EFBIG:
+            raise ConfigError(f"{path}: over {MAX_FILE_BYTES} bytes, not a {what}") from None
+        raise ConfigError(f"{path}: cannot read the {what}: it {e.strerror}") from None
     except OSError as e:
         raise ConfigError(f"{path}: cannot read the {what}: {e.strerror}") from None
-    if len(data) > MAX_FILE_BYTES:
-        raise ConfigError(f"{path}: over {MAX_FILE_BYTES} bytes, not a {what}")
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as e:
@@ -208,3 +212,18 @@ def holds_run(path: str | Path) -> str:
     path = Path(path)
     return ", ".join(name for name in ("config.json", "checkpoints/")
                      if os.path.lexists(path / name.rstrip("/")))  # fmt: skip
+
+
+def stopped_before_config(path: str | Path) -> bool:
+    """Whether the directory ``path`` holds only what a training process writes before its
+    config.json (``RUN/.lock``, empty ``checkpoints/`` and ``plots/``): a start killed there, which
+    a new ``dads train --run-dir`` starts again (nothing in it is a run's)."""
+    path = Path(path)
+    try:
+        names = {p.name: p for p in path.iterdir()}
+    except OSError:
+        return False
+    if ".lock" not in names or not set(names) <= {".lock", "checkpoints", "plots"}:
+        return False
+    return all(not p.is_symlink() and p.is_dir() and not any(p.iterdir())
+               for name, p in names.items() if name != ".lock")  # fmt: skip

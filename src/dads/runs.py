@@ -22,7 +22,6 @@ from __future__ import annotations
 import functools
 import json
 import re
-import shutil
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, fields
@@ -32,13 +31,13 @@ from typing import Any
 import jax
 import numpy as np
 
-from dads import checkpoint
+from dads import checkpoint, safe_io
 from dads.config import ConfigError, TrainConfig
 from dads.envs import EnvSpec
 from dads.jsonio import dumps
 from dads.method import method_for
-from dads.metrics import truncate_metrics
-from dads.run_files import holds_run, load_config_file, load_env_spec_file
+from dads.metrics import MAX_METRICS_BYTES, truncate_metrics
+from dads.run_files import MAX_FILE_BYTES, holds_run, load_config_file, load_env_spec_file
 from dads.sac import SAC, SACState
 from dads.skill_dynamics import SkillDynamics
 from dads.skills import SkillPrior
@@ -161,15 +160,25 @@ RELIST = 5
 read (the rotation of a run still training deleted it)."""
 
 
-def load_latest(models: Models, run_dir: Path):
+def load_latest(models: Models, run_dir: Path, rows: set[int] | None = None):
     """(tree, meta, extra) of the newest checkpoint that loads; a corrupt one is skipped with a
     warning. A checkpoint that no longer exists when it is read was rotated away by the run still
     training: the checkpoints are listed again (up to ``RELIST`` times), without a warning.
-    Raises CheckpointError when none loads."""
+    ``rows`` (a resume: ``metrics.whole_rows``): the checkpoints of iterations >= 1 without a whole
+    metrics row are passed over (one line) while an older one has its row, so a torn last row is
+    trained again. Raises CheckpointError when none loads."""
     template = None
     last_error = None
     for _ in range(RELIST + 1):
         paths = list_checkpoints(run_dir)
+        if rows:
+            def has_row(p: Path) -> bool:
+                return int(CKPT_RE.search(p.name).group(1)) in rows | {0}
+
+            while len(paths) > 1 and not has_row(paths[0]) and any(has_row(p) for p in paths[1:]):
+                warnings.warn(f"passing over {paths[0]}: metrics.csv has no whole row for its iteration",
+                              stacklevel=2)  # fmt: skip
+                paths = paths[1:]
         if not paths:
             raise checkpoint.CheckpointError(f"run directory {run_dir} has no checkpoints")
         if template is None:
@@ -238,9 +247,18 @@ def export_run(run_dir: str | Path, out_dir: str | Path, checkpoint: str | Path 
     run = run if run is not None else load_run(run_dir, checkpoint)
     out_dir.mkdir(parents=True, exist_ok=True)
     # a checkpoint along the run: its metrics up to its own iteration, and not the run's summary
+    # copied as bytes read through the one reader (a regular file of bounded size: a symlink or a
+    # FIFO there is not copied) and written by the one writer (a link in out_dir is replaced)
     for name in ("env_spec.json", "metrics.csv") + (("summary.json",) if checkpoint is None else ()):
-        if (run_dir / name).is_file():
-            shutil.copyfile(run_dir / name, out_dir / name)
+        limit = MAX_METRICS_BYTES if name == "metrics.csv" else MAX_FILE_BYTES
+        try:
+            data = safe_io.read_bytes(run_dir / name, limit)
+        except FileNotFoundError:
+            continue
+        except safe_io.UnsafeFile as e:
+            warnings.warn(f"not exported: {e}", stacklevel=2)
+            continue
+        _checkpoints.atomic_write_bytes(out_dir / name, lambda f, data=data: f.write(data))
     if checkpoint is not None and (out_dir / "metrics.csv").is_file():
         truncate_metrics(out_dir, int(run.meta["iteration"]))
     tree = _inference_tree(run.models, run.sac_state, run.skill_state)
@@ -254,7 +272,7 @@ def export_run(run_dir: str | Path, out_dir: str | Path, checkpoint: str | Path 
     # config.json, which makes the directory a run (``holds_run``), last and atomically: an export
     # stopped before this line leaves no half run. It names its own directory, not the one it was
     # trained in (maybe on another machine).
-    saved = json.loads((run_dir / "config.json").read_text())
+    saved = json.loads(safe_io.read_text(run_dir / "config.json", MAX_FILE_BYTES))  # load_run checked it
     text = dumps({**saved, "run_dir": str(out_dir)}, sort_keys=True).encode()
     _checkpoints.atomic_write_bytes(out_dir / "config.json", lambda f: f.write(text))
     return out_dir / MODEL_FILE

@@ -21,7 +21,6 @@ record).
 from __future__ import annotations
 
 import contextlib
-import csv
 import dataclasses
 import itertools
 import json
@@ -42,6 +41,7 @@ from dads.config import PRESETS, ConfigError, TrainConfig, preset_config
 from dads.jsonio import dumps
 from dads.method import get_method
 from dads.run_files import load_config_file
+from dads.safe_io import write_csv, write_text
 from dads.statistics import MIN_CI_SEEDS, iqm, mean_ci
 
 SWEEP_FILE = "sweep.json"
@@ -270,7 +270,7 @@ def run_sweep(sweep: Sweep, address: str | None = None, cpus_per_trial: float = 
     def write_spec() -> None:
         try:
             sweep.run_dir.mkdir(parents=True, exist_ok=True)
-            (sweep.run_dir / SWEEP_FILE).write_text(sweep.to_json())
+            write_text(sweep.run_dir / SWEEP_FILE, sweep.to_json())
         except OSError as e:
             raise ConfigError(f"cannot write --run-dir {sweep.run_dir}: {e.strerror}") from None
 
@@ -423,10 +423,8 @@ def report(run_dir: Path, metric: str = "eval_reward", by: list[str] | None = No
     except OSError as e:
         raise ConfigError(f"cannot write output directory {out}: {e.strerror}") from None
     cols = [*by, "seeds", "env_steps", "mean", "iqm", "ci_low", "ci_high", "ci_valid"]
-    with open(out / "report.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore", lineterminator="\n")
-        w.writeheader()
-        w.writerows({k: f"{v:.6g}" if isinstance(v, float) else v for k, v in r.items()} for r in rows)
+    write_csv(out / "report.csv", cols, ({k: f"{v:.6g}" if isinstance(v, float) else v for k, v in r.items()}
+                                         for r in rows), extrasaction="ignore")  # fmt: skip
     md = [f"# Sweep report: {run_dir}", "",
           f"Final `{metric}` (last finite value of each run's metrics.csv): mean, interquartile mean and "
           "95% bootstrap confidence interval over the runs of each row (scipy.stats); rows of fewer than "
@@ -438,8 +436,8 @@ def report(run_dir: Path, metric: str = "eval_reward", by: list[str] | None = No
                                            f"{r['iqm']:.4g}", ci]  # fmt: skip
         md.append("| " + " | ".join(cells) + " |")
     md += ["", "![learning curves](curves.png)", ""]
-    (out / "report.md").write_text("\n".join(md))
-    (out / "report.json").write_text(dumps({"metric": metric, "by": by, "rows": rows}, indent=2))
+    write_text(out / "report.md", "\n".join(md))
+    write_text(out / "report.json", dumps({"metric": metric, "by": by, "rows": rows}, indent=2))
     title = f"{run_dir.name}: mean and 95% CI over seeds (no band below {MIN_CI_SEEDS} seeds)"
     plot_bands(None, curves, out / "curves.png", "env steps", metric, title)
     return {"metric": metric, "by": by, "rows": rows, "out": str(out)}

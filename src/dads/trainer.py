@@ -25,7 +25,6 @@ to it by ``train``.
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import shutil
 import time
@@ -45,7 +44,7 @@ from dads.config import TrainConfig
 from dads.envs import make_env
 from dads.errors import NumericsError
 from dads.method import Method, method_for
-from dads.metrics import MetricsLogger
+from dads.metrics import MetricsLogger, whole_rows
 from dads.networks import tanh_gaussian_log_prob_of_action
 from dads.replay import ReplayBuffer
 from dads.run_dir import (
@@ -54,6 +53,7 @@ from dads.run_dir import (
     finish,
     passes_keep,
     prepare_run_dir,
+    read_summary,
     record_resume,
     resume_at,
     save_kept,
@@ -177,8 +177,8 @@ def run_state(cfg: TrainConfig) -> str:
     ``"resumable"`` (it has a checkpoint) or ``"new"`` (no run,
     or one killed before its first checkpoint)."""
     run_dir = Path(cfg.run_dir)
-    summary_path = run_dir / "summary.json"
-    done = summary_path.is_file() and json.loads(summary_path.read_text()).get("env_steps", 0)
+    summary = read_summary(run_dir)  # a damaged one counts as none (one warning)
+    done = summary is not None and summary["env_steps"]
     if done and done >= cfg.total_env_steps:
         return "finished"
     if done and FlatStop(cfg, method_for(cfg).flat_metric, run_dir, resumed=True).flat:  # short of it, flat
@@ -194,7 +194,7 @@ def train_to_budget(cfg: TrainConfig, on_row: Callable[[dict], None] | None = No
     run_dir = Path(cfg.run_dir)
     state = run_state(cfg)
     if state == "finished":
-        return state, json.loads((run_dir / "summary.json").read_text())
+        return state, read_summary(run_dir)
     if state == "resumable":
         saved = load_config_file(run_dir / "config.json")
         resumed = replace(saved, total_env_steps=cfg.total_env_steps, stop_when_flat=cfg.stop_when_flat,
@@ -226,7 +226,7 @@ def _train(cfg: TrainConfig, method: Method, resume: bool, stack: contextlib.Exi
     evaluate = method.make_evaluator(models, run_dir, stack)
 
     if resume:
-        tree, meta, extra = load_latest(models, run_dir)  # nothing is written before this fits
+        tree, meta, extra = load_latest(models, run_dir, whole_rows(run_dir))  # nothing written before
         sac_state, skill_state, key = tree["sac"], tree.get(models.skill_key), tree["key"]
         iteration, env_steps, episodes = meta["iteration"], meta["env_steps"], meta["episodes"]
         collector.rng.bit_generator.state = meta["rng"]["collector"]
@@ -325,6 +325,8 @@ def _train(cfg: TrainConfig, method: Method, resume: bool, stack: contextlib.Exi
                 last = flat.add(row) or last  # flat: the run ends here, as at its budget
             logger.log(row)
             saved = iteration % cfg.checkpoint_every == 0 or last
+            if saved and not last and collector.nonfinite_streak.any():
+                saved = False  # an env mid-fault: the rotation keeps the checkpoints from before it
             if saved:  # 6. checkpoint
                 save_checkpoint(iteration)
             if passes_keep(cfg, steps_before, env_steps):

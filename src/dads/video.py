@@ -15,12 +15,13 @@ deadlock" on every video.)
 
 from __future__ import annotations
 
-import os
 import subprocess
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+
+from dads.safe_io import temporary_path
 
 GOAL_RGB = (30, 170, 60)
 PATH_RGB = (40, 90, 200)
@@ -160,15 +161,21 @@ def compose(frames: Sequence[np.ndarray], positions: np.ndarray, goal, skills: n
 
 def write_mp4(frames: Sequence[np.ndarray], path: Path, fps: int = 20, crf: int = 28) -> Path:
     """Encode RGB frames (H, W, 3) uint8 as H.264 MP4 (yuv420p, odd sizes padded by a pixel),
-    written to a temporary file and renamed into place."""
-    from imageio_ffmpeg import get_ffmpeg_exe
-
+    written to a new temporary file of a random name (``safe_io.temporary_path``) and renamed into
+    place."""
     if not len(frames):
         raise ValueError("no frames to write")
     path = Path(path)
     h, w = np.asarray(frames[0]).shape[:2]
     H, W = h + h % 2, w + w % 2
-    tmp = path.with_name(f".{path.name}.tmp")
+    with temporary_path(path) as tmp:  # a new file of a random name: a planted link is never written through
+        _encode(frames, tmp, path, H, W, fps, crf)
+    return path
+
+
+def _encode(frames: Sequence[np.ndarray], tmp: Path, path: Path, H: int, W: int, fps: int, crf: int) -> None:
+    from imageio_ffmpeg import get_ffmpeg_exe
+
     cmd = [get_ffmpeg_exe(), "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
            "-s", f"{W}x{H}", "-r", str(fps), "-i", "-", "-an", "-c:v", "libx264", "-pix_fmt", "yuv420p",
            "-crf", str(crf), "-preset", "slow", "-movflags", "+faststart", "-f", "mp4", str(tmp)]  # fmt: skip
@@ -186,10 +193,7 @@ def write_mp4(frames: Sequence[np.ndarray], path: Path, fps: int = 20, crf: int 
         err = proc.stderr.read().decode(errors="replace")
         if proc.wait() != 0:
             raise OSError(f"ffmpeg could not write {path}: {err.strip()[-500:]}")
-        os.replace(tmp, path)
     finally:
-        if proc.poll() is None:  # interrupted: stop the encoder, leave no partial file
+        if proc.poll() is None:  # interrupted: stop the encoder (temporary_path removes its file)
             proc.kill()
             proc.wait()
-        tmp.unlink(missing_ok=True)
-    return path

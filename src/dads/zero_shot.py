@@ -18,9 +18,11 @@ from dads.config import ConfigError
 from dads.envs import make_env, render_frame, true_next_obs
 from dads.evaluation import coverage_grid, env_policy, rollout, sector_coverage, skill_speed
 from dads.method import method_for
-from dads.planning import DENSE, SPARSE, MPPIConfig, enumerate_plan, mppi, shift_plan
+from dads.planning import MPPIConfig
 from dads.runs import LoadedRun
-from dads.tasks import REACH_RADIUS, goal_task, navigation_metrics
+from dads.skill_planner import SkillPlanner, planner_defaults  # noqa: F401 - planner_defaults re-exported
+from dads.skill_set import Skills
+from dads.tasks import REACH_RADIUS, navigation_metrics
 
 
 def rollout_run(run: LoadedRun, skills: np.ndarray, steps: int, seed: int = 0,
@@ -62,11 +64,6 @@ def skills_speed(run: LoadedRun, steps: int, seed: int = 0, deterministic: bool 
     """``skills_reach``'s median speed (m per step), or None for a run with no skills."""
     reach = skills_reach(run, steps, seed, deterministic)
     return None if reach is None else reach["median_speed"]
-
-
-def planner_defaults(sparse: bool) -> MPPIConfig:
-    """The paper's planner settings for dense or sparse rewards."""
-    return SPARSE if sparse else DENSE
 
 
 def dynamics_predictor(run: LoadedRun) -> Callable[[jax.Array, jax.Array], jax.Array]:
@@ -176,51 +173,28 @@ def navigate_skills(
     'unit' 1[d <= 1.5]). ``render`` records RGB frames of the first goal's episode.
     ``random_skills`` replaces the planner by skills drawn from the prior at each decision (the
     baseline that planning must beat)."""
-    cfg, spec, prior = run.models.cfg, run.models.spec, run.models.prior
-    run.models.dynamics  # noqa: B018 - a run with no skill dynamics fails here, in one line
-    if len(spec.xy_dims) < 2:
-        raise ConfigError(f"goal navigation needs x-y coordinates; {spec.name} declares {spec.xy_dims}")
-    planner = (planner or planner_defaults(sparse)).validate()
+    cfg, spec = run.models.cfg, run.models.spec
     goals = np.asarray(goals, np.float32).reshape(-1, 2)
     n = len(goals)
-    if make_task is None:
-        def make_task(g):
-            return goal_task(g, spec.xy_dims, sparse, sparse_reward)
-    predict = dynamics_predictor(run)
-    state_free = len(run.models.dynamics.input_dims) == 0  # faithful x-y prior: q(delta | z)
-
-    if random_skills:
-        def decide(key, mean, obs, goal):
-            return prior.sample(key, mean.shape[:1])
-    elif prior.discrete:
-        def decide(key, mean, obs, goal):
-            return enumerate_plan(prior.all_skills(), obs, predict, make_task(goal), planner, state_free)
-    else:
-        def decide(key, mean, obs, goal):
-            return mppi(key, mean, obs, predict, make_task(goal), planner, state_free)[0]
-
-    decide_all = jax.jit(jax.vmap(decide))
     env_cfg = replace(cfg, episode_length=steps)
     venv, _ = make_env(env_cfg, num_envs=n, render_mode="rgb_array" if render else None)
-    policy = env_policy(run.models.sac, run.sac_state.actor, spec, venv.single_action_space,
-                        deterministic)  # fmt: skip
-    key = jax.random.PRNGKey(seed)
-    key, k0 = jax.random.split(key)
-    mean = jax.random.uniform(k0, (n, planner.horizon_slots, prior.dim), minval=-1, maxval=1)
+    try:
+        agent = SkillPlanner(Skills(run), goal=goals, sparse=sparse, seed=seed, deterministic=deterministic,
+                             sparse_reward=sparse_reward, random_skills=random_skills, planner=planner,
+                             action_space=venv.single_action_space, make_task=make_task)  # fmt: skip
+    except ConfigError:
+        venv.close()
+        raise
     obs, _ = venv.reset(seed=seed)
     xy = list(spec.xy_dims[:2])
+    agent.reset(obs)
     chosen: list[np.ndarray] = []
-    step_keys: list[jax.Array] = []
 
     def act(t, obs):
-        nonlocal key, mean
-        if t % planner.skill_steps == 0:  # a decision: plan for every goal, hold the skill
-            key, k_plan, k_shift, k_act = jax.random.split(key, 4)
-            plan = decide_all(jax.random.split(k_plan, n), mean, jnp.asarray(obs), jnp.asarray(goals))
-            chosen.append(np.asarray(plan[:, 0]))
-            mean = jax.vmap(shift_plan)(plan, jax.random.split(k_shift, n))
-            step_keys[:] = list(jax.random.split(k_act, min(planner.skill_steps, steps - t)))
-        return policy(obs, chosen[-1], step_keys[t % planner.skill_steps])
+        action = agent.act(obs)
+        if t % agent.config.skill_steps == 0:
+            chosen.append(agent.skill)
+        return action
 
     try:
         positions_arr, frames = record_episodes(venv, obs, obs[:, xy].copy(), act, steps,
@@ -229,4 +203,4 @@ def navigate_skills(
         venv.close()
     metrics = [navigation_metrics(positions_arr[1:, i], goals[i], REACH_RADIUS) for i in range(n)]
     return NavigationResult(goals, positions_arr, np.stack(chosen), metrics, frames or None,
-                            planner.skill_steps)  # fmt: skip
+                            agent.config.skill_steps)  # fmt: skip

@@ -36,13 +36,14 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from dads.config import ConfigError, TrainConfig
-from dads.envs import EnvSpec, env_factory, to_env_action
+from dads.envs import EnvSpec, env_factory
 from dads.method import Method
 from dads.metrics import HIERARCHICAL_COLUMNS
 from dads.plots import plot_navigation
 from dads.run_files import load_config_file
 from dads.runs import Models, load_run
 from dads.sac import act, sac_for
+from dads.skill_env import GoalReward, SkillEnv
 from dads.skills import SkillPrior
 from dads.tasks import REACH_RADIUS, eval_navigation, navigation_metrics, parse_goal
 
@@ -113,65 +114,17 @@ def frozen_policy(skills_run: str | Path):
     return _frozen_policy(str(path), marker.stat().st_mtime if marker.exists() else 0.0)
 
 
-class MetaControllerEnv(gym.Env):
-    """The meta-controller's MDP over a low-level env and a frozen skill policy (module docstring).
+def MetaControllerEnv(low_env: gym.Env, act, local_dims, xy_dims, goal, hold: int, skill_dim: int,
+                      discrete: bool) -> GoalReward:  # noqa: N802 - the meta-environment's name
+    """The meta-controller's MDP over a low-level env and a frozen skill policy (module docstring):
+    ``GoalReward(SkillEnv(...))``, the skills-as-actions env with the goal task on top.
 
     ``act(obs, z, seed, count)`` is the low-level policy's action in [-1, 1] for one
     observation; ``info['positions']`` of a step holds the (hold, 2) x-y positions after each of
-    its environment steps (the last one repeated if the episode ended inside the hold)."""
-
-    def __init__(self, low_env: gym.Env, act, local_dims, xy_dims, goal, hold: int, skill_dim: int,
-                 discrete: bool):  # fmt: skip
-        self.low, self.act = low_env, act
-        self.local = np.asarray(local_dims, int)
-        self.xy = np.asarray(xy_dims[:2], int)
-        self.goal = np.asarray(goal, np.float32)
-        self.hold, self.skill_dim, self.discrete = int(hold), int(skill_dim), bool(discrete)
-        n_obs = len(self.local) + 2
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n_obs,), np.float32)
-        self.action_space = gym.spaces.Box(-1.0, 1.0, (self.skill_dim,), np.float32)
-        self._obs = np.zeros(low_env.observation_space.shape, np.float32)
-        self._seed, self._count = 0, 0
-
-    def skill_of(self, action: np.ndarray) -> np.ndarray:
-        """The skill a meta-action selects (continuous: itself, clipped; discrete: one-hot argmax)."""
-        action = np.asarray(action, np.float32)
-        if self.discrete:
-            return np.eye(self.skill_dim, dtype=np.float32)[int(np.argmax(action))]
-        return np.clip(action, -1.0, 1.0)
-
-    def observe(self, obs: np.ndarray) -> np.ndarray:
-        """The meta-observation: the low-level state without global coordinates, then g - u."""
-        obs = np.asarray(obs, np.float32)
-        return np.concatenate([obs[self.local], self.goal - obs[self.xy]]).astype(np.float32)
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        obs, _ = self.low.reset(seed=None if seed is None else int(seed))
-        self._obs = np.asarray(obs, np.float32)
-        self._seed, self._count = int(self.np_random.integers(2**31)), 0
-        return self.observe(self._obs), {}
-
-    def step(self, action):
-        z = self.skill_of(action)
-        total, positions = 0.0, []
-        term = trunc = False
-        for _ in range(self.hold):
-            a = self.act(self._obs, z, self._seed, self._count)
-            self._count += 1
-            obs, _, term, trunc, _ = self.low.step(to_env_action(a, self.low.action_space))
-            self._obs = np.asarray(obs, np.float32)
-            u = self._obs[self.xy]
-            total += -float(np.linalg.norm(self.goal - u))
-            positions.append(u)
-            if term or trunc:
-                break
-        positions += [positions[-1]] * (self.hold - len(positions))
-        info = {"positions": np.stack(positions), "skill": z}
-        return self.observe(self._obs), np.float32(total), bool(term), bool(trunc), info
-
-    def close(self):
-        self.low.close()
+    its environment steps (the last one repeated if the episode ended inside the hold). Discrete
+    skills are chosen by the argmax of a Box action (SAC acts in a box)."""
+    skill_env = SkillEnv.from_policy(low_env, act, skill_dim, discrete, xy_dims, hold, discrete_as_box=True)
+    return GoalReward(skill_env, goal, local_dims)
 
 
 def make_meta_env(cfg: TrainConfig, num_envs: int | None = None,

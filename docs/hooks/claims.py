@@ -1,0 +1,63 @@
+"""The paper's claims table, generated from results/claims.json.
+
+    python docs/hooks/claims.py           # rewrite the table between the markers in README.md
+    python docs/hooks/claims.py --check   # exit 1 when README.md's table is not the data's
+
+The documentation's copy (the marker ``<!-- dads:claims -->`` on the Reproduction page) is
+rendered by the mkdocs hook at build time; tests/test_docs.py checks README.md's.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+DATA = ROOT / "results" / "claims.json"
+START, END = "<!-- claims:start (generated from results/claims.json) -->", "<!-- claims:end -->"
+BADGE = {"reproduced": "**reproduced**", "partial": "partial", "contradicted": "**contradicted**",
+         "untested": "untested"}  # fmt: skip
+
+
+def load() -> list[dict]:
+    data = json.loads(DATA.read_text())
+    for row in data["claims"]:
+        if row["verdict"] not in data["verdicts"]:
+            raise ValueError(f"{DATA}: unknown verdict {row['verdict']!r} for {row['claim']!r}")
+    return data["claims"]
+
+
+def table(link_prefix: str) -> str:
+    """The markdown table; evidence links are ``link_prefix + row['page']``."""
+    lines = ["| the paper's claim | figure | verdict | evidence |", "|---|---|---|---|"]
+    for r in load():
+        lines.append(f"| {r['claim']} | {r['figure']} | {BADGE[r['verdict']]} | "
+                     f"[{r['evidence']}]({link_prefix}{r['page']}) |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def readme_block() -> str:
+    return f"{START}\n{table('docs/')}\n{END}"
+
+
+def current_readme_block(text: str) -> str:
+    a, b = text.index(START), text.index(END) + len(END)
+    return text[a:b]
+
+
+def main(argv: list[str]) -> int:
+    path = ROOT / "README.md"
+    text = path.read_text()
+    if "--check" in argv:
+        ok = current_readme_block(text) == readme_block()
+        if not ok:
+            print("README.md's claims table differs from results/claims.json: "
+                  "run python docs/hooks/claims.py")
+        return 0 if ok else 1
+    path.write_text(text.replace(current_readme_block(text), readme_block()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -157,11 +157,11 @@ def test_export_writes_a_small_plan_only_run(runs, tmp_path, capsys, monkeypatch
     a, b = load_run(runs / "ant-xy-offpolicy"), load_run(out)
     # what an exported run does not store is zeros: critics, the temperature's log, Adam states
     unstored = (b.sac_state.critic, b.sac_state.target_critic, b.sac_state.log_alpha, b.sac_state.critic_opt,
-                b.sac_state.actor_opt, b.dynamics_state.opt_state)  # fmt: skip
+                b.sac_state.actor_opt, b.skill_state.opt_state)  # fmt: skip
     assert not any(np.any(np.asarray(x)) for x in jax.tree_util.tree_leaves(unstored))
     assert any(np.any(np.asarray(x)) for x in jax.tree_util.tree_leaves(a.sac_state.critic))
-    for x, y in ((a.sac_state.actor, b.sac_state.actor), (a.dynamics_state.params, b.dynamics_state.params),
-                 (a.dynamics_state.batch_stats, b.dynamics_state.batch_stats)):  # fmt: skip
+    for x, y in ((a.sac_state.actor, b.sac_state.actor), (a.skill_state.params, b.skill_state.params),
+                 (a.skill_state.batch_stats, b.skill_state.batch_stats)):  # fmt: skip
         for u, v in zip(jax.tree_util.tree_leaves(x), jax.tree_util.tree_leaves(y), strict=True):
             np.testing.assert_array_equal(u, v)
     r = dads("plan", "--run", out, "--goal", "3,3", "--steps", "10", "--out", tmp_path / "p")

@@ -152,7 +152,7 @@ def test_meta_run_directory_counts_env_steps_and_resumes(meta_run, tmp_path):
     assert {"task_reward", "eval_delta", "q_mean"} <= set(rows[0]) and "dynamics_nll" not in rows[0]
     assert all(float(r["task_reward"]) < 0 for r in rows)  # sums of -||g - u||
     run = load_run(run_dir)
-    assert run.models.skill_model is None and run.dynamics_state is None
+    assert run.models.skill_model is None and run.skill_state is None
     # resume through the CLI: continues from the last checkpoint, same metrics file
     r = dads("hierarchical", "--resume", run_dir, "--total-env-steps", "13000", "--no-progress")
     assert r.returncode == 0, r.stderr[-2000:]

@@ -129,16 +129,39 @@ def test_resume_of_a_finished_run_does_nothing(finished, tmp_path, capsys):
     assert [p.name for p in list_checkpoints(run)] == [p.name for p in list_checkpoints(finished)]
 
 
-def test_injected_nan_stops_the_run_and_keeps_the_last_good_checkpoint(tmp_path):
+def poison_dynamics_batch(monkeypatch, at: int) -> None:
+    """Fault injection from the test: the trainer's skill-dynamics phase gets NaN next states at
+    its ``at``-th call (iteration ``at`` of a new run)."""
+    from dads import trainer
+
+    real = trainer.make_phases
+
+    def make_phases(models, *args, **kwargs):
+        phases, calls = real(models, *args, **kwargs), [0]
+
+        def dynamics(skill_state, actor, batches):
+            calls[0] += 1
+            if calls[0] == at:
+                batches = {**batches, "next_obs": np.full_like(batches["next_obs"], np.nan)}
+            return phases.dynamics(skill_state, actor, batches)
+
+        return phases._replace(dynamics=dynamics)
+
+    monkeypatch.setattr(trainer, "make_phases", make_phases)
+
+
+def test_injected_nan_stops_the_run_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch, capsys):
+    from dads.cli import main
+
     run = tmp_path / "run"
-    env = {**os.environ, "DADS_INJECT_NAN": "3"}
-    r = subprocess.run([sys.executable, "-m", "dads.cli", "train", "--run-dir", str(run), *FAST],
-                       capture_output=True, text=True, env=env, timeout=300)  # fmt: skip
-    assert r.returncode == 3
-    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1 and "Traceback" not in r.stderr
+    poison_dynamics_batch(monkeypatch, at=3)
+    assert main(["train", "--run-dir", str(run), *FAST]) == 3
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in err
     assert "non-finite skill-dynamics loss at iteration 3" in lines[0]
     assert "ckpt_000002.npz" in lines[0]
+    monkeypatch.undo()
     assert [int(r["iteration"]) for r in _rows(run)] == [1, 2]
     assert list_checkpoints(run)[0].name == "ckpt_000002.npz"
     _assert_consistent(run)

@@ -24,6 +24,7 @@ from dads.errors import (
     Interrupted,
     NumericsError,
     disk_full,
+    disk_full_output,
 )
 from dads.method import get_method, method_for
 
@@ -31,7 +32,9 @@ EXIT_USAGE = 2
 EXIT_NUMERICS = 3
 EXIT_DISK_FULL = 4
 """No space left on the device (or quota) writing a run file: the last good checkpoint stays, no
-temporary file is left; free space and ``--resume``."""
+temporary file is left; free space and ``--resume``. For the commands that write outputs and train
+nothing (``OUTPUT_COMMANDS``) the line speaks of the command (``errors.disk_full_output``)."""
+OUTPUT_COMMANDS = ("plan", "evaluate", "analyze", "export")
 
 
 def dumps(obj, **kwargs) -> str:
@@ -149,7 +152,7 @@ def build_parser(reproduce_details: bool = True) -> argparse.ArgumentParser:
     pl.add_argument("--sparse-reward", default="released", choices=["released", "unit"],
                     help="sparse planning reward: 'released' 5 * 1[d < 2] (default) or 'unit' "
                          "1[d <= 1.5]; success is measured at 1.5 either way")
-    pl.add_argument("--steps", type=int, default=200, help="episode length (default 200)")
+    pl.add_argument("--steps", type=int, default=200, help="episode length (default 200, at most 100,000)")
     pl.add_argument("--seed", type=int, default=0)
     pl.add_argument("--deterministic", action="store_true", help="policy mean instead of sampling")
     pl.add_argument("--video", action="store_true", help="also write an MP4 of the episode")
@@ -161,10 +164,10 @@ def build_parser(reproduce_details: bool = True) -> argparse.ArgumentParser:
     ev.add_argument("--sparse-reward", default="released", choices=["released", "unit", "both"],
                     help="sparse planning reward: 'released' 5 * 1[d < 2] (default), 'unit' "
                          "1[d <= 1.5], or both (results 'sparse' and 'sparse-unit')")
-    ev.add_argument("--seeds", type=int, default=3, help="seeds per goal (default 3)")
-    ev.add_argument("--steps", type=int, default=200, help="episode length (default 200)")
+    ev.add_argument("--seeds", type=int, default=3, help="seeds per goal (default 3, at most 1,000)")
+    ev.add_argument("--steps", type=int, default=200, help="episode length (default 200, at most 100,000)")
     ev.add_argument("--scale", type=float, default=1.0, help="multiply every goal (small arenas)")
-    ev.add_argument("--num-random", type=int, default=20, help="goals of random-goals")
+    ev.add_argument("--num-random", type=int, default=20, help="goals of random-goals (at most 1,000)")
     ev.add_argument("--random-baseline", action="store_true",
                     help="also run random skills instead of the planner")
     ev.add_argument("--along", action="store_true",
@@ -431,9 +434,11 @@ def _goal_reachable(cfg: TrainConfig) -> None:
         _reachable(dataclasses.asdict(cfg), [parse_goal(cfg.goal)], f"--goal {cfg.goal}")
 
 
-def _positive(name: str, value: float) -> None:
+def _positive(name: str, value: float, at_most: float | None = None) -> None:
     if not value > 0:
         raise ConfigError(f"--{name} must be > 0, got {value}")
+    if at_most is not None and value > at_most:  # a documented upper bound (dads.tasks)
+        raise ConfigError(f"--{name} must be <= {at_most:,}, got {value:,}")
 
 
 def _load(run: str, checkpoint: Path | None = None):
@@ -522,7 +527,9 @@ def cmd_plan(ns: argparse.Namespace) -> int:
         goal = parse_goal(ns.goal)
     except ValueError as e:
         raise ConfigError(str(e)) from None
-    _positive("steps", ns.steps)
+    from dads.tasks import MAX_STEPS
+
+    _positive("steps", ns.steps, MAX_STEPS)
     saved = _peek(ns.run)
     _can_plan(ns.run, saved)
     _reachable(saved, [goal], f"--goal {ns.goal}")
@@ -540,7 +547,7 @@ def cmd_plan(ns: argparse.Namespace) -> int:
     own_reward = method_for(run.models.cfg).own_reward
     if own_reward is not None:  # a policy trained for one reward
         reward = own_reward(run.models.cfg)
-    stem = f"plan_{goal[0]:g}_{goal[1]:g}_{reward}"
+    stem = _new_stem(out, f"plan_{goal[0]:g}_{goal[1]:g}_{reward}")  # never over a previous plan
     arena = run.models.cfg.arena_size if run.models.cfg.env == "point-mass" else None
     plot_navigation(res.positions, res.goals, out / f"{stem}.png",
                     f"goal {goal}, {reward} reward, Delta={res.metrics[0]['delta']:.3f}",
@@ -574,9 +581,29 @@ def cmd_plan(ns: argparse.Namespace) -> int:
     return 0
 
 
+def _new_stem(out: Path, stem: str) -> str:
+    """``stem``, or when a previous plan has written any of its files in ``out`` (.json, .png,
+    .mp4), the first free ``stem-2``, ``stem-3``, ... (said in one line on stderr; the report on
+    stdout names the files): a plan never overwrites an earlier one."""
+    def taken(s: str) -> bool:
+        paths = [out / f"{s}{ext}" for ext in (".json", ".png", ".mp4")]
+        return any(os.path.lexists(p) and not os.path.islink(p) for p in paths)  # a link is no plan
+
+    if not taken(stem):
+        return stem
+    n = 2
+    while taken(f"{stem}-{n}"):
+        n += 1
+    print(f"dads plan: {out / stem}.json exists (kept): this plan is {out / stem}-{n}.json", file=sys.stderr)
+    return f"{stem}-{n}"
+
+
 def cmd_evaluate(ns: argparse.Namespace) -> int:
-    for name in ("seeds", "steps", "scale", "num_random"):
-        _positive(name.replace("_", "-"), getattr(ns, name))
+    from dads.tasks import MAX_GOALS, MAX_SEEDS, MAX_STEPS
+
+    bounds = {"seeds": MAX_SEEDS, "steps": MAX_STEPS, "scale": None, "num_random": MAX_GOALS}
+    for name, bound in bounds.items():
+        _positive(name.replace("_", "-"), getattr(ns, name), bound)
     saved = _peek(ns.run)
     _can_plan(ns.run, saved)
     from dads.protocols import goal_set
@@ -819,14 +846,14 @@ def main(argv: list[str] | None = None) -> int:
     except NumericsError as e:  # a diverged run; its last good checkpoint is kept
         print(f"dads: error: {_one_line(e)}", file=sys.stderr)
         return EXIT_NUMERICS
-    except DiskFullError as e:
-        print(f"dads: error: {_one_line(e)}", file=sys.stderr)
-        return EXIT_DISK_FULL
-    except OSError as e:  # a write that ran out of space outside the atomic writers (a plot, a log)
+    except OSError as e:  # DiskFullError, or a write that ran out of space outside the atomic writers
         if e.errno not in DISK_FULL_ERRNOS:
             raise
-        run_dir = getattr(ns, "resume", None) or getattr(ns, "run_dir", None)
-        print(f"dads: error: {_one_line(disk_full(e.filename, run_dir))}", file=sys.stderr)
+        if ns.command in OUTPUT_COMMANDS:  # no training run: the line speaks of the command
+            e = disk_full_output(ns.command, getattr(e, "path", None) or e.filename)
+        elif not isinstance(e, DiskFullError):
+            e = disk_full(e.filename, getattr(ns, "resume", None) or getattr(ns, "run_dir", None))
+        print(f"dads: error: {_one_line(e)}", file=sys.stderr)
         return EXIT_DISK_FULL
     except Interrupted as e:  # SIGINT/SIGTERM during training: its checkpoint was written
         print(f"dads: {_one_line(e)}", file=sys.stderr)

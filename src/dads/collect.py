@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dads.envs import EnvSpec, to_env_action, true_next_obs
-from dads.errors import NumericsError
+from dads.errors import NumericsError, env_call
 from dads.replay import FIELDS
 from dads.skills import SkillPrior
 
@@ -71,7 +71,8 @@ class Collector:
         self.reset()
 
     def reset(self) -> None:
-        self.obs, _ = self.venv.reset(seed=int(self.rng.integers(2**31)))
+        seed = int(self.rng.integers(2**31))
+        self.obs, _ = env_call("reset", lambda: self.venv.reset(seed=seed), (self.n, self.spec.obs_dim))
         self.skill = self._new_skills(self.n)
         self.skill_steps = np.zeros(self.n, int)
         self._episodes_done(np.ones(self.n, bool))
@@ -98,7 +99,8 @@ class Collector:
                 a, logp = self._policy(params, self.obs, self.skill, keys[t])
             a, logp = np.asarray(a), np.asarray(logp)
             env_action = to_env_action(a, self.venv.single_action_space)
-            next_obs, reward, term, trunc, info = self.venv.step(env_action)
+            next_obs, reward, term, trunc, info = env_call("step", lambda a=env_action: self.venv.step(a),
+                                                           (self.n, self.spec.obs_dim))  # fmt: skip
             done = term | trunc
             true_next = true_next_obs(next_obs, done, info)
             ok = np.isfinite(true_next).all(-1) & np.isfinite(self.obs).all(-1)
@@ -115,7 +117,7 @@ class Collector:
             if not ok.all():  # a broken simulator state: reset that env, never store it
                 nonfinite += int((~ok).sum())
                 for i in np.flatnonzero(~ok):
-                    next_obs[i], _ = self.venv.envs[i].reset()
+                    next_obs[i], _ = env_call("reset", self.venv.envs[i].reset, (self.spec.obs_dim,))
                 done = done | ~ok
             episodes += int(done.sum())
             if done.any():

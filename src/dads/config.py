@@ -19,8 +19,29 @@ from typing import Any
 from dads.errors import ConfigError
 from dads.method import get_method, method_for, method_names
 
-__all__ = ["CHANGEABLE_ON_RESUME", "PRESETS", "ConfigError", "TrainConfig", "parse_dims", "preset_config",
-           "resume_changes"]  # fmt: skip
+__all__ = ["CHANGEABLE_ON_RESUME", "MAX_FLOAT", "MAX_INT", "PRESETS", "UPPER_BOUNDS", "ConfigError",
+           "TrainConfig", "parse_dims", "preset_config", "resume_changes"]  # fmt: skip
+
+MAX_INT = 2**53
+"""No integer setting comes near this (exact in float64, far inside int64): any integer field
+beyond +-MAX_INT is refused by ``validate`` and by the reader of config.json alike."""
+MAX_FLOAT = 1e15
+"""No real-valued setting (rates, scales, the arena) comes near this; 1e308 would overflow float32.
+Beyond it ``validate`` and the reader of config.json both refuse."""
+UPPER_BOUNDS: dict[str, int] = {
+    "hold_steps": 10_000, "ensemble_size": 64, "plan_horizon": 1_000, "plan_candidates": 65_536,
+    "plan_refinements": 100, "episode_length": 100_000, "num_envs": 1_024, "skill_dim": 256,
+    "num_experts": 64, "dynamics_steps": 10_000, "num_alt_skills": 10_000, "hidden": 4_096,
+    "agent_steps": 10_000, "batch_size": 16_384, "collect_steps": 1_000_000,
+    "initial_collect_steps": 10_000_000, "buffer_size": 10_000_000, "total_env_steps": 10**12,
+    "checkpoint_every": 1_000_000, "eval_skills": 1_024,
+}  # fmt: skip
+"""The upper bound of every size flag (each stated in its field's docstring, so in ``--help``),
+checked by ``validate`` before anything is written. Each is generously above every preset and
+method default (x10 or more: the largest preset has 20 skills, L = 500, 1,024 hidden units, 10
+envs, 1M replay, 50M env steps); beyond them a run would never make a row, or fail on a huge
+allocation after its first checkpoint. All are far below ``MAX_INT``, so a run's own config.json
+is always read back."""
 
 
 @dataclass
@@ -39,7 +60,8 @@ class TrainConfig:
     """Hierarchical: the goal 'x,y' the meta-controller is trained to reach; MBRL strong-oracle:
     the one goal its planner collects data for (and is tested on)."""
     hold_steps: int = 10
-    """Hierarchical only: H_Z, environment steps each chosen skill is held (the paper: 10)."""
+    """Hierarchical only: H_Z, environment steps each chosen skill is held (the paper: 10). At
+    most 10,000."""
     goal_reward: str = "dense"
     """GCRL only: 'dense' -||g - u|| or 'sparse' 1[||u - g|| <= 1.5]."""
     goal_range: float = 10.0
@@ -50,13 +72,13 @@ class TrainConfig:
     the planner's data for a goal drawn every episode) or 'strong-oracle' (SO-MBRL, the planner's
     data for the one --goal)."""
     ensemble_size: int = 3
-    """MBRL only: members of the probabilistic ensemble (the paper: 3)."""
+    """MBRL only: members of the probabilistic ensemble (the paper: 3). At most 64."""
     plan_horizon: int = 20
-    """MBRL only: MPPI planning horizon in actions (the paper: 20)."""
+    """MBRL only: MPPI planning horizon in actions (the paper: 20). At most 1,000."""
     plan_candidates: int = 64
-    """MBRL only: action sequences sampled per MPPI refinement."""
+    """MBRL only: action sequences sampled per MPPI refinement. At most 65,536."""
     plan_refinements: int = 2
-    """MBRL only: MPPI refinements per decision (one decision per environment step)."""
+    """MBRL only: MPPI refinements per decision (one decision per environment step). At most 100."""
     plan_dtype: str = "float32"
     """MBRL only: matmul dtype of the action planner's ensemble rollouts: 'float32' (exact) or
     'bfloat16' (opt-in approximation, float32 accumulation; training stays float32; measured in
@@ -73,9 +95,9 @@ class TrainConfig:
     """Keyword arguments for the environment's constructor as a JSON object, e.g.
     '{"ctrl_cost_weight": 0.1}' (they override dads' own for its envs). Recorded with the run."""
     episode_length: int = 50
-    """Environment steps per episode (time-limit truncation, bootstrapped through)."""
+    """Environment steps per episode (time-limit truncation, bootstrapped through). At most 100,000."""
     num_envs: int = 4
-    """Environments stepped in lockstep, with one batched policy call per step."""
+    """Environments stepped in lockstep, with one batched policy call per step. At most 1,024."""
     global_dims: str = ""
     """Comma-separated observation indices holding global coordinates (hidden from the policy).
     Empty: the environment's declared ones. 'none' (opt-in): hide nothing, so policy and critics
@@ -90,7 +112,8 @@ class TrainConfig:
     skill_type: str = "continuous"
     """Skill prior: 'continuous' (Uniform(-1,1)^D) or 'discrete' (one-hot of D skills)."""
     skill_dim: int = 2
-    """D: dimension of a continuous skill, or number of discrete skills."""
+    """D: dimension of a continuous skill, or number of discrete skills. At most 256 (discrete
+    skills: 128)."""
     resample_prob: float = 0.0
     """Probability per step of drawing a new skill inside an episode (0: one skill per episode)."""
     resample_min_steps: int = 0
@@ -103,13 +126,13 @@ class TrainConfig:
     """With the x-y prior: also feed the (non-global) state to the skill dynamics. False is the
     faithful mode of the released code, q(dxy | z) with no state input."""
     num_experts: int = 4
-    """Gaussian experts in the skill-dynamics mixture."""
+    """Gaussian experts in the skill-dynamics mixture. At most 64."""
     learn_variance: bool = False
     """Learn the experts' std (clipped to [0.3, 10]) instead of the fixed identity covariance."""
     dynamics_lr: float = 3e-4
     """Adam learning rate of the skill dynamics (MBRL: of the ensemble)."""
     dynamics_steps: int = 32
-    """Skill-dynamics gradient steps per iteration (MBRL: the ensemble's)."""
+    """Skill-dynamics gradient steps per iteration (MBRL: the ensemble's). At most 10,000."""
     importance_sampling: bool = False
     """Weight the dynamics loss by clipped pi_now/pi_old ratios (off-DADS)."""
     is_clip: float = 10.0
@@ -139,7 +162,7 @@ class TrainConfig:
 
     # ---- intrinsic reward --------------------------------------------------------------------
     num_alt_skills: int = 100
-    """L: alternative skills per transition for the marginal (continuous skills)."""
+    """L: alternative skills per transition for the marginal (continuous skills). At most 10,000."""
     reward_form: str = "code"
     """'code' (log(L+1) - log(1 + sum exp(clip(dlogq)))) or 'paper' (eq. 6)."""
     reward_dtype: str = "float32"
@@ -154,7 +177,7 @@ class TrainConfig:
     # ---- SAC ---------------------------------------------------------------------------------
     hidden: int = 256
     """Width of the two hidden ReLU layers of policy, critics and skill dynamics (MBRL: of each
-    ensemble member)."""
+    ensemble member). At most 4,096."""
     sac_dtype: str = "float32"
     """Matmul dtype of the policy's and critics' hidden layers (acting and updates): 'float32'
     (exact) or 'bfloat16' (opt-in approximation, float32 accumulation; see docs/benchmarks.md)."""
@@ -175,23 +198,25 @@ class TrainConfig:
     target_entropy_scale: float = 0.5
     """Target entropy = -target_entropy_scale * dim(A) (the released code: 1/2)."""
     agent_steps: int = 64
-    """SAC gradient steps per iteration."""
+    """SAC gradient steps per iteration. At most 10,000."""
     batch_size: int = 256
-    """Batch size of dynamics and SAC updates."""
+    """Batch size of dynamics and SAC updates. At most 16,384."""
 
     # ---- schedule ----------------------------------------------------------------------------
     on_policy: bool = True
     """On-policy DADS (buffer cleared every iteration) or off-policy DADS (FIFO replay)."""
     collect_steps: int = 2000
-    """Environment steps collected per iteration (rounded up to a multiple of num_envs)."""
+    """Environment steps collected per iteration (rounded up to a multiple of num_envs). At most
+    1,000,000."""
     initial_collect_steps: int = 0
-    """Off-policy: steps collected with the untrained policy before the first update."""
+    """Off-policy: steps collected with the untrained policy before the first update. At most
+    10,000,000."""
     buffer_size: int = 10000
-    """Off-policy replay capacity (FIFO)."""
+    """Off-policy replay capacity (FIFO). At most 10,000,000."""
     total_env_steps: int = 100000
     """Stop once this many environment steps are collected, at the end of the iteration that
     reaches them (so the count is rounded up to whole iterations: 3000 with 400-step iterations
-    after 1000 initial steps ends at 3400)."""
+    after 1000 initial steps ends at 3400). At most 1,000,000,000,000."""
     seed: int = 0
     """Seed of everything (environments, networks, skills)."""
 
@@ -199,7 +224,8 @@ class TrainConfig:
     run_dir: str = "runs/default"
     """Directory for config, metrics, TensorBoard events, checkpoints and plots."""
     checkpoint_every: int = 10
-    """Write a checkpoint every this many iterations (and at the end); the newest three are kept."""
+    """Write a checkpoint every this many iterations (and at the end); the newest three are kept.
+    At most 1,000,000."""
     keep_every: int = 0
     """Also keep a checkpoint each time the run passes a multiple of this many env steps (0: none),
     in checkpoints/kept/, outside the rotation: policy, critics, skill model and optimiser states,
@@ -211,7 +237,7 @@ class TrainConfig:
     runs: dads gcrl, mbrl, hierarchical) has not improved by more than 0.02 in this many env steps
     (0: train to the budget); summary.json then says stopped_flat: true."""
     eval_skills: int = 9
-    """Continuous skills: evaluation skills on a grid (rounded down to a square)."""
+    """Continuous skills: evaluation skills on a grid (rounded down to a square). At most 1,024."""
     eval_deterministic: bool = False
     """Evaluate with the policy's mean action (the original evaluates the stochastic policy)."""
     progress: bool = True
@@ -228,10 +254,17 @@ class TrainConfig:
         for name in positive:
             if getattr(self, name) < 1:
                 raise ConfigError(f"--{_flag(name)} must be >= 1, got {getattr(self, name)}")
+        for name, bound in UPPER_BOUNDS.items():
+            if getattr(self, name) > bound:
+                raise ConfigError(f"--{_flag(name)} must be <= {bound:,}, got {getattr(self, name):,}")
         for f in dataclasses.fields(self):  # NaN and inf are never meaningful here
             v = getattr(self, f.name)
             if isinstance(v, float) and not math.isfinite(v):
                 raise ConfigError(f"--{_flag(f.name)} must be a finite number, got {v}")
+            limit = MAX_FLOAT if isinstance(v, float) else MAX_INT if isinstance(v, int) else None
+            if limit is not None and abs(v) > limit:  # what the reader of config.json refuses too
+                raise ConfigError(f"--{_flag(f.name)} is out of range (at most {limit:.0e} in size), "
+                                  f"got {v:.6g}")  # fmt: skip
         for name in ["dynamics_lr", "actor_lr", "critic_lr", "arena_size", "reward_scale"]:
             if not getattr(self, name) > 0:
                 raise ConfigError(f"--{_flag(name)} must be > 0, got {getattr(self, name)}")

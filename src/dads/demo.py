@@ -7,7 +7,6 @@ run leaves."""
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -22,20 +21,38 @@ PLAN_STEPS = 100
 
 
 def run_demo(run_dir: Path, total_env_steps: int | None = None, seed: int = 0) -> dict:
-    from dads.trainer import train
+    """The demo in ``run_dir``. Run again on a previous demo's directory it never deletes it (nor
+    what other commands wrote there, e.g. ``dads plan --run runs/demo``'s ``plans/``): a finished
+    demo run is planned with again, an interrupted one continued from its newest checkpoint, and
+    the demo's own figures and summary are written anew; the line on stdout says which. A
+    different ``--seed`` than the demo run's is refused in one line (delete the directory to
+    start over)."""
+    from dads.config import resume_changes
+    from dads.run_files import load_config_file
+    from dads.trainer import run_state, train, train_to_budget
 
     run_dir = Path(run_dir)
-    if run_dir.exists():
-        if not (run_dir / MARKER).exists():
-            raise ConfigError(f"{run_dir} exists and is not a demo directory; choose another --run-dir")
-        shutil.rmtree(run_dir)  # a previous demo: replace it
     overrides = {"run_dir": str(run_dir), "seed": seed}
     if total_env_steps is not None:
         overrides["total_env_steps"] = total_env_steps
     cfg = preset_config("point-mass", **overrides).validate()
-    run_dir.mkdir(parents=True)
-    write_text(run_dir / MARKER, "written by `dads demo`; safe to delete\n")
-    summary = train(cfg)
+    again = run_dir.exists()
+    if again:
+        if not (run_dir / MARKER).exists():
+            raise ConfigError(f"{run_dir} exists and is not a demo directory; choose another --run-dir")
+        if (run_dir / "config.json").is_file():  # a demo run with other settings is not continued
+            resume_changes(load_config_file(run_dir / "config.json"), cfg,
+                           f"{run_dir} holds a previous demo (delete it to start over)")  # fmt: skip
+    state = run_state(cfg)
+    if again:
+        doing = {"finished": "its run is finished: planning with it again",
+                 "resumable": "continuing its run from the newest checkpoint"}.get(state, "training its run")
+        print(f"dads demo: {run_dir} holds a previous demo (kept; delete it to start over): {doing}")
+    else:
+        run_dir.mkdir(parents=True)
+        write_text(run_dir / MARKER, "written by `dads demo`; safe to delete\n")
+    # a new run (or one stopped before its first checkpoint, which the trainer starts over itself)
+    summary = train(cfg) if state == "new" else train_to_budget(cfg)[1]
     write_bytes(run_dir / "skills.png", read_bytes(run_dir / "plots" / "traces_final.png", MAX_FIGURE_BYTES))
     plan = _plan_quadrants(run_dir, seed)
     text = "\n".join([

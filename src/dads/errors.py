@@ -19,6 +19,35 @@ class NumericsError(RuntimeError):
     checkpoint stays (exit 3)."""
 
 
+class EnvironmentFault(NumericsError):
+    """The environment raised in ``reset`` or ``step``, or returned an observation of the wrong
+    shape, while a run trained: the run stops with one line naming the call and the exception,
+    and its last good checkpoint stays (exit 3, as for non-finite numbers: ``--resume`` once the
+    environment is fixed). See ``env_call``."""
+
+
+def env_call(what: str, call, shape: tuple[int, ...] | None = None):
+    """``call()``, an environment's ``reset`` or ``step`` (``what`` names it), whose result's first
+    item is the observation: an exception it raises, or an observation whose shape is not
+    ``shape``, becomes an ``EnvironmentFault`` (one line; the exception's own traceback is not
+    shown, it is the environment's)."""
+    try:
+        out = call()
+    except NumericsError:
+        raise
+    except Exception as e:
+        text = str(e).strip().splitlines()
+        why = f"{type(e).__name__}: {text[0][:200]}" if text else type(e).__name__
+        raise EnvironmentFault(f"the environment's {what} raised {why}") from None
+    obs = out[0] if isinstance(out, tuple) else out
+    got = getattr(obs, "shape", None)
+    if shape is not None and (got is None or tuple(got) != tuple(shape)):
+        raise EnvironmentFault(f"the environment's {what} returned an observation of shape "
+                               f"{tuple(got) if got is not None else type(obs).__name__}, "
+                               f"expected {tuple(shape)}")  # fmt: skip
+    return out
+
+
 class Interrupted(Exception):
     """SIGINT or SIGTERM stopped a training run at the end of an iteration, after writing its
     checkpoint (``dads.run_dir.stop_on_signals``). One line; ``exit_code`` 130 (SIGINT) or 143
@@ -41,6 +70,7 @@ class DiskFullError(OSError):
     def __init__(self, message: str):
         super().__init__(message)
         self.errno = errno.ENOSPC
+        self.path: str | None = None  # the file being written, when known
 
 
 DISK_FULL_ERRNOS = (errno.ENOSPC, errno.EDQUOT)
@@ -68,7 +98,31 @@ def disk_full(path: str | Path | None, run_dir: str | Path | None = None) -> Dis
     where = Path(run_dir) / "x" if run_dir else Path(path) if path is not None else None
     last = _last_checkpoint(where) if where is not None else None
     if last is None:
-        return DiskFullError(f"no space left on device writing {what}: the run has no checkpoint yet; "
-                             "free space and start it again")  # fmt: skip
-    return DiskFullError(f"no space left on device writing {what}: the last good checkpoint is {last}; "
-                         "free space and --resume")  # fmt: skip
+        err = DiskFullError(f"no space left on device writing {what}: the run has no checkpoint yet; "
+                            "free space and start it again")  # fmt: skip
+    else:
+        err = DiskFullError(f"no space left on device writing {what}: the last good checkpoint is {last}; "
+                            "free space and --resume")  # fmt: skip
+    err.path = None if path is None else str(path)
+    return err
+
+
+OUTPUT_ON_DISK_FULL = {
+    "evaluate": "its previous outputs are kept whole (the new ones are staged and moved in together, "
+                "summary.json last)",
+    "export": "an export into a new or empty --out leaves it empty (written aside, renamed in at the end)",
+}  # fmt: skip
+"""What a command that writes outputs (not a training run) leaves when the disk fills, by command."""
+
+
+def disk_full_output(command: str, path: str | Path | None) -> DiskFullError:
+    """The DiskFullError of a command that writes outputs, not a training run (``dads plan``,
+    ``evaluate``, ``analyze``, ``export``): "no space left on device writing PATH: dads COMMAND
+    stopped; WHAT IT LEFT; free space and run it again". It speaks of the command, never of a run's
+    checkpoint or ``--resume``."""
+    what = str(path) if path is not None else "its outputs"
+    left = OUTPUT_ON_DISK_FULL.get(command, "every file it wrote is whole (written atomically)")
+    err = DiskFullError(f"no space left on device writing {what}: dads {command} stopped; {left}; free space "
+                        f"and run dads {command} again")  # fmt: skip
+    err.path = None if path is None else str(path)
+    return err

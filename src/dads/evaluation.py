@@ -26,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dads.envs import to_env_action, true_next_obs
+from dads.errors import env_call
 from dads.intrinsic_reward import skill_rewards
 from dads.sac import act
 
@@ -54,11 +55,12 @@ def rollout(policy, venv, skills: np.ndarray, steps: int, key: jax.Array, seed: 
     returns env actions. Returns obs (steps+1, n, D) and alive (steps+1, n): False once an
     episode has ended (its later rows repeat the final observation)."""
     n = len(skills)
-    obs, _ = venv.reset(seed=seed)
+    obs, _ = env_call("reset", lambda: venv.reset(seed=seed))  # a raising env: one line (exit 3)
     traj, alive = [obs.copy()], [np.ones(n, bool)]
     live = np.ones(n, bool)
     for k in jax.random.split(key, steps):
-        nxt, _, term, trunc, info = venv.step(np.asarray(policy(obs, skills, k)))
+        action = np.asarray(policy(obs, skills, k))
+        nxt, _, term, trunc, info = env_call("step", lambda a=action: venv.step(a), obs.shape)
         done = term | trunc
         shown = true_next_obs(nxt, done, info)
         shown[~live] = traj[-1][~live]

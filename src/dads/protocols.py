@@ -22,10 +22,13 @@ run (``--keep-every``) and the newest one, and writes the curve in ``RUN/eval/al
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import os
+import shutil
+import uuid
 import warnings
 from collections.abc import Callable
 from pathlib import Path
@@ -83,9 +86,43 @@ def evaluate_protocol(run: LoadedRun, protocol: str, out_dir: Path,
                       rewards: tuple[str, ...] = ("dense", "sparse"), seeds: tuple[int, ...] = (0, 1, 2),
                       steps: int = 200, scale: float = 1.0, random_baseline: bool = False,
                       num_random: int = 20, min_distance: float = 0.0) -> dict:  # fmt: skip
-    """Run a protocol; writes the outputs listed in the module docstring and returns the summary."""
+    """Run a protocol; writes the outputs listed in the module docstring and returns the summary.
+    They are written together (``_staged``): a failure (a full disk, a kill) leaves the previous
+    evaluation's outputs in ``out_dir`` whole, never new ones beside old ones."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    with _staged(out_dir) as stage:
+        return _evaluate_protocol(run, protocol, stage, rewards, seeds, steps, scale, random_baseline,
+                                  num_random, min_distance)  # fmt: skip
+
+
+@contextlib.contextmanager
+def _staged(out_dir: Path):
+    """A new staging directory in ``out_dir`` for one evaluation's outputs, each written there
+    atomically; on success they are renamed into ``out_dir`` (summary.json last: renames take no
+    space, so a full disk stops an evaluation before any of its outputs is moved in) and the stage
+    is removed; on any failure the stage is removed and ``out_dir`` keeps what it had."""
+    stage = out_dir / f".evaluate.{uuid.uuid4().hex[:12]}.tmp"
+    stage.mkdir()
+    try:
+        yield stage
+        names = sorted((p.name for p in stage.iterdir()), key=lambda n: n == "summary.json")
+        for name in names:
+            os.replace(stage / name, out_dir / name)  # a link at the destination is replaced
+    except OSError as e:  # name the output, not its staged copy (the disk-full line)
+        staged = getattr(e, "path", None) or e.filename
+        if isinstance(staged, str) and Path(staged).parent == stage:
+            if hasattr(e, "path"):
+                e.path = str(out_dir / Path(staged).name)
+            else:
+                e.filename = str(out_dir / Path(staged).name)
+        raise
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
+def _evaluate_protocol(run: LoadedRun, protocol: str, stage: Path, rewards, seeds, steps, scale,
+                       random_baseline, num_random, min_distance) -> dict:  # fmt: skip
     goals = goal_set(protocol, num_random=num_random, min_distance=min_distance) * scale
     cfg = run.models.cfg
     method = method_for(cfg)
@@ -109,7 +146,7 @@ def evaluate_protocol(run: LoadedRun, protocol: str, out_dir: Path,
                                  "goal_x": g[0], "goal_y": g[1],
                                  "goal_distance": float(np.linalg.norm(g)), **m})  # fmt: skip
                 if seed == seeds[0]:
-                    plot_navigation(res.positions, goals, out_dir / f"trajectories_{reward}_{mode}.png",
+                    plot_navigation(res.positions, goals, stage / f"trajectories_{reward}_{mode}.png",
                                     f"{protocol}, {reward} reward, {mode} (seed {seed})",
                                     REACH_RADIUS, arena=arena)  # fmt: skip
     reach = skills_reach(run, steps, seed=seeds[0])  # None: a run with no skills
@@ -117,7 +154,7 @@ def evaluate_protocol(run: LoadedRun, protocol: str, out_dir: Path,
     if speed is not None:
         for r in rows:
             r["delta_floor"] = speed_floor_delta(r["goal_distance"], speed, steps)
-    write_csv(out_dir / "episodes.csv", list(rows[0]), rows)
+    write_csv(stage / "episodes.csv", list(rows[0]), rows)
     summary = {"protocol": protocol, "steps": steps, "scale": scale, "seeds": list(seeds),
                "goals": goals.tolist(), "results": {}}  # fmt: skip
     if reach is not None:
@@ -129,8 +166,8 @@ def evaluate_protocol(run: LoadedRun, protocol: str, out_dir: Path,
             if speed is not None:
                 summary["results"][f"{reward}/{mode}"]["delta_floor"] = float(np.mean([r["delta_floor"]
                                                                                        for r in sel]))
-    write_text(out_dir / "summary.json", dumps(summary, indent=2))
-    _delta_vs_distance(rows, out_dir)
+    _delta_vs_distance(rows, stage)
+    write_text(stage / "summary.json", dumps(summary, indent=2))
     return summary
 
 

@@ -18,7 +18,7 @@ import typing
 from pathlib import Path
 from typing import Any
 
-from dads.config import TrainConfig
+from dads.config import MAX_FLOAT, MAX_INT, TrainConfig
 from dads.errors import ConfigError
 from dads.safe_io import UnsafeFile, read_bytes
 
@@ -26,10 +26,8 @@ __all__ = ["ENV_SPEC_KEYS", "MAX_FILE_BYTES", "load_config_file", "load_env_spec
 
 MAX_FILE_BYTES = 1 << 20
 """A run's JSON files are a few KB; anything over 1 MiB is not one of them."""
-MAX_INT = 2**53
-"""No integer setting comes near this (exact in float64, far inside int64): beyond it is damage."""
-MAX_FLOAT = 1e15
-"""No real-valued setting (rates, scales, the arena) comes near this; 1e308 would overflow float32."""
+# MAX_INT, MAX_FLOAT: config's, the bounds ``TrainConfig.validate`` checks too, so that every config a
+# run starts with is read back (its size flags are bounded far below them: ``config.UPPER_BOUNDS``)
 ENV_SPEC_KEYS = ("name", "obs_dim", "act_dim", "global_dims", "xy_dims")
 MAX_DIM = 1 << 20
 

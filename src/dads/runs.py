@@ -22,6 +22,8 @@ from __future__ import annotations
 import functools
 import json
 import re
+import shutil
+import uuid
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, fields
@@ -212,11 +214,6 @@ class LoadedRun:
     (DIAYN), ensemble (MBRL), None (hierarchical, GCRL)."""
     meta: dict[str, Any]
 
-    @property
-    def dynamics_state(self) -> Any:
-        """The former name of ``skill_state`` (kept for readers of earlier code)."""
-        return self.skill_state
-
 
 MODEL_FILE = "model.npz"
 
@@ -245,7 +242,29 @@ def export_run(run_dir: str | Path, out_dir: str | Path, checkpoint: str | Path 
     if held:
         raise ConfigError(f"{out_dir} holds a run ({held}): an export never writes into a run directory")
     run = run if run is not None else load_run(run_dir, checkpoint)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    # into a new or empty out_dir: written aside and renamed in at the end, so that a failure (a
+    # full disk, a kill) leaves no partial export that a retry would refuse as not empty
+    empty = out_dir.is_dir() and not any(out_dir.iterdir())
+    fresh = not out_dir.is_symlink() and (empty or not out_dir.exists())
+    if not fresh:  # --force into a non-empty one: each file replaced whole, config.json last
+        _export_into(run_dir, out_dir, out_dir, checkpoint, run)
+        return out_dir / MODEL_FILE
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    aside = out_dir.with_name(f".{out_dir.name}.{uuid.uuid4().hex[:12]}.export.tmp")
+    aside.mkdir()
+    try:
+        _export_into(run_dir, out_dir, aside, checkpoint, run)
+        aside.rename(out_dir)  # over an empty directory too (rename(2))
+    except BaseException:
+        shutil.rmtree(aside, ignore_errors=True)
+        raise
+    return out_dir / MODEL_FILE
+
+
+def _export_into(run_dir: Path, out_dir: Path, work: Path, checkpoint: str | Path | None,
+                 run: LoadedRun) -> None:  # fmt: skip
+    """The files of an export of ``run`` into ``work`` (``out_dir`` itself, or the directory renamed
+    to it at the end), naming ``out_dir`` as their run directory."""
     # a checkpoint along the run: its metrics up to its own iteration, and not the run's summary
     # copied as bytes read through the one reader (a regular file of bounded size: a symlink or a
     # FIFO there is not copied) and written by the one writer (a link in out_dir is replaced)
@@ -258,9 +277,9 @@ def export_run(run_dir: str | Path, out_dir: str | Path, checkpoint: str | Path 
         except safe_io.UnsafeFile as e:
             warnings.warn(f"not exported: {e}", stacklevel=2)
             continue
-        _checkpoints.atomic_write_bytes(out_dir / name, lambda f, data=data: f.write(data))
-    if checkpoint is not None and (out_dir / "metrics.csv").is_file():
-        truncate_metrics(out_dir, int(run.meta["iteration"]))
+        _checkpoints.atomic_write_bytes(work / name, lambda f, data=data: f.write(data))
+    if checkpoint is not None and (work / "metrics.csv").is_file():
+        truncate_metrics(work, int(run.meta["iteration"]))
     tree = _inference_tree(run.models, run.sac_state, run.skill_state)
     meta = {k: run.meta[k] for k in ("iteration", "env_steps", "episodes") if k in run.meta}
     config = run.meta.get("config")
@@ -268,14 +287,13 @@ def export_run(run_dir: str | Path, out_dir: str | Path, checkpoint: str | Path 
         config = {**config, "run_dir": str(out_dir)}
     source = str(run_dir) if checkpoint is None else str(Path(checkpoint))
     meta.update(config=config, env_spec=run.meta.get("env_spec"), exported_from=source)
-    _checkpoints.save(out_dir / MODEL_FILE, tree, meta)
+    _checkpoints.save(work / MODEL_FILE, tree, meta)
     # config.json, which makes the directory a run (``holds_run``), last and atomically: an export
     # stopped before this line leaves no half run. It names its own directory, not the one it was
     # trained in (maybe on another machine).
     saved = json.loads(safe_io.read_text(run_dir / "config.json", MAX_FILE_BYTES))  # load_run checked it
     text = dumps({**saved, "run_dir": str(out_dir)}, sort_keys=True).encode()
-    _checkpoints.atomic_write_bytes(out_dir / "config.json", lambda f: f.write(text))
-    return out_dir / MODEL_FILE
+    _checkpoints.atomic_write_bytes(work / "config.json", lambda f: f.write(text))
 
 
 def model_file(run_dir: str | Path) -> Path | None:

@@ -28,8 +28,10 @@ import math
 import os
 import re
 import shutil
+import signal
 import socket
 import sys
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -280,12 +282,19 @@ def run_sweep(sweep: Sweep, address: str | None = None, cpus_per_trial: float = 
         return result
     try:
         os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+        os.environ["TUNE_DISABLE_SIGINT_HANDLER"] = "1"  # ours (_stop_on_signals): exit 130, Ray shut down
         import ray
         from ray import tune
     except ImportError:
         raise ConfigError(MISSING_RAY) from None
 
-    _connect(ray, address)
+    reaper = _start_reaper()  # before ray.init: whatever Ray starts here dies with this process
+    try:
+        _connect(ray, address)
+    except BaseException:
+        _stop_reaper(reaper)
+        raise
+    previous, stopped = _stop_on_signals(sweep.run_dir)  # after ray.init, which sets its own SIGTERM handler
     try:
         have = ray.cluster_resources()
         for kind, want in (("CPU", cpus_per_trial), ("GPU", gpus_per_trial)):
@@ -294,6 +303,13 @@ def run_sweep(sweep: Sweep, address: str | None = None, cpus_per_trial: float = 
                                   f"{have.get(kind, 0):g} {kind}s")  # fmt: skip
         write_spec()
         by_name = {t.name: t for t in todo}
+
+        class Signalled(tune.Stopper):  # every trial ends at its next step once a signal came
+            def __call__(self, trial_id, result):
+                return "signum" in stopped
+
+            def stop_all(self):
+                return "signum" in stopped
 
         class Progress(tune.Callback):
             def on_trial_start(self, iteration, trials, trial, **info):
@@ -317,10 +333,11 @@ def run_sweep(sweep: Sweep, address: str | None = None, cpus_per_trial: float = 
                                         trial_dirname_creator=lambda tr: tr.config["trial"]["name"]),
             run_config=tune.RunConfig(name=TUNE_DIR, storage_path=str(sweep.run_dir.absolute()), verbose=0,
                                       failure_config=tune.FailureConfig(max_failures=max_failures),
-                                      callbacks=[Progress()]),
+                                      callbacks=[Progress()], stop=Signalled()),
         )  # fmt: skip
         with contextlib.redirect_stdout(sys.stderr):  # Tune's own messages; stdout stays the caller's
             results = tuner.fit()
+        check_stopped(stopped, sweep.run_dir)
         for r in results:
             name = r.config["trial"]["name"]
             if r.error is not None or run_state(by_name[name].cfg) != "finished":
@@ -331,8 +348,104 @@ def run_sweep(sweep: Sweep, address: str | None = None, cpus_per_trial: float = 
             else:
                 result["trained"].append(name)
     finally:
-        ray.shutdown()
+        ray.shutdown()  # every Ray process this sweep started (raylet, GCS, agents, workers) ends here
+        _stop_reaper(reaper)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
     return result
+
+
+_REAPER = r"""
+import os, select, signal, sys
+driver, me, seen = os.getppid(), os.getpid(), {}
+def start(pid):
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[19]
+    except OSError:
+        return None
+def scan():
+    parent = {}
+    for name in os.listdir("/proc"):
+        if name.isdigit():
+            try:
+                with open(f"/proc/{name}/stat") as f:
+                    parent[int(name)] = int(f.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                pass
+    for pid in parent:
+        p, hops = pid, 0
+        while p in parent and p != driver and hops < 64:
+            p, hops = parent[p], hops + 1
+        if p == driver and pid not in (driver, me) and pid not in seen:
+            seen[pid] = start(pid)
+while True:
+    if select.select([sys.stdin], [], [], 0.5)[0] and not os.read(sys.stdin.fileno(), 1):
+        break  # the driver closed its end: it ended, normally or killed
+    scan()
+for pid, t in seen.items():
+    if t is not None and start(pid) == t:  # still the same process (no pid reused)
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
+"""
+"""The reaper's program (``_start_reaper``): every 0.5 s it records the descendants of the sweep's
+process (the Ray processes ``ray.init`` starts: raylet, GCS, DashboardAgent, RuntimeEnvAgent,
+workers); when that process ends, however (its end of a pipe closes, even on SIGKILL), it
+SIGKILLs each of them still alive. Linux (/proc); elsewhere it does nothing."""
+
+
+def _start_reaper():
+    """The reaper process of this sweep (``_REAPER``), or None where there is no /proc."""
+    import subprocess
+
+    if not os.path.isdir("/proc/self"):
+        return None
+    return subprocess.Popen([sys.executable, "-S", "-c", _REAPER], stdin=subprocess.PIPE,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+
+
+def _stop_reaper(reaper) -> None:
+    """Close the reaper's pipe (it kills what Ray left, then exits) and wait for it."""
+    if reaper is None:
+        return
+    with contextlib.suppress(OSError):
+        reaper.stdin.close()
+    with contextlib.suppress(Exception):
+        reaper.wait(timeout=10)
+
+
+def _stop_on_signals(run_dir: Path) -> tuple[dict, dict]:
+    """SIGINT and SIGTERM stop the sweep: the handler only records the signal (raising inside Ray's
+    C calls would tear them: a SystemError); Tune's stopper (``Signalled`` in ``run_sweep``) then
+    ends every trial at its next step, ``fit`` returns, and ``check_stopped`` raises ``Interrupted``
+    (exit 130 / 143, one line) before ``run_sweep``'s ``finally`` shuts Ray down, so no Ray process
+    stays. Tune's own SIGINT handler (a graceful stop reported as failed trials, exit 1) is turned
+    off (``TUNE_DISABLE_SIGINT_HANDLER``). Each trial keeps its checkpoints: the same command again
+    continues them. A second signal takes the default action (the process ends at once). Returns
+    (the handlers replaced: none outside the main thread, the record {"signum": N})."""
+    got: dict = {}
+    if threading.current_thread() is not threading.main_thread():
+        return {}, got
+
+    def stop(signum, frame):
+        got.setdefault("signum", signum)
+        for s in (signal.SIGINT, signal.SIGTERM):  # a second signal: at once
+            signal.signal(s, signal.SIG_DFL if s == signal.SIGTERM else signal.default_int_handler)
+
+    return {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}, got
+
+
+def check_stopped(got: dict, run_dir: Path) -> None:
+    """``Interrupted`` when ``_stop_on_signals`` recorded a signal."""
+    from dads.errors import Interrupted
+
+    if "signum" in got:
+        signum = got["signum"]
+        raise Interrupted(f"interrupted ({signal.Signals(signum).name}): the sweep stopped and Ray was shut "
+                          f"down; each trial keeps its checkpoints: run the same dads sweep command again "
+                          f"to continue ({run_dir})", {signal.SIGINT: 130}.get(signum, 143))  # fmt: skip
 
 
 # ---- the report -------------------------------------------------------------------------------

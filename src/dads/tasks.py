@@ -26,6 +26,16 @@ from flax import struct
 REACH_RADIUS = 1.5
 """Distance at which a goal counts as reached (steps-to-goal, success; the unit sparse reward)."""
 
+MAX_GOALS = 1_000
+"""The most goals one navigation call (``zero_shot.navigate``, ``dads evaluate --num-random``) takes:
+one episode (an environment) per goal at once; the paper's protocols have 4 to 48, random-goals 20
+by default."""
+MAX_STEPS = 100_000
+"""The most steps of a navigation episode (``dads plan/evaluate --steps``): ``--episode-length``'s
+bound (``config.UPPER_BOUNDS``)."""
+MAX_SEEDS = 1_000
+"""The most seeds per goal of ``dads evaluate --seeds``."""
+
 SPARSE_REWARDS = {"released": (2.0, 5.0, True), "unit": (REACH_RADIUS, 1.0, False)}
 """Sparse planning rewards by name: (radius, weight, strict <). 'released': 5 * 1[d < 2]
 (dads_off.py); 'unit': 1[d <= 1.5]."""

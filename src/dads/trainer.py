@@ -25,7 +25,6 @@ to it by ``train``.
 from __future__ import annotations
 
 import contextlib
-import os
 import shutil
 import time
 from collections.abc import Callable
@@ -151,10 +150,6 @@ EVAL_SUMMARY = ("eval_reward", "eval_distinctness", "eval_prediction_error", "ev
                 "eval_final_distance", "eval_coverage", "eval_speed")
 """The evaluation metrics of the last row that summary.json repeats (those the method has)."""
 
-FAULT_ENV = "DADS_INJECT_NAN"
-"""Test hook: set to an iteration number to poison that iteration's dynamics batch with NaN."""
-
-
 def train(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], None] | None = None
           ) -> dict[str, Any]:  # fmt: skip
     """Train a run as ``cfg`` says; returns the summary also written to summary.json.
@@ -269,7 +264,6 @@ def _train(cfg: TrainConfig, method: Method, resume: bool, stack: contextlib.Exi
 
     logger = MetricsLogger(run_dir, columns=list(method.columns), on_row=on_row)
     stack.callback(logger.close)
-    fault_at = int(os.environ.get(FAULT_ENV, "0") or 0)
     bar = tqdm(total=cfg.total_env_steps, initial=min(env_steps, cfg.total_env_steps), unit="step",
                disable=not cfg.progress, dynamic_ncols=True, mininterval=1.0)  # fmt: skip
     stack.callback(bar.close)
@@ -290,8 +284,6 @@ def _train(cfg: TrainConfig, method: Method, resume: bool, stack: contextlib.Exi
             traj = collect(cfg.collect_steps, k_col)  # 1. collect
             if phases.dynamics is not None:  # 2. fit the skill model (a task-reward method has none)
                 batches = buffer.sample(sample_rng, cfg.dynamics_steps, cfg.batch_size)
-                if iteration == fault_at:
-                    batches["next_obs"][:] = np.nan
                 new_skill, dinfo = phases.dynamics(skill_state, sac_state.actor, batches)
             else:
                 new_skill, dinfo = skill_state, {}

@@ -22,7 +22,7 @@ from dads.planning import MPPIConfig
 from dads.runs import LoadedRun
 from dads.skill_planner import SkillPlanner, planner_defaults  # noqa: F401 - planner_defaults re-exported
 from dads.skill_set import Skills
-from dads.tasks import REACH_RADIUS, navigation_metrics
+from dads.tasks import MAX_GOALS, REACH_RADIUS, navigation_metrics
 
 
 def rollout_run(run: LoadedRun, skills: np.ndarray, steps: int, seed: int = 0,
@@ -140,6 +140,8 @@ def navigate(run: LoadedRun, goals: np.ndarray, sparse: bool = False, planner: M
     nav = method_for(run.models.cfg).navigator
     if isinstance(nav, str):
         raise ConfigError(f"this is {nav}")
+    if np.size(goals) > 2 * MAX_GOALS:  # one environment per goal, all at once
+        raise ConfigError(f"at most {MAX_GOALS:,} goals at once, got {np.size(goals) // 2:,}")
     return nav(run, goals, sparse=sparse, planner=planner, steps=steps, seed=seed,
                deterministic=deterministic, make_task=make_task, render=render,
                random_skills=random_skills, sparse_reward=sparse_reward)

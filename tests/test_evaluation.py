@@ -470,3 +470,21 @@ def test_a_checkpoint_that_is_not_the_runs_is_refused(kept_run, tmp_path, capsys
     ):
         assert refused(capsys, needle, *map(str, argv))
     assert not (tmp_path / "e").exists()
+
+
+def test_an_evaluation_reports_its_own_spread_over_planning_seeds():
+    from dads.protocols import aggregate
+    from dads.statistics import mean_ci
+
+    # two goals per seed; the seeds' means are 0.3, 0.5 and 0.9 (by hand)
+    deltas = {0: (0.2, 0.4), 1: (0.5, 0.5), 2: (0.8, 1.0)}
+    rows = [{"seed": s, "delta": d, "steps_to_goal": float("nan"), "final_distance": 1.0, "success": 0.0,
+             "reached": 0.0, "final_success": 0.0} for s, ds in deltas.items() for d in ds]  # fmt: skip
+    out = aggregate(rows)["delta"]
+    assert out["seed_means"] == pytest.approx([0.3, 0.5, 0.9])
+    assert out["mean"] == pytest.approx(1.7 / 3)
+    _, lo, hi = mean_ci(np.array([0.3, 0.5, 0.9]))
+    assert out["ci95"] == pytest.approx([float(lo), float(hi)]) and 0.3 <= lo < hi <= 0.9
+    assert out["half_width"] == pytest.approx((hi - lo) / 2)
+    one = aggregate([r for r in rows if r["seed"] == 0])["delta"]
+    assert one["seed_means"] == pytest.approx([0.3]) and np.isnan(one["half_width"])  # no interval from 1 seed

@@ -42,6 +42,7 @@ from dads.metrics import MAX_METRICS_BYTES
 from dads.plots import plot_along_curve, plot_navigation, plot_points
 from dads.runs import CKPT_RE, LoadedRun, checkpoint_dir, list_checkpoints, list_kept, load_run
 from dads.safe_io import read_text, write_csv, write_text
+from dads.statistics import MIN_CI_SEEDS, mean_ci
 from dads.tasks import REACH_RADIUS, speed_floor_delta
 from dads.zero_shot import navigate, skills_reach
 
@@ -72,13 +73,24 @@ def goal_set(protocol: str, num_random: int = 20, directions: int = 8,
 
 
 def aggregate(rows: list[dict]) -> dict[str, dict[str, float]]:
-    """Mean and std of each metric over rows (steps_to_goal over the episodes that reached)."""
+    """Per metric over rows (steps_to_goal over the episodes that reached): the mean and std over
+    episodes, and the evaluation's own spread: the mean of each planning seed's episodes
+    (``seed_means``) and the 95% bootstrap interval of their mean over seeds (``ci95``,
+    ``dads.statistics.mean_ci``; ``half_width``, half its width). Two evaluations of the same
+    weights whose intervals overlap differ by no more than their planning seeds explain."""
     out = {}
     for m in METRICS:
         v = np.array([r[m] for r in rows], float)
         v = v[np.isfinite(v)]
         out[m] = {"mean": float(v.mean()) if len(v) else float("nan"),
                   "std": float(v.std()) if len(v) else float("nan"), "n": int(len(v))}  # fmt: skip
+        seeds = sorted({r["seed"] for r in rows if "seed" in r})
+        per_seed = [np.array([r[m] for r in rows if r.get("seed") == s], float) for s in seeds]
+        means = np.array([x[np.isfinite(x)].mean() for x in per_seed if np.isfinite(x).any()])
+        if len(means):
+            _, lo, hi = mean_ci(means, MIN_CI_SEEDS)
+            out[m].update(seed_means=[float(x) for x in means], ci95=[float(lo), float(hi)],
+                          half_width=float((hi - lo) / 2))  # NaN (JSON null) below MIN_CI_SEEDS seeds
     return out
 
 

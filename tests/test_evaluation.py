@@ -487,4 +487,4 @@ def test_an_evaluation_reports_its_own_spread_over_planning_seeds():
     assert out["ci95"] == pytest.approx([float(lo), float(hi)]) and 0.3 <= lo < hi <= 0.9
     assert out["half_width"] == pytest.approx((hi - lo) / 2)
     one = aggregate([r for r in rows if r["seed"] == 0])["delta"]
-    assert one["seed_means"] == pytest.approx([0.3]) and np.isnan(one["half_width"])  # no interval from 1 seed
+    assert one["seed_means"] == pytest.approx([0.3]) and np.isnan(one["half_width"])  # 1 seed: no interval

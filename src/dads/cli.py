@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import os
 import re
 import sys
@@ -521,81 +520,24 @@ def _reachable(cfg: dict, goals, what: str) -> None:
 
 
 def cmd_plan(ns: argparse.Namespace) -> int:
-    from dads.tasks import parse_goal
+    from dads.tasks import MAX_STEPS, parse_goal
 
     try:
         goal = parse_goal(ns.goal)
     except ValueError as e:
         raise ConfigError(str(e)) from None
-    from dads.tasks import MAX_STEPS
-
     _positive("steps", ns.steps, MAX_STEPS)
     saved = _peek(ns.run)
     _can_plan(ns.run, saved)
     _reachable(saved, [goal], f"--goal {ns.goal}")
     out = Path(ns.out or _out_base(ns) / "plans")
     _writable(out)
-    run = _load(ns.run)
-    from dads.plots import plot_navigation
-    from dads.tasks import REACH_RADIUS
-    from dads.zero_shot import navigate
+    from dads.zero_shot import plan
 
-    res = navigate(run, [goal], sparse=ns.sparse, steps=ns.steps, seed=ns.seed,
-                   deterministic=ns.deterministic, render=ns.video,
-                   sparse_reward=ns.sparse_reward)  # fmt: skip
-    reward = ("sparse" if ns.sparse_reward == "released" else "sparse-unit") if ns.sparse else "dense"
-    own_reward = method_for(run.models.cfg).own_reward
-    if own_reward is not None:  # a policy trained for one reward
-        reward = own_reward(run.models.cfg)
-    stem = _new_stem(out, f"plan_{goal[0]:g}_{goal[1]:g}_{reward}")  # never over a previous plan
-    arena = run.models.cfg.arena_size if run.models.cfg.env == "point-mass" else None
-    plot_navigation(res.positions, res.goals, out / f"{stem}.png",
-                    f"goal {goal}, {reward} reward, Delta={res.metrics[0]['delta']:.3f}",
-                    REACH_RADIUS, arena=arena)  # fmt: skip
-    report = {"goal": list(goal), "reward": reward, **res.metrics[0], "figure": str(out / f"{stem}.png")}
-    from dads.jax_cache import memo
-    from dads.runs import model_file
-    from dads.tasks import speed_floor_delta
-    from dads.zero_shot import skills_speed
-
-    model = model_file(ns.run)  # the checkpoint planned with: its skills' speed is remembered per file
-    stat = model.stat() if model is not None else None
-    key = {"skills_speed": str(model.resolve()) if model else ns.run, "steps": ns.steps, "seed": ns.seed,
-           "mtime_ns": stat and stat.st_mtime_ns, "size": stat and stat.st_size,
-           "deterministic": ns.deterministic}
-    speed = memo(key, lambda: skills_speed(run, ns.steps, seed=ns.seed,
-                                           deterministic=ns.deterministic))  # None: no skills
-    if speed is not None:  # the Delta of a straight run to the goal at the skills' median speed
-        report["median_speed"] = speed
-        report["delta_floor"] = speed_floor_delta(math.hypot(*goal), speed, ns.steps)
-    if ns.video:
-        from dads.video import compose, write_mp4
-
-        frames = compose(res.frames, res.positions[:, 0], res.goals[0], res.skills[:, 0], res.skill_steps,
-                         top_view=arena is None, reach=REACH_RADIUS)  # fmt: skip
-        report["video"] = str(write_mp4(frames, out / f"{stem}.mp4"))
-    from dads.safe_io import write_text
-
-    write_text(out / f"{stem}.json", dumps(report, indent=2))  # atomic, never through a link
+    report = plan(_load(ns.run), goal, out, sparse=ns.sparse, sparse_reward=ns.sparse_reward, steps=ns.steps,
+                  seed=ns.seed, deterministic=ns.deterministic, video=ns.video, run_dir=ns.run)  # fmt: skip
     print(dumps(report, indent=2))
     return 0
-
-
-def _new_stem(out: Path, stem: str) -> str:
-    """``stem``, or when a previous plan has written any of its files in ``out`` (.json, .png,
-    .mp4), the first free ``stem-2``, ``stem-3``, ... (said in one line on stderr; the report on
-    stdout names the files): a plan never overwrites an earlier one."""
-    def taken(s: str) -> bool:
-        paths = [out / f"{s}{ext}" for ext in (".json", ".png", ".mp4")]
-        return any(os.path.lexists(p) and not os.path.islink(p) for p in paths)  # a link is no plan
-
-    if not taken(stem):
-        return stem
-    n = 2
-    while taken(f"{stem}-{n}"):
-        n += 1
-    print(f"dads plan: {out / stem}.json exists (kept): this plan is {out / stem}-{n}.json", file=sys.stderr)
-    return f"{stem}-{n}"
 
 
 def cmd_evaluate(ns: argparse.Namespace) -> int:

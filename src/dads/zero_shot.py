@@ -7,8 +7,12 @@ that plans for every goal at once (MPPI vmapped over goals, K candidates each).
 
 from __future__ import annotations
 
+import math
+import os
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -206,3 +210,86 @@ def navigate_skills(
     metrics = [navigation_metrics(positions_arr[1:, i], goals[i], REACH_RADIUS) for i in range(n)]
     return NavigationResult(goals, positions_arr, np.stack(chosen), metrics, frames or None,
                             agent.config.skill_steps)  # fmt: skip
+
+
+def new_stem(out: Path, stem: str) -> str:
+    """``stem``, or when a previous plan has written any of its files in ``out`` (.json, .png,
+    .mp4), the first free ``stem-2``, ``stem-3``, ... (said in one line on stderr; the report
+    names the files): a plan never overwrites an earlier one."""
+    def taken(s: str) -> bool:
+        paths = [out / f"{s}{ext}" for ext in (".json", ".png", ".mp4")]
+        return any(os.path.lexists(p) and not os.path.islink(p) for p in paths)  # a link is no plan
+
+    if not taken(stem):
+        return stem
+    n = 2
+    while taken(f"{stem}-{n}"):
+        n += 1
+    print(f"dads plan: {out / stem}.json exists (kept): this plan is {out / stem}-{n}.json", file=sys.stderr)
+    return f"{stem}-{n}"
+
+
+def plan(run: LoadedRun, goal, out_dir: str | Path, sparse: bool = False, sparse_reward: str = "released",
+         steps: int = 200, seed: int = 0, deterministic: bool = False, video: bool = False,
+         run_dir: str | Path | None = None) -> dict:  # fmt: skip
+    """One episode towards ``goal`` as ``dads plan`` runs it: ``navigate``, then in ``out_dir`` the
+    figure ``plan_X_Y_REWARD.png``, the report ``.json`` (the goal, the reward, the metrics of
+    ``dads.tasks.navigation_metrics``, and for skills their ``median_speed`` and ``delta_floor``,
+    the Delta of a straight run at that speed: a reference, not a bound) and with ``video`` an
+    MP4. Earlier plans are kept (``new_stem``).
+
+    Args:
+        run: the loaded run (``dads.runs.load_run``).
+        goal: (x, y).
+        out_dir: where the files go (created).
+        sparse, sparse_reward, steps, seed, deterministic: as ``navigate``.
+        video: also write an MP4 of the episode.
+        run_dir: the run's directory, whose model file keys the remembered skills' speed.
+    Returns:
+        The report also written as JSON.
+    """
+    from dads.jax_cache import memo
+    from dads.plots import plot_navigation
+    from dads.runs import model_file
+    from dads.safe_io import write_text
+    from dads.tasks import arena_refusal, speed_floor_delta
+
+    cfg = run.models.cfg
+    goal = tuple(float(v) for v in goal)
+    why = arena_refusal([goal], cfg.env, cfg.arena_size)
+    if why is not None:
+        raise ConfigError(f"goal {goal}: {why}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    res = navigate(run, [goal], sparse=sparse, steps=steps, seed=seed, deterministic=deterministic,
+                   render=video, sparse_reward=sparse_reward)  # fmt: skip
+    reward = ("sparse" if sparse_reward == "released" else "sparse-unit") if sparse else "dense"
+    own_reward = method_for(cfg).own_reward
+    if own_reward is not None:  # a policy trained for one reward
+        reward = own_reward(cfg)
+    stem = new_stem(out, f"plan_{goal[0]:g}_{goal[1]:g}_{reward}")  # never over a previous plan
+    arena = cfg.arena_size if cfg.env == "point-mass" else None
+    plot_navigation(res.positions, res.goals, out / f"{stem}.png",
+                    f"goal {goal}, {reward} reward, Delta={res.metrics[0]['delta']:.3f}",
+                    REACH_RADIUS, arena=arena)  # fmt: skip
+    report = {"goal": list(goal), "reward": reward, **res.metrics[0], "figure": str(out / f"{stem}.png")}
+    model = model_file(run_dir) if run_dir is not None else None  # its skills' speed is remembered per file
+    stat = model.stat() if model is not None else None
+    key = {"skills_speed": str(model.resolve()) if model else str(run_dir), "steps": steps, "seed": seed,
+           "mtime_ns": stat and stat.st_mtime_ns, "size": stat and stat.st_size,
+           "deterministic": deterministic}
+    compute = lambda: skills_speed(run, steps, seed=seed, deterministic=deterministic)  # noqa: E731
+    speed = memo(key, compute) if model is not None else compute()  # None: no skills
+    if speed is not None:  # the Delta of a straight run to the goal at the skills' median speed
+        report["median_speed"] = speed
+        report["delta_floor"] = speed_floor_delta(math.hypot(*goal), speed, steps)
+    if video:
+        from dads.video import compose, write_mp4
+
+        frames = compose(res.frames, res.positions[:, 0], res.goals[0], res.skills[:, 0], res.skill_steps,
+                         top_view=arena is None, reach=REACH_RADIUS)  # fmt: skip
+        report["video"] = str(write_mp4(frames, out / f"{stem}.mp4"))
+    from dads.jsonio import dumps
+
+    write_text(out / f"{stem}.json", dumps(report, indent=2))  # atomic, never through a link
+    return report

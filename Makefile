@@ -70,3 +70,10 @@ bench: $(BENCH_VENV)/.installed
 
 clean:
 	rm -rf $(VENV) $(BENCH_VENV) runs site .pytest_cache
+
+# The multi-node Ray tests (pytest marker `cluster`, deselected by default in pyproject.toml's
+# addopts, so not in `make test`): a two-node Ray cluster on this machine, a node lost mid-trial
+# (docs/sweeps.md, on a Ray cluster).
+.PHONY: cluster-test
+cluster-test: $(STAMP)
+	$(PY) -m pytest -m cluster -q --durations=5

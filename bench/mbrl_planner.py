@@ -70,13 +70,13 @@ def latency() -> list[dict]:
     rows = []
     for k, r in ((64, 2), (32, 2), (128, 3)):
         cfg = mbrl.mbrl_config("ant", "random", plan_candidates=k, plan_refinements=r)
-        base = Ensemble(29, 8, tuple(range(2, 29)), cfg.ensemble_size, cfg.hidden)
+        base = Ensemble(29, 8, tuple(range(2, 29)), cfg.method.ensemble_size, cfg.hidden)
         state = base.init(jax.random.PRNGKey(0))
         for envs in (1, 5):
             keys = jax.random.split(jax.random.PRNGKey(1), envs)
-            means = jnp.zeros((envs, cfg.plan_horizon, 8))
+            means = jnp.zeros((envs, cfg.method.plan_horizon, 8))
             obs, goals = jnp.zeros((envs, 29)), jnp.full((envs, 2), 10.0)
-            row = {"K": k, "R": r, "H": cfg.plan_horizon, "envs": envs}
+            row = {"K": k, "R": r, "H": cfg.method.plan_horizon, "envs": envs}
             for v in VARIANTS:
                 decide = mbrl.make_decide(use(v, base), cfg, (0, 1))
                 call = partial(decide, state, keys, means, obs, goals)
@@ -97,7 +97,7 @@ def collection(steps: int = 60) -> list[dict]:
     try:
         for v in VARIANTS:
             planner = mbrl.ActionPlanner(use(v, base), cfg, spec.xy_dims, cfg.num_envs)
-            col = Collector(venv, spec, mbrl.GoalPrior(cfg.goal_range), None, seed=0, policy=planner)
+            col = Collector(venv, spec, mbrl.GoalPrior(cfg.method.goal_range), None, seed=0, policy=planner)
             col.collect(state, 3, jax.random.PRNGKey(0))  # compile
             planner.take_ms()  # the timings from here on
             t = time.perf_counter()
@@ -116,7 +116,7 @@ def decisions(random_steps: int = 20_000, fit_steps: int = 2000, states: int = 5
     venv, spec = make_env(cfg)
     base = ensemble_for(cfg, spec)
     try:
-        col = Collector(venv, spec, mbrl.GoalPrior(cfg.goal_range), None, seed=0,
+        col = Collector(venv, spec, mbrl.GoalPrior(cfg.method.goal_range), None, seed=0,
                         fixed_skills=np.full((cfg.num_envs, 2), np.nan, np.float32),
                         policy=mbrl.random_actions(spec.act_dim))  # fmt: skip
         traj = col.collect(None, random_steps // cfg.num_envs, jax.random.PRNGKey(0))
@@ -133,7 +133,7 @@ def decisions(random_steps: int = 20_000, fit_steps: int = 2000, states: int = 5
     obs = jnp.asarray(traj.obs[pick])
     angle = rng.uniform(0, 2 * np.pi, states)
     goals = jnp.asarray(obs[:, :2] + 10.0 * np.stack([np.cos(angle), np.sin(angle)], 1), jnp.float32)
-    means = jnp.zeros((states, cfg.plan_horizon, spec.act_dim))
+    means = jnp.zeros((states, cfg.method.plan_horizon, spec.act_dim))
     first = {}
     for name, v, seed in (("f32", "after", 1), ("f32, other key", "after", 2), ("bf16", "after, bf16", 1)):
         decide = mbrl.make_decide(use(v, base), cfg, spec.xy_dims)

@@ -8,6 +8,9 @@ TINY = ["--total-env-steps", "300", "--collect-steps", "100", "--initial-collect
         "--dynamics-steps", "2", "--agent-steps", "2", "--batch-size", "32",
         "--num-alt-skills", "8", "--eval-skills", "4", "--episode-length", "60",
         "--no-progress"]  # fmt: skip
+"""A few hundred steps of a DADS run (``--num-alt-skills`` is DADS's own field)."""
+TINY_DIAYN = [a for a in TINY if a not in ("--num-alt-skills", "8")]
+"""``TINY`` for a DIAYN run: a DIAYN run refuses DADS's ``--num-alt-skills``."""
 
 
 def dads(*args, timeout=300):

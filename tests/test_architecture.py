@@ -76,23 +76,36 @@ def test_no_module_imports_private_names_of_another():
 
 
 def _random_skills_method():
-    """'random-skills': DADS's models and evaluation, but the policy is never trained (its SAC
-    phase gets a zero reward and no updates are kept), the planner's baseline."""
+    """'random-skills': DADS's models and evaluation, but SAC is given a constant reward (its own
+    config field ``skill_reward``, default 0), so the policy never learns to make its skills
+    predictable: the planner's baseline. Its field is declared here alone (no edit of config.py)."""
+    from dataclasses import dataclass
+
     from dads.method import get_method
+    from dads.methods.configs import DADSConfig
+
+    @dataclass(frozen=True)
+    class RandomSkillsConfig(DADSConfig):
+        """Random skills' own field, besides DADS's."""
+
+        skill_reward: float = 0.0
+        """The constant reward SAC is given for every transition."""
 
     dads_method = get_method("dads")
 
     def make_rewards(models, block_rows):
         import jax.numpy as jnp
 
+        value = models.cfg.method.skill_reward
+
         def rewards(skill_state, b, key):
-            zero = jnp.zeros(b["obs"].shape[0])
-            return zero, {"intrinsic_reward": jnp.mean(zero)}
+            reward = jnp.full(b["obs"].shape[0], value)
+            return reward, {"intrinsic_reward": jnp.mean(reward)}
 
         return rewards
 
     return replace(dads_method, name="random-skills", make_rewards=make_rewards,
-                   progress=lambda row: {"r": "0"})  # fmt: skip
+                   progress=lambda row: {"r": "0"}, config=RandomSkillsConfig)  # fmt: skip
 
 
 def test_a_method_registered_in_a_test_trains_through_the_cli(tmp_path, capsys):
@@ -106,13 +119,28 @@ def test_a_method_registered_in_a_test_trains_through_the_cli(tmp_path, capsys):
         code = main(["train", "--algorithm", "random-skills", "--total-env-steps", "400", "--collect-steps",
                      "100", "--initial-collect-steps", "100", "--dynamics-steps", "2", "--agent-steps", "2",
                      "--batch-size", "32", "--num-alt-skills", "8", "--eval-skills", "4", "--no-progress",
-                     "--run-dir", str(run)])  # fmt: skip
+                     "--skill-reward", "0.25", "--run-dir", str(run)])  # fmt: skip
+        assert code == 0, capsys.readouterr().err
+        helped = subprocess.run([sys.executable, "-c", "import sys; sys.path.insert(0, sys.argv[1]); "
+                                 "import test_architecture as t; from dads.method import register; "
+                                 "register(t._random_skills_method()); from dads.cli import main; "
+                                 "main(['train', '--help'])", str(Path(__file__).parent)],
+                                capture_output=True, text=True, timeout=120)  # fmt: skip
+        help_text = helped.stdout.split("random-skills fields (--algorithm random-skills)")[1]
+        assert "--skill-reward SKILL_REWARD" in help_text and "--num-alt-skills NUM" not in help_text  # above
+        # its own field, refused by a run of another method in one line
+        assert main(["train", "--skill-reward", "1", "--run-dir", str(tmp_path / "d")]) == 2
+        assert "--skill-reward is a random-skills field; a DADS run has none" in capsys.readouterr().err
     finally:
         unregister("random-skills")
-    assert code == 0, capsys.readouterr().err
     rows = list(csv.DictReader(open(run / "metrics.csv")))
     assert [int(r["env_steps"]) for r in rows] == [208, 312, 416]  # 8 envs: 13 steps each per 100
-    assert all(float(r["intrinsic_reward"]) == 0.0 for r in rows)
+    assert all(float(r["intrinsic_reward"]) == 0.25 for r in rows)  # its own field at work
+    import json
+
+    saved = json.loads((run / "config.json").read_text())
+    assert saved["method"]["skill_reward"] == 0.25 and saved["method"]["num_alt_skills"] == 8
+    assert "skill_reward" not in (SRC / "config.py").read_text()  # config.py knows nothing of it
     assert np.isfinite(float(rows[-1]["eval_distinctness"]))
     assert (run / "checkpoints").is_dir() and (run / "summary.json").is_file()
     # once unregistered, the name is refused in one line

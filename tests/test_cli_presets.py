@@ -4,7 +4,7 @@ the others through ``dads.cli.main`` in the test's process)."""
 import json
 
 import pytest
-from cli_helpers import TINY, ran
+from cli_helpers import TINY, TINY_DIAYN, ran
 
 from dads.config import PRESETS
 
@@ -22,7 +22,8 @@ TRAINED = [p for p in PRESETS if p not in VARIANTS_OF_TRAINED_PRESETS]
 def test_every_preset_trains_a_few_hundred_steps(preset, tmp_path, capsys):
     run = tmp_path / "run"
     first = preset == TRAINED[0]  # the first in a subprocess, the others in this process
-    out = ran(capsys, "train", "--preset", preset, "--run-dir", run, *TINY, in_subprocess=first)
+    tiny = TINY_DIAYN if PRESETS[preset].get("algorithm") == "diayn" else TINY
+    out = ran(capsys, "train", "--preset", preset, "--run-dir", run, *tiny, in_subprocess=first)
     summary = json.loads(out[out.index("{"):])
     assert summary["env_steps"] >= 300
     cfg = json.loads((run / "config.json").read_text())

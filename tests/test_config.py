@@ -3,6 +3,7 @@ import dataclasses
 import pytest
 
 from dads.config import PRESETS, ConfigError, TrainConfig, field_docs, preset_config
+from dads.method import method_configs
 
 SPEC_TABLE = {
     # preset: (ep len, skill dim, hidden, collect, dyn steps, agent steps, batch, gamma, IS)
@@ -19,7 +20,7 @@ def test_presets_reproduce_the_spec_table(name):
     got = (c.episode_length, c.skill_dim, c.hidden, c.collect_steps, c.dynamics_steps,
            c.agent_steps, c.batch_size, c.gamma, c.importance_sampling)  # fmt: skip
     assert got == SPEC_TABLE[name]
-    assert c.num_alt_skills == 100 and c.reward_scale == 10.0 and c.target_entropy_scale == 0.5
+    assert c.method.num_alt_skills == 100 and c.reward_scale == 10.0 and c.target_entropy_scale == 0.5
     assert c.xy_prior == name.startswith("ant")
 
 
@@ -35,17 +36,18 @@ def test_the_fast_ant_preset_changes_only_alternatives_width_and_budget():
     """ant-xy-fast = the released off-policy schedule with L = 500 shared alternatives, 256 wide,
     2M steps (the schedule of pretrained/ant-xy); nothing else differs."""
     fast, released = preset_config("ant-xy-fast").validate(), preset_config("ant-xy-offpolicy").validate()
-    names = [f.name for f in dataclasses.fields(TrainConfig)]
-    differ = {n for n in names if getattr(fast, n) != getattr(released, n)}
+    a, b = fast.flat(), released.flat()
+    differ = {n for n in a if a[n] != b[n]}
     assert differ == {"alt_sharing", "num_alt_skills", "hidden", "total_env_steps"}
-    got = (fast.alt_sharing, fast.num_alt_skills, fast.hidden, fast.total_env_steps)
+    got = (a["alt_sharing"], a["num_alt_skills"], fast.hidden, fast.total_env_steps)
     assert got == ("batch", 500, 256, 2_002_000)
 
 
 def test_every_field_has_a_docstring():
-    docs = field_docs()
-    for f in dataclasses.fields(TrainConfig):
-        assert docs.get(f.name), f"field {f.name} has no docstring"
+    for cls in (TrainConfig, *method_configs().values()):
+        docs = field_docs(cls)
+        for f in dataclasses.fields(cls):
+            assert docs.get(f.name), f"field {f.name} of {cls.__name__} has no docstring"
 
 
 def test_every_preset_validates():

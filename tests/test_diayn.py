@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from cli_helpers import TINY, dads, refused
+from cli_helpers import TINY_DIAYN, dads, refused
 from scipy import stats
 
 from dads.config import ConfigError, preset_config
@@ -242,7 +242,7 @@ def test_point_mass_diayn_learns_distinct_skills(tmp_path, skill_type):
 
 def test_diayn_run_through_the_cli(tmp_path, capsys):
     run = tmp_path / "diayn"
-    r = dads("train", "--preset", "point-mass-diayn", "--run-dir", run, *TINY)
+    r = dads("train", "--preset", "point-mass-diayn", "--run-dir", run, *TINY_DIAYN)
     assert r.returncode == 0, r.stderr[-2000:]
     header = (run / "metrics.csv").read_text().splitlines()[0].split(",")
     assert "discriminator_loss" in header and "dynamics_nll" not in header
@@ -264,7 +264,7 @@ def test_analyze_compare_dads_and_diayn(tmp_path, capsys):
     from dads.cli import main
 
     runs = [Path(__file__).parents[1] / "pretrained" / "point-mass-dads", tmp_path / "diayn"]
-    assert main(["train", "--preset", "point-mass-diayn", "--run-dir", str(runs[1]), *TINY]) == 0
+    assert main(["train", "--preset", "point-mass-diayn", "--run-dir", str(runs[1]), *TINY_DIAYN]) == 0
     capsys.readouterr()
     out = tmp_path / "cmp"
     r = dads("analyze", "--compare", *runs, runs[0], "--steps", "10", "--out", out)

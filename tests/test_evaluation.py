@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_helpers import TINY, forbid_compiled_init, refused
+from cli_helpers import TINY, TINY_DIAYN, forbid_compiled_init, refused
 
 from dads.evaluation import (
     coverage_grid,
@@ -249,7 +249,7 @@ def test_a_diayn_run_logs_coverage_and_speed(tmp_path):
     from dads.cli import main
 
     run = tmp_path / "diayn"
-    assert main(["train", "--algorithm", "diayn", "--run-dir", str(run), *TINY,
+    assert main(["train", "--algorithm", "diayn", "--run-dir", str(run), *TINY_DIAYN,
                  "--total-env-steps", "200"]) == 0  # fmt: skip
     header = next(csv.reader(open(run / "metrics.csv")))
     assert header[-2:] == ["eval_coverage", "eval_speed"] and "discriminator_loss" in header

@@ -129,10 +129,10 @@ def test_tensorboard_gets_the_same_scalars_as_metrics_csv(tmp_path):
     assert "dynamics_loss" not in (tmp_path / "metrics.csv").read_text()
 
 
-def test_tensorboard_viewer_is_a_pinned_extra_named_in_the_readme():
+def test_tensorboard_viewer_is_an_extra_named_in_the_docs():
     extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]
-    assert len(extras["tensorboard"]) == 1 and extras["tensorboard"][0].startswith("tensorboard==")
-    assert "'.[tensorboard]'" in (ROOT / "README.md").read_text()
+    assert len(extras["tensorboard"]) == 1 and extras["tensorboard"][0].startswith("tensorboard>=")
+    assert "'.[tensorboard]'" in (ROOT / "docs" / "getting-started.md").read_text()
 
 
 # ---- statistics over seeds -------------------------------------------------------------------
@@ -347,10 +347,10 @@ def test_baseline_help_says_its_defaults_are_not_the_ones_shown(command, capsys)
     assert "The defaults shown are TrainConfig's" in text and "--print-config shows what a run gets" in text
 
 
-def test_readme_preset_table_lists_every_preset():
+def test_the_docs_preset_table_lists_every_preset():
     from dads.config import PRESETS
 
-    table = [ln for ln in (ROOT / "README.md").read_text().splitlines() if ln.startswith("| `")]
+    table = [ln for ln in (ROOT / "docs" / "presets.md").read_text().splitlines() if ln.startswith("| `")]
     for name in PRESETS:
         assert any(f"`{name}`" in ln for ln in table), name
 

@@ -1,7 +1,8 @@
 """`dads sweep --address` on a two-node Ray cluster on one machine (``ray.cluster_utils.Cluster``):
 a sweep spread over both nodes, the worker node lost mid-trial, its trial resumed on the head node
 from its checkpoint, the report the same as a single-node run's. Minutes, not seconds: marked
-``cluster``, deselected by default (pyproject's addopts); ``make cluster-test`` runs it."""
+``cluster``, deselected by default (pyproject's addopts); ``make cluster-test`` runs it. Beside it,
+in the default suite, the sweep's stdout kept free of what Ray prints there (a lost raylet's error)."""
 
 import contextlib
 import dataclasses
@@ -19,12 +20,10 @@ import pytest
 
 from dads.metrics import read_metrics
 
-pytestmark = pytest.mark.cluster
-
 # a tiny point-mass trial whose iterations end on episode boundaries (4 envs x 25 steps = one
 # 25-step episode each per iteration), a checkpoint and an evaluation after every iteration
 SETS = ["num_envs=4", "collect_steps=100", "initial_collect_steps=100", "episode_length=25",
-        "dynamics_steps=2", "agent_steps=2", "batch_size=32", "num_alt_skills=8", "eval_skills=4",
+        "dynamics_steps=2", "agent_steps=2", "batch_size=32", "eval_skills=4",
         "checkpoint_every=1", "eval_every=1"]  # fmt: skip
 BUDGET = 1200  # 11 iterations after the initial collection
 GRID = ["hidden=32"]
@@ -86,6 +85,40 @@ def _without_timing(run: Path) -> list[dict]:
     return [{k: v for k, v in r.items() if k != "env_steps_per_s"} for r in read_metrics(run)]
 
 
+def test_what_ray_prints_while_the_sweep_is_connected_goes_to_stderr(tmp_path, monkeypatch, capsys):
+    """Ray's driver prints on sys.stdout, from a thread and at any moment while it is connected
+    (also after Tune's fit has returned), the errors published to every driver: a lost node's
+    "(raylet) Raylet is terminated ...". The sweep's stdout is its JSON result, so everything Ray
+    prints goes to stderr from ``ray.init`` until ``ray.shutdown`` has joined that thread (a
+    stand-in for Ray that prints at both ends; found by the two-node test below, whose stdout
+    began with that line)."""
+    import types
+
+    from dads.sweep import Sweep, run_sweep
+
+    said = "(raylet) Raylet is terminated. Termination is unexpected."
+
+    class Tuner:
+        def __init__(self, *args, **kwargs):
+            pass
+
+        def fit(self):
+            return []
+
+    tune = types.SimpleNamespace(Stopper=object, Callback=object, Tuner=Tuner, grid_search=lambda v: v,
+                                 with_resources=lambda f, r: f, TuneConfig=dict, RunConfig=dict,
+                                 FailureConfig=dict)  # fmt: skip
+    ray = types.SimpleNamespace(tune=tune, init=lambda **kw: print(said), shutdown=lambda: print(said),
+                                cluster_resources=lambda: {"CPU": 2.0})  # fmt: skip
+    monkeypatch.setitem(sys.modules, "ray", ray)
+    monkeypatch.setitem(sys.modules, "ray.tune", tune)
+    sweep = Sweep.from_args("point-mass", "0", [], ["total_env_steps=300"], str(tmp_path / "sw"))
+    assert run_sweep(sweep, log=lambda m: None)["failed"] == {}
+    out, err = capsys.readouterr()
+    assert out == "" and err.count(said) == 2, (out, err)
+
+
+@pytest.mark.cluster
 def test_a_two_node_sweep_survives_losing_a_node_and_reports_as_one_node(tmp_path, monkeypatch):
     """Head and worker node of 1 CPU each (``--cpus-per-trial 1``: one trial on each). Once the
     worker node's trial has written its checkpoint of iteration 2, the node is killed (its raylet,
@@ -143,7 +176,7 @@ def test_a_two_node_sweep_survives_losing_a_node_and_reports_as_one_node(tmp_pat
         before = read_metrics(lost)
         # (3) retried on the head node (the only one left), from its checkpoint in its run directory
         new = _poll(lambda: (pid := _holder(lost)) not in (None, old) and pid, 300, proc, "the retry")
-        assert _descends(new, head_raylet) or not _alive(new)
+        assert _descends(new, head_raylet), (new, head_raylet)  # caught at its start: it trains for seconds
         stdout, stderr = proc.communicate(timeout=600)
         assert proc.returncode == 0, stderr[-3000:]
     finally:
@@ -161,8 +194,16 @@ def test_a_two_node_sweep_survives_losing_a_node_and_reports_as_one_node(tmp_pat
     assert [r["env_steps"] for r in rows].count(BUDGET) == 1 and rows[-1]["env_steps"] == BUDGET
     k = resume["from_iteration"]  # the rows up to the checkpoint are the ones written before the kill
     assert [r["env_steps_per_s"] for r in rows[:k]] == [r["env_steps_per_s"] for r in before[:k]]
+    # Tune's storage path (DIR/.tune/<trial>/) holds the failure and both attempts' rows: the retry
+    # is a new process whose rows go on from the checkpoint (Tune's own count starts again at 1)
     tune_trial = out / ".tune" / lost.name
-    assert tune_trial.is_dir(), list((out / ".tune").iterdir())  # Tune's storage path, on the driver's node
+    assert "Failure # 1" in (tune_trial / "error.txt").read_text()
+    tuned = [json.loads(ln) for ln in (tune_trial / "result.json").read_text().splitlines()]
+    pids = list(dict.fromkeys(r["pid"] for r in tuned))
+    assert len(pids) == 2, pids
+    first, second = ([int(r["iteration"]) for r in tuned if r["pid"] == p] for p in pids)
+    assert first == list(range(1, len(first) + 1)) and len(first) >= k  # a row past the checkpoint: again
+    assert second == list(range(k + 1, len(rows) + 1))
 
     # (4) the same sweep on one node (a local Ray, no --address): the lost trial brought to the
     # checkpoint it resumed from (what a kill there leaves: a resume from that checkpoint), then
@@ -171,7 +212,7 @@ def test_a_two_node_sweep_survives_losing_a_node_and_reports_as_one_node(tmp_pat
     sweep = Sweep.from_args("point-mass", "0-1", GRID, [*SETS, f"total_env_steps={BUDGET}"], str(ref))
     (t,) = [t for t in sweep.trials() if t.name == lost.name]
     train_to_budget(dataclasses.replace(t.cfg, total_env_steps=resume["env_steps"]))
-    env = {k: v for k, v in os.environ.items() if k != "RAY_TMPDIR"}
+    env = {name: v for name, v in os.environ.items() if name != "RAY_TMPDIR"}
     env["RAY_ADDRESS"] = "local"  # a local Ray of its own, whatever `ray start` ran on this machine
     r = subprocess.run([sys.executable, "-m", "dads.cli", *argv, "--run-dir", str(ref)], capture_output=True,
                        text=True, env=env, timeout=600)  # fmt: skip

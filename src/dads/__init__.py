@@ -22,7 +22,8 @@ from typing import TYPE_CHECKING
 
 from dads import method as _method
 
-_method.set_builtins(lambda: importlib.import_module("dads.methods"))
+_method.set_builtins(lambda: importlib.import_module("dads.methods").register_builtins())
+_method.set_builtin_configs(lambda: importlib.import_module("dads.methods.configs").CONFIGS)
 
 _NAMES = {
     "load": "dads.skill_set", "Skills": "dads.skill_set", "SkillPlanner": "dads.skill_planner",

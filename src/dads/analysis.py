@@ -468,15 +468,16 @@ def hierarchical_figure(run_dirs: list[Path], out_dir: Path, labels: list[str] |
         return load_config_file(path)
 
     cfgs = [config(d) for d in run_dirs]
-    bad = [d for d, c in zip(run_dirs, cfgs, strict=True) if not c.skills_run]  # a meta-controller's
+    bad = [d for d, c in zip(run_dirs, cfgs, strict=True)
+           if not getattr(c.method, "skills_run", "")]  # a meta-controller's runs only
     if bad:
         raise ConfigError(f"--figure hierarchical compares meta-controller runs; {bad[0]} is not one")
-    skills = [config(c.skills_run) for c in cfgs]
+    skills = [config(c.method.skills_run) for c in cfgs]
     labels = labels or [f"hierarchical {s.algorithm.upper()}" for s in skills]
     curves_raw = [eval_curve(Path(d)) for d in run_dirs]
     curves, table, final = {}, [], {}
     for label in dict.fromkeys(labels):
-        members = [(c, cfg.skills_run) for c, cfg, lab in zip(curves_raw, cfgs, labels, strict=True)
+        members = [(c, cfg.method.skills_run) for c, cfg, lab in zip(curves_raw, cfgs, labels, strict=True)
                    if lab == label]  # fmt: skip
         x = members[0][0][0]
         per_skills: dict[str, list] = {}
@@ -491,7 +492,7 @@ def hierarchical_figure(run_dirs: list[Path], out_dir: Path, labels: list[str] |
     goals_of: dict[str, list] = {}
     for c, s in zip(cfgs, skills, strict=True):
         if not isinstance(method_for(s).navigator, str) and not method_for(s).no_skills:  # plans on skills
-            goals_of.setdefault(c.skills_run, []).append((parse_goal(c.goal), c.episode_length))
+            goals_of.setdefault(c.method.skills_run, []).append((parse_goal(c.method.goal), c.episode_length))
     references: dict[str, float] = {}
     if goals_of:
         mppi, rnd = [], []

@@ -1,8 +1,10 @@
 """Command line: ``dads train``, ``dads plan``, ``dads evaluate``, ``dads analyze``, ``dads export``,
 ``dads hierarchical``, ``dads gcrl``, ``dads mbrl``, ``dads reproduce``, ``dads sweep``, ``dads demo``.
 
-Every TrainConfig field is a flag (``--total-env-steps 200000``); booleans take
-``--flag``/``--no-flag``. Bad input gives one line on stderr and exit status 2.
+Every TrainConfig field is a flag (``--total-env-steps 200000``), and so is every method's own
+config field (``Method.config``: ``--num-alt-skills 500``), grouped by method in ``--help``; a flag
+of another method than the run's is refused in one line. Booleans take ``--flag``/``--no-flag``.
+Bad input gives one line on stderr and exit status 2.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import re
 import sys
 from pathlib import Path
 
-from dads.config import PRESETS, TrainConfig, field_docs
+from dads.config import PRESETS, TrainConfig, field_docs, field_owners
 from dads.errors import (
     DISK_FULL_ERRNOS,
     CheckpointError,
@@ -25,7 +27,7 @@ from dads.errors import (
     disk_full,
     disk_full_output,
 )
-from dads.method import get_method, method_for
+from dads.method import get_method, method_configs, method_for, method_title
 
 EXIT_USAGE = 2
 EXIT_NUMERICS = 3
@@ -103,22 +105,57 @@ def _shown_default(value) -> str:
     return f"{value:g}" if isinstance(value, float) else str(value)
 
 
-def _add_config_flags(p: argparse.ArgumentParser, only: tuple[str, ...] | None = None) -> None:
-    """One flag per TrainConfig field, its docstring as help with the field's default appended
-    (parsing keeps ``argparse.SUPPRESS``: an absent flag leaves the preset's value)."""
+def _config_fields(cls: type) -> list[dataclasses.Field]:
+    return [f for f in dataclasses.fields(cls) if f.init and f.name != "method"]
+
+
+def _add_field_flag(p, f: dataclasses.Field, doc: str, note: str = "") -> None:
+    help_text = _plain(f"{doc}{' ' if doc else ''}{note}(default: {_shown_default(f.default)})")
+    kw = {"help": help_text, "default": argparse.SUPPRESS, "dest": f.name}
+    flag = "--" + f.name.replace("_", "-")
+    if f.type in (bool, "bool"):
+        p.add_argument(flag, action=argparse.BooleanOptionalAction, **kw)
+    else:
+        typ = {"int": int, "float": float, "str": str}.get(str(f.type), f.type)
+        p.add_argument(flag, type=typ, metavar=f.name.upper(), **kw)
+
+
+def _add_config_flags(p: argparse.ArgumentParser, only: tuple[str, ...] | None = None,
+                      method: str | None = None) -> None:  # fmt: skip
+    """One flag per config field, its docstring as help with the field's default appended
+    (parsing keeps ``argparse.SUPPRESS``: an absent flag leaves the preset's value). ``only``: those
+    fields of TrainConfig and of ``method``'s config; None: every TrainConfig field, then one
+    argument group per method with its own fields (a field several methods have, once, in the
+    first one's group), from ``method_configs`` (no method is imported)."""
+    configs = method_configs()
+    if only is not None:
+        own = configs[method] if method else None
+        for cls in (TrainConfig, own) if own else (TrainConfig,):
+            docs = field_docs(cls)
+            for f in _config_fields(cls):
+                if f.name in only:
+                    _add_field_flag(p, f, docs.get(f.name, ""))
+        return
+    shared = p.add_argument_group("fields of every method")
     docs = field_docs()
-    for f in dataclasses.fields(TrainConfig):
-        if only is not None and f.name not in only:
+    for f in _config_fields(TrainConfig):
+        _add_field_flag(shared, f, docs.get(f.name, ""))
+    added = {f.name for f in _config_fields(TrainConfig)}
+    for name, cls in configs.items():
+        fields = [f for f in _config_fields(cls) if f.name not in added]
+        if not fields:
             continue
-        flag = "--" + f.name.replace("_", "-")
-        doc = docs.get(f.name, "")
-        help_text = _plain(f"{doc}{' ' if doc else ''}(default: {_shown_default(f.default)})")
-        kw = {"help": help_text, "default": argparse.SUPPRESS, "dest": f.name}
-        if f.type in (bool, "bool"):
-            p.add_argument(flag, action=argparse.BooleanOptionalAction, **kw)
-        else:
-            typ = {"int": int, "float": float, "str": str}.get(str(f.type), f.type)
-            p.add_argument(flag, type=typ, metavar=f.name.upper(), **kw)
+        about = " ".join((cls.__doc__ or "").split()) if "__doc__" in cls.__dict__ else ""
+        also = [f"--{f.name.replace('_', '-')}" for f in _config_fields(cls) if f.name in added]
+        about += f" Also {', '.join(also)} (above)." if also else ""
+        group = p.add_argument_group(f"{method_title(name)} fields (--algorithm {name})",
+                                     _plain(f"{about} A run of another method refuses them.".strip()))
+        docs = field_docs(cls)
+        for f in fields:
+            owners = field_owners(f.name)
+            note = f"({' and '.join(method_title(m) for m in owners)}) " if len(owners) > 1 else ""
+            _add_field_flag(group, f, docs.get(f.name, ""), note)
+            added.add(f.name)
 
 
 def build_parser(reproduce_details: bool = True) -> argparse.ArgumentParser:
@@ -207,7 +244,7 @@ def build_parser(reproduce_details: bool = True) -> argparse.ArgumentParser:
     h.add_argument("--resume", metavar="RUN", default=None,
                    help="continue the meta-controller run in RUN from its newest good checkpoint")
     h.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
-    _add_config_flags(h, HIERARCHICAL_FLAGS)
+    _add_config_flags(h, HIERARCHICAL_FLAGS, "hierarchical")
     g = sub.add_parser("gcrl", help="train goal-conditioned SAC on goals in [-10, 10]^2 (paper fig. 8 right)",
                        description="Train goal-conditioned SAC. " + _BASELINE_DEFAULTS
                        .format(what="GCRL's defaults for --env"))  # fmt: skip
@@ -217,7 +254,7 @@ def build_parser(reproduce_details: bool = True) -> argparse.ArgumentParser:
     g.add_argument("--resume", metavar="RUN", default=None,
                    help="continue the GCRL run in RUN from its newest good checkpoint")
     g.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
-    _add_config_flags(g, GCRL_FLAGS)
+    _add_config_flags(g, GCRL_FLAGS, "gcrl")
     m = sub.add_parser("mbrl", help="train a PETS-style model-based RL baseline (paper fig. 7)",
                        description="Train a PETS-style model-based RL baseline. " + _BASELINE_DEFAULTS
                        .format(what="MBRL's defaults for --env"))  # fmt: skip
@@ -229,7 +266,7 @@ def build_parser(reproduce_details: bool = True) -> argparse.ArgumentParser:
     m.add_argument("--resume", metavar="RUN", default=None,
                    help="continue the MBRL run in RUN from its newest good checkpoint")
     m.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
-    _add_config_flags(m, MBRL_FLAGS)
+    _add_config_flags(m, MBRL_FLAGS, "mbrl")
     if reproduce_details:  # the figures and their hours come from dads.reproduce (it imports JAX)
         from dads.reproduce import FIGURES, HOURS
 
@@ -310,7 +347,7 @@ def build_parser(reproduce_details: bool = True) -> argparse.ArgumentParser:
 
 
 def _overrides(ns: argparse.Namespace) -> dict:
-    names = {f.name for f in dataclasses.fields(TrainConfig)}
+    names = {f.name for cls in (TrainConfig, *method_configs().values()) for f in _config_fields(cls)}
     return {k: v for k, v in vars(ns).items() if k in names and v is not None}
 
 
@@ -336,7 +373,7 @@ def _resume_config(resume: str, overrides: dict) -> TrainConfig:
         same = False
     if not same:
         raise ConfigError("--run-dir cannot differ from --resume RUN")
-    cfg = dataclasses.replace(saved, **{**overrides, "run_dir": resume})
+    cfg = saved.replace(**{**overrides, "run_dir": resume})  # another method's flag: one line
     resume_changes(saved, cfg, f"--resume {resume}")
     return cfg.validate()
 
@@ -427,10 +464,11 @@ def cmd_mbrl(ns: argparse.Namespace) -> int:
 
 def _goal_reachable(cfg: TrainConfig) -> None:
     """A training goal (meta-controller, SO-MBRL) the point-mass cannot reach is refused at once."""
-    if cfg.goal:
+    goal = getattr(cfg.method, "goal", "")
+    if goal:
         from dads.tasks import parse_goal
 
-        _reachable(dataclasses.asdict(cfg), [parse_goal(cfg.goal)], f"--goal {cfg.goal}")
+        _reachable(cfg.flat(), [parse_goal(goal)], f"--goal {goal}")
 
 
 def _positive(name: str, value: float, at_most: float | None = None) -> None:
@@ -493,7 +531,7 @@ def _out_base(ns: argparse.Namespace) -> Path:
 
 def _peek(run: str) -> dict:
     """A run's config.json alone, read before anything is loaded (so that what it settles is
-    refused at once), as a dict with every field: the same one-line errors as loading the run."""
+    refused at once), as a flat dict of its fields: the same one-line errors as loading the run."""
     from dads.run_files import load_config_file
 
     path = Path(run)
@@ -501,7 +539,7 @@ def _peek(run: str) -> dict:
         raise ConfigError(f"--run {run}: no such run directory")
     if not (path / "config.json").is_file():
         raise ConfigError(f"{run} is not a dads run directory (no config.json)")
-    return dataclasses.asdict(load_config_file(path / "config.json"))
+    return load_config_file(path / "config.json").flat()
 
 
 def _can_plan(run: str, cfg: dict) -> None:

@@ -1,6 +1,16 @@
 """Typed configuration for a DADS run, and the named presets of the released code.
 
-One flat dataclass, CleanRL style: each field has a docstring (shown by ``dads train --help``).
+``TrainConfig`` holds the fields every method shares (environment, seed, budget, checkpoints,
+the SAC schedule and networks, the skill prior and the skill model's schedule), CleanRL style:
+each field has a docstring (shown by ``dads train --help``). The fields of the run's own method
+(``--algorithm``) are ``cfg.method``, an instance of the dataclass that method registers as
+``Method.config`` (the built-in ones: ``dads.methods.configs``): a method with its own
+hyperparameters touches only its module. On the command line and in ``from_dict``/``replace``
+every field is flat (``--num-alt-skills 500``, ``num_alt_skills=500``); a field of another method
+is refused in one line ("--plan-horizon is an MBRL field; a DADS run has none"). config.json nests
+the method's fields under "method"; a flat config.json of an older run (every method's fields at
+the top) still loads: the fields of other methods are dropped.
+
 Presets are sets of overrides over the defaults; any field can be overridden from the CLI.
 The preset values are the ones of ``shared/spec/dads-spec.md`` section 4.
 """
@@ -12,15 +22,25 @@ import dataclasses
 import inspect
 import json
 import math
+import textwrap
 from dataclasses import dataclass
 from functools import cache
 from typing import Any
 
 from dads.errors import ConfigError
-from dads.method import get_method, method_for, method_names
+from dads.method import (
+    NoFields,
+    config_class,
+    get_method,
+    method_configs,
+    method_for,
+    method_names,
+    method_title,
+)
 
 __all__ = ["CHANGEABLE_ON_RESUME", "MAX_FLOAT", "MAX_INT", "PRESETS", "UPPER_BOUNDS", "ConfigError",
-           "TrainConfig", "parse_dims", "preset_config", "resume_changes"]  # fmt: skip
+           "TrainConfig", "field_owners", "flag_field", "parse_dims", "preset_config",
+           "resume_changes"]  # fmt: skip
 
 MAX_INT = 2**53
 """No integer setting comes near this (exact in float64, far inside int64): any integer field
@@ -29,15 +49,14 @@ MAX_FLOAT = 1e15
 """No real-valued setting (rates, scales, the arena) comes near this; 1e308 would overflow float32.
 Beyond it ``validate`` and the reader of config.json both refuse."""
 UPPER_BOUNDS: dict[str, int] = {
-    "hold_steps": 10_000, "ensemble_size": 64, "plan_horizon": 1_000, "plan_candidates": 65_536,
-    "plan_refinements": 100, "episode_length": 100_000, "num_envs": 1_024, "skill_dim": 256,
-    "num_experts": 64, "dynamics_steps": 10_000, "num_alt_skills": 10_000, "hidden": 4_096,
+    "episode_length": 100_000, "num_envs": 1_024, "skill_dim": 256, "dynamics_steps": 10_000, "hidden": 4_096,
     "agent_steps": 10_000, "batch_size": 16_384, "collect_steps": 1_000_000,
     "initial_collect_steps": 10_000_000, "buffer_size": 10_000_000, "total_env_steps": 10**12,
     "checkpoint_every": 1_000_000, "eval_skills": 1_024,
 }  # fmt: skip
-"""The upper bound of every size flag (each stated in its field's docstring, so in ``--help``),
-checked by ``validate`` before anything is written. Each is generously above every preset and
+"""The upper bound of every shared size flag (a method's own are its config's ``BOUNDS``), each
+stated in its field's docstring, so in ``--help``, checked by ``validate`` before anything is
+written. Each is generously above every preset and
 method default (x10 or more: the largest preset has 20 skills, L = 500, 1,024 hidden units, 10
 envs, 1M replay, 50M env steps); beyond them a run would never make a row, or fail on a huge
 allocation after its first checkpoint. All are far below ``MAX_INT``, so a run's own config.json
@@ -52,37 +71,8 @@ class TrainConfig:
     discriminator q(z | s') in the skill dynamics' place, reward log q(z | s') - log p(z)),
     'hierarchical' (a meta-controller choosing the skills of the frozen policy of --skills-run
     to reach --goal; see ``dads hierarchical``), 'gcrl' (goal-conditioned SAC; ``dads gcrl``) or
-    'mbrl' (a PETS-style model p(s' | s, a) planned with MPPI over actions; ``dads mbrl``)."""
-    skills_run: str = ""
-    """Hierarchical only: the run directory (DADS or DIAYN) whose frozen skill policy the
-    meta-controller commands."""
-    goal: str = ""
-    """Hierarchical: the goal 'x,y' the meta-controller is trained to reach; MBRL strong-oracle:
-    the one goal its planner collects data for (and is tested on)."""
-    hold_steps: int = 10
-    """Hierarchical only: H_Z, environment steps each chosen skill is held (the paper: 10). At
-    most 10,000."""
-    goal_reward: str = "dense"
-    """GCRL only: 'dense' -||g - u|| or 'sparse' 1[||u - g|| <= 1.5]."""
-    goal_range: float = 10.0
-    """GCRL and MBRL weak-oracle: training goals are drawn from Uniform[-goal_range, goal_range]^2
-    at the start of every episode (the paper: 10 for GCRL, the test set's 15 for WO-MBRL)."""
-    mbrl_variant: str = "random"
-    """MBRL only: 'random' (rMBRL, data from uniformly random actions), 'weak-oracle' (WO-MBRL,
-    the planner's data for a goal drawn every episode) or 'strong-oracle' (SO-MBRL, the planner's
-    data for the one --goal)."""
-    ensemble_size: int = 3
-    """MBRL only: members of the probabilistic ensemble (the paper: 3). At most 64."""
-    plan_horizon: int = 20
-    """MBRL only: MPPI planning horizon in actions (the paper: 20). At most 1,000."""
-    plan_candidates: int = 64
-    """MBRL only: action sequences sampled per MPPI refinement. At most 65,536."""
-    plan_refinements: int = 2
-    """MBRL only: MPPI refinements per decision (one decision per environment step). At most 100."""
-    plan_dtype: str = "float32"
-    """MBRL only: matmul dtype of the action planner's ensemble rollouts: 'float32' (exact) or
-    'bfloat16' (opt-in approximation, float32 accumulation; training stays float32; measured in
-    docs/benchmarks.md)."""
+    'mbrl' (a PETS-style model p(s' | s, a) planned with MPPI over actions; ``dads mbrl``).
+    Each method's own fields are listed under its name below."""
 
     # ---- environment -------------------------------------------------------------------------
     env: str = "point-mass"
@@ -122,13 +112,6 @@ class TrainConfig:
     # ---- skill dynamics ----------------------------------------------------------------------
     xy_prior: bool = True
     """Skill dynamics predicts only the x-y delta (the paper's x-y prior)."""
-    prior_state_input: bool = False
-    """With the x-y prior: also feed the (non-global) state to the skill dynamics. False is the
-    faithful mode of the released code, q(dxy | z) with no state input."""
-    num_experts: int = 4
-    """Gaussian experts in the skill-dynamics mixture. At most 64."""
-    learn_variance: bool = False
-    """Learn the experts' std (clipped to [0.3, 10]) instead of the fixed identity covariance."""
     dynamics_lr: float = 3e-4
     """Adam learning rate of the skill dynamics (MBRL: of the ensemble)."""
     dynamics_steps: int = 32
@@ -137,42 +120,6 @@ class TrainConfig:
     """Weight the dynamics loss by clipped pi_now/pi_old ratios (off-DADS)."""
     is_clip: float = 10.0
     """eps of the importance-weight clip [1/eps, eps]; must be >= 1."""
-    discriminator_input: str = "state"
-    """DIAYN only: what its skill discriminator reads. 'state' (DIAYN as published): the x-y of s'
-    under the x-y prior (where the agent is), else s' without its global coordinates. 'delta'
-    (opt-in, not in the DIAYN paper): the same dims of s' - s, the step's displacement, as DADS's
-    x-y prior reads (the policy and critics never see the global x-y, so they cannot tell what a
-    reward on where the agent is depends on; a displacement they can: it is the velocity)."""
-    discriminator_noise: float = 0.0
-    """DIAYN only (opt-in, not in the DIAYN paper): std of Gaussian noise added to the skill
-    discriminator's input while it is trained, in the input's units (metres of x-y under the x-y
-    prior). Skills that end closer together than this cannot be told apart, so DIAYN's reward
-    grows with how far the skills separate; 0 (default) is DIAYN as published."""
-    discriminator_noise_final: float = 0.0
-    """DIAYN only (opt-in): anneal the discriminator's input noise linearly from
-    --discriminator-noise at its first update to this std at the end of
-    --discriminator-noise-anneal-steps env steps of training, and hold it there: skills first
-    separate by a little, then must keep separating to stay distinguishable. 0 (default): no
-    annealing, the noise stays at --discriminator-noise."""
-    discriminator_noise_anneal_steps: int = 1_000_000
-    """DIAYN with --discriminator-noise-final only: the env steps of training (after the initial
-    collection) over which the noise is annealed; the discriminator makes --dynamics-steps updates
-    per --collect-steps env steps, so the annealing ends at update
-    anneal_steps * dynamics_steps / collect_steps."""
-
-    # ---- intrinsic reward --------------------------------------------------------------------
-    num_alt_skills: int = 100
-    """L: alternative skills per transition for the marginal (continuous skills). At most 10,000."""
-    reward_form: str = "code"
-    """'code' (log(L+1) - log(1 + sum exp(clip(dlogq)))) or 'paper' (eq. 6)."""
-    reward_dtype: str = "float32"
-    """Matmul dtype of the reward's skill-dynamics forward passes: 'float32' (exact) or
-    'bfloat16' (opt-in approximation, 1.7-4.4x faster on CPUs with bf16 units; docs/benchmarks.md)."""
-
-    alt_sharing: str = "per-transition"
-    """'per-transition' (released: L fresh alternatives for each transition) or 'batch' (opt-in,
-    state-free skill dynamics only: one pool of L fresh alternatives per reward computation,
-    shared by the batch; L forward passes instead of N x L, same per-transition distribution)."""
 
     # ---- SAC ---------------------------------------------------------------------------------
     hidden: int = 256
@@ -243,22 +190,45 @@ class TrainConfig:
     progress: bool = True
     """Show a progress bar with ETA and key metrics."""
 
+    # ---- the method's own --------------------------------------------------------------------
+    method: Any = None
+    """The fields of the run's method: an instance of its ``Method.config`` dataclass (None: its
+    defaults; a dict: those fields; one of another method's dataclass, after a ``replace`` of
+    ``algorithm``: the fields the two share)."""
+
+    def __post_init__(self) -> None:
+        try:
+            cls = config_class(self.algorithm)
+        except ConfigError:  # an unknown --algorithm: ``validate`` says so
+            cls = NoFields
+        if self.method is None:
+            self.method = cls()
+        elif isinstance(self.method, dict):
+            self.method = _method_fields(cls, self.method, self.algorithm)
+        elif type(self.method) is not cls:
+            self.method = cls(**{f.name: getattr(self.method, f.name) for f in dataclasses.fields(cls)
+                                 if f.init and hasattr(self.method, f.name)})  # fmt: skip
+
     # ------------------------------------------------------------------------------------------
     def validate(self) -> TrainConfig:
         """Raise ConfigError (one line) for any value that is not allowed."""
         positive = [
-            "episode_length", "num_envs", "skill_dim", "num_experts", "dynamics_steps",
-            "num_alt_skills", "hidden", "agent_steps", "batch_size", "collect_steps",
-            "buffer_size", "total_env_steps", "checkpoint_every", "eval_skills",
+            "episode_length", "num_envs", "skill_dim", "dynamics_steps", "hidden", "agent_steps",
+            "batch_size", "collect_steps", "buffer_size", "total_env_steps", "checkpoint_every",
+            "eval_skills",
         ]  # fmt: skip
-        for name in positive:
-            if getattr(self, name) < 1:
-                raise ConfigError(f"--{_flag(name)} must be >= 1, got {getattr(self, name)}")
-        for name, bound in UPPER_BOUNDS.items():
-            if getattr(self, name) > bound:
-                raise ConfigError(f"--{_flag(name)} must be <= {bound:,}, got {getattr(self, name):,}")
-        for f in dataclasses.fields(self):  # NaN and inf are never meaningful here
-            v = getattr(self, f.name)
+        own = self.method
+        checked = [(self, name) for name in positive] + [(own, n) for n in getattr(own, "POSITIVE", ())]
+        for obj, name in checked:
+            if getattr(obj, name) < 1:
+                raise ConfigError(f"--{_flag(name)} must be >= 1, got {getattr(obj, name)}")
+        bounds = [(self, UPPER_BOUNDS), (own, getattr(own, "BOUNDS", {}))]
+        for obj, limits in bounds:
+            for name, bound in limits.items():
+                if getattr(obj, name) > bound:
+                    raise ConfigError(f"--{_flag(name)} must be <= {bound:,}, got {getattr(obj, name):,}")
+        for obj, f in [(self, f) for f in _fields(self)] + [(own, f) for f in _fields(own)]:
+            v = getattr(obj, f.name)  # NaN and inf are never meaningful here
             if isinstance(v, float) and not math.isfinite(v):
                 raise ConfigError(f"--{_flag(f.name)} must be a finite number, got {v}")
             limit = MAX_FLOAT if isinstance(v, float) else MAX_INT if isinstance(v, int) else None
@@ -280,17 +250,6 @@ class TrainConfig:
             raise ConfigError(f"--tau must be in (0, 1], got {self.tau}")
         if not 0.0 <= self.resample_prob <= 1.0:
             raise ConfigError(f"--resample-prob must be in [0, 1], got {self.resample_prob}")
-        if self.discriminator_input not in ("state", "delta"):
-            raise ConfigError("--discriminator-input must be 'state' or 'delta', got "
-                              f"{self.discriminator_input!r}")  # fmt: skip
-        if not self.discriminator_noise >= 0.0:
-            raise ConfigError(f"--discriminator-noise must be >= 0, got {self.discriminator_noise}")
-        if not self.discriminator_noise_final >= 0.0:
-            raise ConfigError("--discriminator-noise-final must be >= 0, got "
-                              f"{self.discriminator_noise_final}")  # fmt: skip
-        if self.discriminator_noise_final and self.discriminator_noise_anneal_steps < 1:
-            raise ConfigError("--discriminator-noise-anneal-steps must be >= 1, got "
-                              f"{self.discriminator_noise_anneal_steps}")  # fmt: skip
         if not self.is_clip >= 1.0:
             raise ConfigError(f"--is-clip (eps) must be >= 1, got {self.is_clip}")
         parse_env_kwargs(self.env_kwargs)
@@ -300,11 +259,11 @@ class TrainConfig:
             )
         if self.skill_type == "discrete" and self.skill_dim > 128:
             raise ConfigError(f"--skill-dim must be <= 128 for discrete skills, got {self.skill_dim}")
-        for name in ("reward_dtype", "sac_dtype", "plan_dtype"):
-            if getattr(self, name) not in ("float32", "bfloat16"):
-                flag = "--" + name.replace("_", "-")
-                raise ConfigError(f"{flag} must be 'float32' or 'bfloat16', got {getattr(self, name)!r}")
+        if self.sac_dtype not in ("float32", "bfloat16"):
+            raise ConfigError(f"--sac-dtype must be 'float32' or 'bfloat16', got {self.sac_dtype!r}")
         method = method_for(self)
+        if hasattr(own, "check"):
+            own.check(self)  # its own fields' checks (its config dataclass)
         method.validate(self)  # the method's own checks (dads.methods)
         if self.stop_when_flat and not method.flat_metric:
             which = ", ".join(n for n in method_names() if get_method(n).flat_metric)
@@ -312,21 +271,6 @@ class TrainConfig:
                               f"({which} runs have one); a {method.name} run has none")  # fmt: skip
         if self.stop_when_flat and not self.eval_every:
             raise ConfigError("--stop-when-flat needs --eval-every > 0 (it watches the evaluations)")
-        if self.goal_reward not in ("dense", "sparse"):
-            raise ConfigError(f"--goal-reward must be 'dense' or 'sparse', got {self.goal_reward!r}")
-        if not self.goal_range > 0:
-            raise ConfigError(f"--goal-range must be > 0, got {self.goal_range}")
-        if self.alt_sharing not in ("per-transition", "batch"):
-            raise ConfigError(
-                f"--alt-sharing must be 'per-transition' or 'batch', got {self.alt_sharing!r}"
-            )
-        if self.alt_sharing == "batch" and (not self.xy_prior or self.prior_state_input):
-            why = "--no-xy-prior" if not self.xy_prior else "--prior-state-input"
-            raise ConfigError(f"--alt-sharing batch needs state-free skill dynamics (the faithful "
-                              f"x-y prior); with {why} the network sees each transition's state, "
-                              "so a shared pool saves no forward passes")  # fmt: skip
-        if self.reward_form not in ("code", "paper"):
-            raise ConfigError(f"--reward-form must be 'code' or 'paper', got {self.reward_form!r}")
         parse_global_dims(self.global_dims)
         parse_dims(self.xy_dims, "xy_dims")
         if not self.run_dir:
@@ -339,19 +283,105 @@ class TrainConfig:
         return method_for(self).steps_per_transition(self)
 
     def to_json(self) -> str:
+        """config.json: the shared fields, and the method's own nested under "method"."""
         return json.dumps(dataclasses.asdict(self), indent=2, sort_keys=True)
 
+    def flat(self) -> dict[str, Any]:
+        """Every field of the run, flat: the shared ones and its method's own (no "method")."""
+        out = {f.name: getattr(self, f.name) for f in _fields(self)}
+        out.update(dataclasses.asdict(self.method))
+        return out
+
+    def replace(self, **changes: Any) -> TrainConfig:
+        """A copy with ``changes``, flat field names (``cfg.replace(num_alt_skills=500)``); a field
+        of another method is a ConfigError (one line). Not validated."""
+        algorithm = changes.get("algorithm", self.algorithm)
+        own = dataclasses.asdict(self.method) if algorithm == self.algorithm else {}
+        return TrainConfig.from_dict({**{f.name: getattr(self, f.name) for f in _fields(self)}, **own,
+                                      **{k: v for k, v in changes.items() if k != "method"}})  # fmt: skip
+
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ConfigError(f"unknown config field(s) {unknown}")
-        return cls(**data)
+    def from_dict(cls, data: dict[str, Any], legacy: bool = False) -> TrainConfig:
+        """A TrainConfig from flat fields (the method's own among them) or config.json's nesting
+        (its own under "method"). A field of another method is refused in one line ("--plan-horizon
+        is an MBRL field; a DADS run has none"), except with ``legacy`` (a flat config.json of an
+        older run, which held every method's fields): then they are dropped. Not validated."""
+        data = dict(data)
+        algorithm = data.get("algorithm", "dads")
+        nested = data.pop("method", None)
+        try:
+            own_cls = config_class(algorithm)
+        except ConfigError:
+            own_cls = NoFields
+        shared, own_names = _names(cls), _names(own_cls)
+        own = {k: data.pop(k) for k in list(data) if k not in shared and k in own_names}
+        if nested is not None and not isinstance(nested, dict):
+            nested = dataclasses.asdict(nested)
+        if nested:
+            twice = sorted(set(own) & set(nested))
+            if twice:
+                raise ConfigError(f"field(s) {twice} given both flat and under 'method'")
+            own.update(nested)
+        foreign = sorted(set(data) - shared)
+        if foreign and legacy:
+            data = {k: v for k, v in data.items() if k in shared or not field_owners(k)}
+            foreign = sorted(set(data) - shared)
+        if foreign:
+            raise ConfigError(_foreign(foreign, algorithm))
+        return cls(**data, method=_method_fields(own_cls, own, algorithm))
 
 
 def _flag(name: str) -> str:
     return name.replace("_", "-")
+
+
+def _fields(obj: Any) -> list[dataclasses.Field]:
+    """The dataclass fields of ``obj`` (TrainConfig: the shared ones, without "method")."""
+    return [f for f in dataclasses.fields(obj) if f.init and f.name != "method"]
+
+
+def _names(obj: Any) -> set[str]:
+    return {f.name for f in _fields(obj)}
+
+
+def field_owners(name: str) -> list[str]:
+    """The names of the methods whose config has the field ``name`` ([] for a shared or unknown
+    one), in registration order."""
+    return [m for m, cls in method_configs().items() if name in _names(cls)]
+
+
+def flag_field(name: str) -> tuple[type, str] | None:
+    """(the dataclass declaring the field ``name``, its type as written): TrainConfig for a shared
+    field, else the first method config that has it; None for no field of that name."""
+    for cls in (TrainConfig, *method_configs().values()):
+        for f in _fields(cls):
+            if f.name == name:
+                return cls, str(f.type)
+    return None
+
+
+def _foreign(names: list[str], algorithm: str) -> str:
+    """The one line refusing fields that are not the ``algorithm`` run's."""
+    owners = field_owners(names[0])
+    if not owners:
+        return f"unknown config field(s) {names}"
+    titles = [method_title(m) for m in owners]
+    whose = titles[0] if len(titles) == 1 else ", ".join(titles[:-1]) + " and " + titles[-1]
+    more = f" (and {', '.join('--' + _flag(n) for n in names[1:])})" if len(names) > 1 else ""
+    return f"--{_flag(names[0])} is {_a(whose)} field{more}; {_a(method_title(algorithm))} run has none"
+
+
+def _a(title: str) -> str:
+    """'a DADS', 'an MBRL' (an initial capital read as a letter's name)."""
+    vowel_sound = title[:1] in "AEFHILMNORSX" if title[:2].isupper() else title[:1] in "aeiou"
+    return f"{'an' if vowel_sound else 'a'} {title}"
+
+
+def _method_fields(cls: type, values: dict[str, Any], algorithm: str) -> Any:
+    unknown = sorted(set(values) - _names(cls))
+    if unknown:
+        raise ConfigError(_foreign(unknown, algorithm))
+    return cls(**values)
 
 
 CHANGEABLE_ON_RESUME = ("total_env_steps", "checkpoint_every", "keep_every", "eval_every", "stop_when_flat",
@@ -367,16 +397,17 @@ def resume_changes(saved: TrainConfig, new: TrainConfig, where: str = "") -> dic
     a field outside ``CHANGEABLE_ON_RESUME`` (and ``run_dir``) is a ConfigError naming it (one
     line; ``where`` prefixes it, e.g. "--resume RUN")."""
     changes = {}
-    for f in dataclasses.fields(TrainConfig):
-        before, after = getattr(saved, f.name), getattr(new, f.name)
-        if before == after or f.name == "run_dir":
+    old, now = saved.flat(), new.flat()
+    for name in [*now, *(k for k in old if k not in now)]:
+        before, after = old.get(name), now.get(name)
+        if before == after or name == "run_dir":
             continue
-        if f.name not in CHANGEABLE_ON_RESUME:
+        if name not in CHANGEABLE_ON_RESUME:
             allowed = ", ".join(f"--{_flag(k)}" for k in CHANGEABLE_ON_RESUME)
-            raise ConfigError(f"{where}{': ' if where else ''}--{_flag(f.name)} cannot change on resume "
+            raise ConfigError(f"{where}{': ' if where else ''}--{_flag(name)} cannot change on resume "
                               f"(the run has {before!r}, given {after!r}); a resume keeps the run's config "
                               f"except {allowed}: drop it, or start a new run")  # fmt: skip
-        changes[f.name] = after
+        changes[name] = after
     return changes
 
 
@@ -423,10 +454,19 @@ def parse_global_dims(text: str) -> tuple[int, ...] | None:
         raise ConfigError(f"{e} (or 'none': hide nothing)") from None
 
 
+def field_docs(cls: type | None = None) -> dict[str, str]:
+    """The attribute docstrings of a config dataclass (default TrainConfig), by field name, its
+    base classes' included (used for --help)."""
+    docs: dict[str, str] = {}
+    for klass in reversed((cls or TrainConfig).__mro__):
+        if dataclasses.is_dataclass(klass):
+            docs.update(_class_docs(klass))
+    return docs
+
+
 @cache
-def field_docs() -> dict[str, str]:
-    """The attribute docstrings of TrainConfig, by field name (used for --help)."""
-    tree = ast.parse(inspect.getsource(TrainConfig))
+def _class_docs(cls: type) -> dict[str, str]:
+    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
     body = tree.body[0].body  # type: ignore[attr-defined]
     docs: dict[str, str] = {}
     for node, nxt in zip(body, body[1:], strict=False):
@@ -509,8 +549,15 @@ PRESETS["point-mass-diayn-discrete"] = dict(PRESETS["point-mass-diayn"], skill_t
 
 
 def preset_config(name: str, **overrides: Any) -> TrainConfig:
-    """The named preset with overrides applied (not yet validated)."""
+    """The named preset with overrides applied (not yet validated). A preset's value of a field
+    the run's method does not have is left out (a DIAYN run on a DADS preset's schedule keeps no
+    DADS fields); an override of one is refused."""
     if name not in PRESETS:
         raise ConfigError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
-    values = {**PRESETS[name], **overrides}
-    return TrainConfig.from_dict(values)
+    algorithm = overrides.get("algorithm", PRESETS[name].get("algorithm", "dads"))
+    try:
+        own = _names(config_class(algorithm))
+    except ConfigError:
+        own = set()
+    base = {k: v for k, v in PRESETS[name].items() if k in _names(TrainConfig) or k in own}
+    return TrainConfig.from_dict({**base, **overrides})

@@ -19,11 +19,11 @@ import csv
 import functools
 import json
 from collections.abc import Callable
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from dads.config import PRESETS, ConfigError, TrainConfig, preset_config
+from dads.config import PRESETS, ConfigError, TrainConfig, flag_field, preset_config
 from dads.method import get_method
 from dads.skill_set import Skills, load
 
@@ -51,8 +51,9 @@ def resolve_config(preset: str | TrainConfig | None = None, **fields_: Any) -> T
         preset: a preset name (``dads.PRESETS``), a TrainConfig to start from, or None: the
             defaults of the method named by ``algorithm`` when it has its own (GCRL, MBRL, the
             meta-controller), else the 'point-mass' preset, as ``dads train`` does.
-        **fields_: TrainConfig fields over the preset's values (``env`` may be a function,
-            ``env_kwargs`` a dict).
+        **fields_: TrainConfig fields and the method's own (``num_alt_skills=500``), flat, over
+            the preset's values (``env`` may be a function, ``env_kwargs`` a dict); a field of
+            another method is refused (ConfigError, one line).
     Returns:
         The validated TrainConfig.
     """
@@ -61,12 +62,11 @@ def resolve_config(preset: str | TrainConfig | None = None, **fields_: Any) -> T
         values["env"] = env_name(values["env"])
     if isinstance(values.get("env_kwargs"), dict):
         values["env_kwargs"] = json.dumps(values["env_kwargs"], sort_keys=True)
-    known = {f.name for f in fields(TrainConfig)}
-    unknown = sorted(set(values) - known)
+    unknown = sorted(k for k in values if k == "method" or flag_field(k) is None)
     if unknown:
         raise ConfigError(f"unknown config field(s) {unknown}")
-    if isinstance(preset, TrainConfig):
-        return replace(preset, **values).validate()
+    if isinstance(preset, TrainConfig):  # a field of another method than its own: one line
+        return preset.replace(**values).validate()
     if preset is not None and preset not in PRESETS:
         raise ConfigError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
     algorithm = values.get("algorithm", PRESETS[preset or DEFAULT_PRESET].get("algorithm", "dads"))
@@ -132,7 +132,7 @@ def train(preset: str | TrainConfig | None = None, *, resume: bool = False,
         if not (run_dir / "config.json").is_file():
             raise ConfigError(f"{run_dir}: not a dads run directory (no config.json)")
         saved = load_config_file(run_dir / "config.json")
-        cfg = replace(saved, **{k: v for k, v in fields_.items() if k != "run_dir"})
+        cfg = saved.replace(**{k: v for k, v in fields_.items() if k != "run_dir"})
         resume_changes(saved, cfg, f"resume {run_dir}")
     else:
         cfg = resolve_config(preset, **fields_)

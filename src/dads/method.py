@@ -3,9 +3,9 @@ planner (Acme's agent builders are the model: one experiment loop, and per metho
 of its models, environment, reward, evaluation and way of acting; the loop never names a method).
 
 A method is a frozen ``Method`` of functions and facts, registered under its name. The built-in
-methods live in ``dads.methods`` (``dads.methods.METHODS`` lists them; importing ``dads`` registers
-them, as importing gymnasium registers its environments); ``register`` adds another one, e.g. from
-a test or a user's own module. The core (trainer, runs, zero_shot, protocols, the commands) asks
+methods live in ``dads.methods`` (``dads.methods.METHODS`` lists them; the registry imports them
+the first time it is used); ``register`` adds another one, e.g. from a test or a user's own
+module. The core (trainer, runs, zero_shot, protocols, the commands) asks
 ``method_for(cfg)`` and never names a method.
 
 What each field is for, in the order of one training iteration (``dads.trainer``):
@@ -106,6 +106,15 @@ class Method:
     flat_metric: str = ""
     """The training-time evaluation column ``--stop-when-flat`` watches (lower is better, e.g.
     ``eval_delta``); empty: its runs have none and refuse the flag."""
+    config: type | None = None
+    """Its own config fields: a dataclass whose instance is a run's ``cfg.method`` (attribute
+    docstrings as ``--help``; optional ``TITLE``, ``BOUNDS``, ``POSITIVE`` and ``check(cfg)``, see
+    ``dads.methods.configs``); None: no fields of its own. Its flags are ``dads train``'s."""
+
+
+@dataclass
+class NoFields:
+    """The ``cfg.method`` of a method with no config fields of its own."""
 
 
 _REGISTRY: dict[str, Method] = {}
@@ -118,6 +127,45 @@ command line do not import JAX."""
 def set_builtins(load: Callable[[], object]) -> None:
     """``load()`` registers the built-in methods the first time the registry is used."""
     _BUILTINS.append(load)
+
+
+_BUILTIN_CONFIGS: list[Callable[[], dict[str, type]]] = []
+"""What gives the built-in methods' config dataclasses by name without importing the methods
+(``dads/__init__.py`` puts ``dads.methods.configs.CONFIGS`` here): the command line builds its flags
+from them before JAX is imported."""
+
+
+def set_builtin_configs(load: Callable[[], dict[str, type]]) -> None:
+    """``load()`` gives the built-in methods' config dataclasses by name (``method_configs``)."""
+    _BUILTIN_CONFIGS.append(load)
+
+
+def method_configs() -> dict[str, type]:
+    """Every method's config dataclass by name (``NoFields`` for one without fields), the built-in
+    ones first, in registration order: what the registry holds, and the built-in ones' without
+    importing them (no JAX)."""
+    configs: dict[str, type] = {}
+    for load in _BUILTIN_CONFIGS:
+        configs.update(load())
+    for name, method in _REGISTRY.items():
+        configs[name] = method.config or NoFields
+    return configs
+
+
+def config_class(name: str) -> type:
+    """The config dataclass of the method ``name`` (``NoFields`` for none); ConfigError (one line)
+    for an unknown method, as ``get_method``."""
+    configs = method_configs()
+    if name in configs:
+        return configs[name]
+    return get_method(name).config or NoFields
+
+
+def method_title(name: str) -> str:
+    """How errors and ``--help`` name the method ``name``: its config's own ``TITLE``, else the
+    name."""
+    cls = method_configs().get(name)
+    return cls.__dict__.get("TITLE", name) if cls is not None else name
 
 
 def _ensure_builtins() -> None:

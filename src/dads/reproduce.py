@@ -233,7 +233,7 @@ class Reproduction:
             steps = int(load_run(path).meta["env_steps"])  # of the checkpoint that will be planned with
             self.trained[str(path)] = {"env_steps": steps, "given": True}
             return path
-        values = self._cap({**preset_config(s.presets[method], **s.skills_overrides).__dict__, "seed": seed,
+        values = self._cap({**preset_config(s.presets[method], **s.skills_overrides).flat(), "seed": seed,
                             "progress": False,
                             "total_env_steps": self._budget(s.skills_steps),
                             "keep_every": s.keep_every.get("skills", 0),
@@ -244,7 +244,7 @@ class Reproduction:
         s = self.scale
         tag = f"-g{goal.replace(',', '_')}" if goal else ""
         run_dir = self.out / "runs" / f"mbrl-{variant}{tag}-s{seed}"
-        values = {**mbrl_config(s.env, variant, goal).__dict__, **s.overrides.get("mbrl", {}), "seed": seed,
+        values = {**mbrl_config(s.env, variant, goal).flat(), **s.overrides.get("mbrl", {}), "seed": seed,
                   "total_env_steps": self._budget(s.mbrl_steps[variant]), "run_dir": str(run_dir),
                   "keep_every": s.keep_every.get("mbrl", 0), "progress": False}  # fmt: skip
         values = self._cap(values)
@@ -256,7 +256,7 @@ class Reproduction:
 
     def gcrl(self, reward: str, seed: int) -> Path:
         s = self.scale
-        values = {**gcrl_config(s.env, reward).__dict__, **s.overrides.get("gcrl", {}), "seed": seed,
+        values = {**gcrl_config(s.env, reward).flat(), **s.overrides.get("gcrl", {}), "seed": seed,
                   "total_env_steps": self._budget(s.gcrl_steps), "progress": False,
                   "keep_every": s.keep_every.get("gcrl", 0),
                   "run_dir": str(self.out / "runs" / f"gcrl-{reward}-s{seed}")}  # fmt: skip
@@ -266,7 +266,7 @@ class Reproduction:
         g = f"{goal[0]:g},{goal[1]:g}"
         cfg = hierarchical_config(skills_run, g, total_env_steps=self._budget(self.scale.meta_steps),
                                   run_dir=str(self.out / "runs" / name), progress=False)  # fmt: skip
-        return self._finish(TrainConfig.from_dict(self._cap(cfg.__dict__.copy())))
+        return self._finish(TrainConfig.from_dict(self._cap(cfg.flat())))
 
     # ---- evaluation ---------------------------------------------------------------------------
     def evaluate(self, run_dir: Path, protocol: str, rewards: tuple[str, ...], goals_scale: float,

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import contextlib
 import csv
-import dataclasses
 import datetime
 import fcntl
 import io
@@ -169,7 +168,7 @@ def record_resume(run_dir: Path, iteration: int, env_steps: int, changes: dict[s
     ``before``). config.json holds the run's config as it trains now; its first values of those
     fields are the ``before`` of their first change."""
     # the fields as the run had them: a config.json written before a field existed holds its default
-    saved = dataclasses.asdict(load_config_file(Path(run_dir) / "config.json")) if changes else {}
+    saved = load_config_file(Path(run_dir) / "config.json").flat() if changes else {}
     line = {"time": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
             "from_iteration": iteration, "env_steps": env_steps, "overrides": changes,
             "before": {k: saved.get(k) for k in changes}}  # fmt: skip

@@ -2,8 +2,8 @@
 checked field by field (one ConfigError line for anything damaged or hand-edited wrongly, never a
 traceback), and ``*.corrupt`` checkpoints set aside with only the newest few kept.
 
-A leaf module: it imports only ``dads.config``, ``dads.errors`` and ``dads.safe_io`` (every file
-is read with ``safe_io.read_bytes``: a regular file of bounded size).
+A leaf module: it imports only ``dads.config``, ``dads.errors``, ``dads.method`` and ``dads.safe_io``
+(every file is read with ``safe_io.read_bytes``: a regular file of bounded size).
 """
 
 from __future__ import annotations
@@ -18,8 +18,9 @@ import typing
 from pathlib import Path
 from typing import Any
 
-from dads.config import MAX_FLOAT, MAX_INT, TrainConfig
+from dads.config import MAX_FLOAT, MAX_INT, TrainConfig, field_owners
 from dads.errors import ConfigError
+from dads.method import config_class
 from dads.safe_io import UnsafeFile, read_bytes
 
 __all__ = ["ENV_SPEC_KEYS", "MAX_FILE_BYTES", "load_config_file", "load_env_spec_file", "set_aside_corrupt"]
@@ -126,21 +127,45 @@ def load_config_file(path: str | Path) -> TrainConfig:
     """The TrainConfig of a run's ``config.json``, checked: valid UTF-8 JSON holding one object,
     known fields only, each of its field's type (no "128" for an int, no true for 1, a float
     field takes an int), numbers in range (no 5000-digit int, no 1e308), then
-    ``TrainConfig.validate``. Fields missing from an older run's file take their defaults.
-    Raises ConfigError "PATH: ..." (one line) otherwise."""
+    ``TrainConfig.validate``. The method's own fields are under "method" (an object); a file of an
+    older run is flat, every method's fields at the top: its own are read, the other methods'
+    dropped. Fields missing from an older run's file take their defaults. Raises ConfigError
+    "PATH: ..." (one line) otherwise."""
     path = Path(path)
     data = _read_json_object(path, "config.json")
     try:
-        hints = typing.get_type_hints(TrainConfig)
-        fields = {f.name: hints[f.name] for f in dataclasses.fields(TrainConfig) if f.init}
-        unknown = sorted(set(data) - set(fields))
+        algorithm = data.get("algorithm", "dads")
+        if not isinstance(algorithm, str):
+            raise ConfigError(f"field 'algorithm' must be a string, got {_describe(algorithm)}")
+        own_cls = config_class(algorithm)
+        shared = _typed_fields(TrainConfig)
+        own = _typed_fields(own_cls)
+        nested = "method" in data
+        if nested and not isinstance(data["method"], dict):
+            raise ConfigError(f"field 'method' must be a JSON object, got {_describe(data['method'])}")
+        top = {k: v for k, v in data.items() if k != "method"}
+        if nested:  # this format: the shared fields at the top, the method's own under "method"
+            unknown = sorted(set(top) - set(shared))
+            unknown += sorted(f"method.{k}" for k in set(data["method"]) - set(own))
+            values, method = top, dict(data["method"])
+        else:  # an older run's flat file: its own fields at the top, other methods' dropped
+            values = {k: v for k, v in top.items() if k in shared}
+            method = {k: v for k, v in top.items() if k not in shared and k in own}
+            unknown = sorted(k for k in set(top) - set(shared) - set(own) if not field_owners(k))
         if unknown:
             shown = [f"{k:.40}" for k in unknown[:5]]
             raise ConfigError(f"unknown config field(s) {shown}" + (" ..." if len(unknown) > 5 else ""))
-        values = {k: _check_field(k, fields[k], v) for k, v in data.items()}
-        return TrainConfig.from_dict(values).validate()
+        values = {k: _check_field(k, shared[k], v) for k, v in values.items()}
+        method = {k: _check_field(k, own[k], v) for k, v in method.items()}
+        return TrainConfig.from_dict({**values, "method": method}).validate()
     except ConfigError as e:
         raise ConfigError(f"{path}: {e}") from None
+
+
+def _typed_fields(cls: type) -> dict[str, Any]:
+    """{field: type} of a config dataclass (TrainConfig without "method")."""
+    hints = typing.get_type_hints(cls)
+    return {f.name: hints[f.name] for f in dataclasses.fields(cls) if f.init and f.name != "method"}
 
 
 def load_env_spec_file(path: str | Path) -> dict[str, Any]:

@@ -210,11 +210,12 @@ class SkillDynamics:
 
 
 def dynamics_for(cfg, spec) -> SkillDynamics:
-    """The skill dynamics a config asks for (faithful x-y prior, x-y + state, or full obs)."""
+    """The skill dynamics a config asks for (faithful x-y prior, x-y + state, or full obs); its
+    network fields are the DADS run's own (``cfg.method``, ``dads.methods.configs.DADSConfig``)."""
     local = spec.local_dims
     if cfg.xy_prior:
         target = spec.xy_dims
-        inputs = local if cfg.prior_state_input else tuple(d for d in target if d in local)
+        inputs = local if cfg.method.prior_state_input else tuple(d for d in target if d in local)
     else:
         target = tuple(range(spec.obs_dim))
         inputs = local
@@ -223,8 +224,8 @@ def dynamics_for(cfg, spec) -> SkillDynamics:
         target_dims=tuple(target),
         skill_dim=cfg.skill_dim,
         hidden=cfg.hidden,
-        num_experts=cfg.num_experts,
-        learn_variance=cfg.learn_variance,
+        num_experts=cfg.method.num_experts,
+        learn_variance=cfg.method.learn_variance,
         lr=cfg.dynamics_lr,
     )
 

@@ -41,7 +41,7 @@ import numpy as np
 
 from dads.config import PRESETS, ConfigError, TrainConfig, preset_config
 from dads.jsonio import dumps
-from dads.method import get_method
+from dads.method import get_method, method_configs
 from dads.run_files import load_config_file
 from dads.safe_io import write_csv, write_text
 from dads.statistics import MIN_CI_SEEDS, iqm, mean_ci
@@ -77,7 +77,11 @@ def parse_seeds(text: str) -> tuple[int, ...]:
 
 
 def _field_types() -> dict[str, str]:
-    return {f.name: str(f.type) for f in dataclasses.fields(TrainConfig)}
+    """Every field a trial may set, flat: TrainConfig's and every method's own (``Method.config``)."""
+    types: dict[str, str] = {}
+    for cls in (TrainConfig, *method_configs().values()):
+        types.update({f.name: str(f.type) for f in dataclasses.fields(cls) if f.init and f.name != "method"})
+    return types
 
 
 def _typed(name: str, text: str, flag: str) -> Any:
@@ -199,13 +203,13 @@ def check_existing(trials: list[Trial]) -> None:
         if not path.is_file():
             continue
         try:  # the reader of resume: fields an older file lacks take their defaults
-            saved = dataclasses.asdict(load_config_file(path))
+            saved = load_config_file(path).flat()
         except ConfigError as e:
             raise ConfigError(f"{e}; move that run away") from None
-        new = dataclasses.asdict(t.cfg)
+        new = t.cfg.flat()
         for k in sorted(new):
-            if k not in IGNORED_ON_RERUN and saved[k] != new[k]:
-                raise ConfigError(f"{t.cfg.run_dir} holds a run with {k}={saved[k]!r}, this sweep asks "
+            if k not in IGNORED_ON_RERUN and saved.get(k) != new[k]:
+                raise ConfigError(f"{t.cfg.run_dir} holds a run with {k}={saved.get(k)!r}, this sweep asks "
                                   f"for {new[k]!r}; use another --run-dir")  # fmt: skip
 
 
@@ -289,9 +293,15 @@ def run_sweep(sweep: Sweep, address: str | None = None, cpus_per_trial: float = 
         raise ConfigError(MISSING_RAY) from None
 
     reaper = _start_reaper()  # before ray.init: whatever Ray starts here dies with this process
+    # stdout is the caller's (the CLI's JSON result): what Ray prints there while connected (Tune's
+    # messages, and from a thread at any moment the errors published to every driver, such as a
+    # lost node's "Raylet is terminated") goes to stderr until ray.shutdown has joined that thread
+    quiet = contextlib.redirect_stdout(sys.stderr)
+    quiet.__enter__()
     try:
         _connect(ray, address)
     except BaseException:
+        quiet.__exit__(None, None, None)
         _stop_reaper(reaper)
         raise
     previous, stopped = _stop_on_signals(sweep.run_dir)  # after ray.init, which sets its own SIGTERM handler
@@ -335,8 +345,7 @@ def run_sweep(sweep: Sweep, address: str | None = None, cpus_per_trial: float = 
                                       failure_config=tune.FailureConfig(max_failures=max_failures),
                                       callbacks=[Progress()], stop=Signalled()),
         )  # fmt: skip
-        with contextlib.redirect_stdout(sys.stderr):  # Tune's own messages; stdout stays the caller's
-            results = tuner.fit()
+        results = tuner.fit()
         check_stopped(stopped, sweep.run_dir)
         for r in results:
             name = r.config["trial"]["name"]
@@ -349,6 +358,7 @@ def run_sweep(sweep: Sweep, address: str | None = None, cpus_per_trial: float = 
                 result["trained"].append(name)
     finally:
         ray.shutdown()  # every Ray process this sweep started (raylet, GCS, agents, workers) ends here
+        quiet.__exit__(None, None, None)
         _stop_reaper(reaper)
         for signum, handler in previous.items():
             signal.signal(signum, handler)
@@ -507,7 +517,8 @@ def report(run_dir: Path, metric: str = "eval_reward", by: list[str] | None = No
     by = [f.replace("-", "_") for f in by]
     groups: dict[tuple, list[tuple[str, np.ndarray, np.ndarray]]] = {}
     for p in runs:
-        cfg = json.loads((p / "config.json").read_text())
+        raw = json.loads((p / "config.json").read_text())
+        cfg = {**raw, **(raw.get("method") or {})}  # flat: a method's own fields are under "method"
         x, y = _curve(p, metric)
         if len(y):
             groups.setdefault(tuple(cfg.get(f) for f in by), []).append((p.name, x, y))

@@ -24,6 +24,7 @@ from dads.envs import EnvSpec, make_env
 from dads.evaluation import coverage_grid, coverage_metrics, env_policy, rollout, skill_quality
 from dads.intrinsic_reward import skill_rewards
 from dads.method import Method
+from dads.methods.configs import DADSConfig
 from dads.metrics import COLUMNS
 from dads.plots import plot_traces
 from dads.runs import Models
@@ -33,26 +34,10 @@ from dads.skills import SkillPrior
 from dads.zero_shot import navigate_skills
 
 
-def no_goal_fields(cfg: TrainConfig) -> None:
-    """The check of every method that takes no ``--skills-run``/``--goal``."""
-    if cfg.skills_run or cfg.goal:
-        raise ConfigError("--skills-run and --goal are for meta-controller runs (dads hierarchical)")
-
-
-def validate(cfg: TrainConfig) -> None:
-    no_goal_fields(cfg)
-    flag = next((f for f, on in (("--discriminator-noise", cfg.discriminator_noise),
-                                 ("--discriminator-noise-final", cfg.discriminator_noise_final),
-                                 ("--discriminator-input", cfg.discriminator_input != "state")) if on), None)
-    if flag:
-        raise ConfigError(f"{flag} is DIAYN's (its skill discriminator's input); a DADS run has no "
-                          "discriminator")  # fmt: skip
-
-
 def build_models(cfg: TrainConfig, spec: EnvSpec) -> Models:
     """SAC on (s, z) and the skill dynamics, under the checkpoint key 'dynamics'."""
     dynamics = dynamics_for(cfg, spec)
-    if cfg.alt_sharing == "batch" and not dynamics.state_free:
+    if cfg.method.alt_sharing == "batch" and not dynamics.state_free:
         raise ConfigError(f"--alt-sharing batch needs state-free skill dynamics; here the x-y "
                           f"dims {spec.xy_dims} include non-global dims the network sees")  # fmt: skip
     return Models(cfg, spec, SkillPrior(cfg.skill_type, cfg.skill_dim), sac_for(cfg, spec), dynamics)
@@ -62,13 +47,13 @@ def make_rewards(models: Models, block_rows: int | None) -> Callable:
     """The DADS reward of a batch with the (updated) skill dynamics and fresh alternative skills
     (per transition, or one shared pool with ``--alt-sharing batch``)."""
     cfg, prior = models.cfg, models.prior
-    reward_dyn = replace(models.skill_model, compute_dtype=cfg.reward_dtype)
-    shared = cfg.alt_sharing == "batch"
+    reward_dyn = replace(models.skill_model, compute_dtype=cfg.method.reward_dtype)
+    shared = cfg.method.alt_sharing == "batch"
 
     def rewards(dyn_state, b, key):
         shared_log_prob = partial(reward_dyn.log_prob_shared, dyn_state) if shared else None
         return skill_rewards(partial(reward_dyn.log_prob, dyn_state), b["obs"], b["skill"],
-                             b["next_obs"], key, prior, cfg.num_alt_skills, cfg.reward_form,
+                             b["next_obs"], key, prior, cfg.method.num_alt_skills, cfg.method.reward_form,
                              block_rows, shared_log_prob)  # fmt: skip
 
     return rewards
@@ -111,7 +96,7 @@ def skill_grid_evaluator(quality: Callable[..., dict[str, float]]) -> Callable:
 
 def _quality(models: Models, dyn_state, traj, alive, skills, key) -> dict[str, float]:
     return skill_quality(models.dynamics, dyn_state, models.prior, traj, alive, skills,
-                         models.cfg.num_alt_skills, key, models.spec.xy_dims)  # fmt: skip
+                         models.cfg.method.num_alt_skills, key, models.spec.xy_dims)  # fmt: skip
 
 
 def coverage_progress(row: dict) -> dict[str, str]:
@@ -140,7 +125,7 @@ def skills_summary(cfg: TrainConfig, models: Models, row: dict, max_reward: floa
 
 def _summary(cfg: TrainConfig, models: Models, row: dict) -> dict:
     prior = models.prior
-    top = float(np.log(cfg.skill_dim)) if prior.discrete else float(np.log(cfg.num_alt_skills + 1))
+    top = float(np.log(cfg.skill_dim)) if prior.discrete else float(np.log(cfg.method.num_alt_skills + 1))
     return skills_summary(cfg, models, row, top)
 
 
@@ -151,8 +136,8 @@ METHOD = Method(
     make_evaluator=skill_grid_evaluator(_quality),
     columns=tuple(COLUMNS),
     navigator=navigate_skills,
-    validate=validate,
     progress=skills_progress("dynamics_nll"),
     summary=_summary,
     skill_model_name="skill-dynamics",
+    config=DADSConfig,
 )

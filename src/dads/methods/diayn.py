@@ -39,11 +39,12 @@ import numpy as np
 import optax
 from flax import struct
 
-from dads.config import ConfigError, TrainConfig
+from dads.config import TrainConfig
 from dads.envs import EnvSpec
 from dads.evaluation import alive_transitions, distinctness
 from dads.method import Method
-from dads.methods.dads import no_goal_fields, skill_grid_evaluator, skills_progress, skills_summary
+from dads.methods.configs import DIAYNConfig
+from dads.methods.dads import skill_grid_evaluator, skills_progress, skills_summary
 from dads.metrics import DIAYN_COLUMNS
 from dads.networks import MLP
 from dads.runs import Models
@@ -195,14 +196,15 @@ def discriminator_for(cfg, spec) -> SkillDiscriminator:
     """The discriminator a config asks for: x-y of s' under the x-y prior, else s' without its
     global coordinates."""
     inputs = spec.xy_dims if cfg.xy_prior else spec.local_dims
+    own = cfg.method
     anneal = {}
-    if cfg.discriminator_noise_final:
-        updates = cfg.discriminator_noise_anneal_steps * cfg.dynamics_steps / cfg.collect_steps
-        anneal = {"noise_final": cfg.discriminator_noise_final,
+    if own.discriminator_noise_final:
+        updates = own.discriminator_noise_anneal_steps * cfg.dynamics_steps / cfg.collect_steps
+        anneal = {"noise_final": own.discriminator_noise_final,
                   "noise_anneal_updates": max(1, round(updates))}
     return SkillDiscriminator(tuple(inputs), cfg.skill_dim, cfg.hidden, cfg.skill_type == "discrete",
-                              lr=cfg.dynamics_lr, input_noise=cfg.discriminator_noise, noise_seed=cfg.seed,
-                              input_delta=cfg.discriminator_input == "delta", **anneal)  # fmt: skip
+                              lr=cfg.dynamics_lr, input_noise=own.discriminator_noise, noise_seed=cfg.seed,
+                              input_delta=own.discriminator_input == "delta", **anneal)  # fmt: skip
 
 
 def discriminator_quality(disc, disc_state, traj, alive, skills, xy_dims) -> dict:
@@ -217,13 +219,6 @@ def discriminator_quality(disc, disc_state, traj, alive, skills, xy_dims) -> dic
 def _mean_reward(disc, disc_state, next_obs, skill, obs) -> jax.Array:
     """The mean DIAYN reward of ``discriminator_quality`` as one jitted program (not op by op)."""
     return jnp.mean(disc.rewards(disc_state, next_obs, skill, obs)[0])
-
-
-def validate(cfg: TrainConfig) -> None:
-    no_goal_fields(cfg)
-    if cfg.alt_sharing != "per-transition":
-        raise ConfigError("--alt-sharing applies to the DADS reward only (DIAYN's reward has no "
-                          "alternative skills)")  # fmt: skip
 
 
 def build_models(cfg: TrainConfig, spec: EnvSpec) -> Models:
@@ -262,8 +257,8 @@ METHOD = Method(
     make_evaluator=skill_grid_evaluator(_quality),
     columns=tuple(DIAYN_COLUMNS),
     navigator=WHY_NOT,
-    validate=validate,
     progress=skills_progress("discriminator_loss"),
     summary=_summary,
     skill_model_name="discriminator",
+    config=DIAYNConfig,
 )

@@ -187,8 +187,8 @@ class Ensemble:
 def ensemble_for(cfg, spec) -> Ensemble:
     """The ensemble a config asks for (MBRL: ``ensemble_size`` members of ``hidden`` x 2, Adam at
     ``dynamics_lr``), on the state without its global coordinates plus the action."""
-    return Ensemble(spec.obs_dim, spec.act_dim, tuple(spec.local_dims), cfg.ensemble_size, cfg.hidden,
-                    cfg.dynamics_lr, cfg.plan_dtype)  # fmt: skip
+    return Ensemble(spec.obs_dim, spec.act_dim, tuple(spec.local_dims), cfg.method.ensemble_size, cfg.hidden,
+                    cfg.dynamics_lr, cfg.method.plan_dtype)  # fmt: skip
 
 
 def action_returns(ens: Ensemble, state: EnsembleState, plans: jax.Array, obs0: jax.Array, reward,

@@ -29,7 +29,7 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from dads.config import ConfigError, TrainConfig
 from dads.envs import EnvSpec, env_factory, env_spec, to_env_action
 from dads.method import Method
-from dads.methods.dads import no_goal_fields
+from dads.methods.configs import GCRLConfig
 from dads.metrics import HIERARCHICAL_COLUMNS
 from dads.plots import plot_navigation
 from dads.protocols import PAPER_GOALS
@@ -122,12 +122,12 @@ def make_gcrl_env(cfg: TrainConfig, num_envs: int | None = None, render_mode: st
     except ConfigError:
         low[0].close()
         raise
-    sparse = cfg.goal_reward == "sparse"
+    sparse = cfg.method.goal_reward == "sparse"
 
     def make(i):
         goal = None if goals is None else goals[i]
         return lambda: GoalConditionedEnv(low.pop() if i == 0 else factory(), low_spec.local_dims,
-                                          low_spec.xy_dims, cfg.goal_range, sparse, goal)  # fmt: skip
+                                          low_spec.xy_dims, cfg.method.goal_range, sparse, goal)  # fmt: skip
 
     venv = SyncVectorEnv([make(i) for i in range(n)], autoreset_mode=AutoresetMode.SAME_STEP)
     spec = EnvSpec(f"gcrl:{cfg.env}", len(low_spec.local_dims) + 2, low_spec.act_dim, (), ())
@@ -136,7 +136,7 @@ def make_gcrl_env(cfg: TrainConfig, num_envs: int | None = None, render_mode: st
 
 def eval_goals(cfg: TrainConfig) -> np.ndarray:
     """The training-time evaluation goals: the paper's six, scaled into the training box."""
-    return (PAPER_GOALS * cfg.goal_range / 10.0).astype(np.float32)
+    return (PAPER_GOALS * cfg.method.goal_range / 10.0).astype(np.float32)
 
 
 def navigate_policy(sac, actor, cfg: TrainConfig, goals: np.ndarray, steps: int, seed: int = 0,
@@ -193,10 +193,6 @@ def evaluate_policy(sac, actor, cfg: TrainConfig, seed: int) -> tuple[dict, np.n
 
 
 
-def validate(cfg: TrainConfig) -> None:
-    no_goal_fields(cfg)
-
-
 def build_models(cfg: TrainConfig, spec: EnvSpec) -> Models:
     """SAC on the goal-conditioned observation (no skill input), no skill model."""
     why = "a goal-conditioned RL run: a policy told the goal, with no skill dynamics"
@@ -212,7 +208,7 @@ def make_evaluator(models: Models, run_dir, stack):
     def evaluate(name: str, sac_state, skill_state, key, env_steps: int) -> dict[str, float]:
         q, positions, goals = evaluate_policy(sac, sac_state.actor, cfg, cfg.seed + 12345)
         plot_navigation(positions, goals, run_dir / "plots" / f"navigation_{name}.png",
-                        f"GCRL {cfg.goal_reward}, {env_steps} steps, Delta={q['eval_delta']:.2f}",
+                        f"GCRL {cfg.method.goal_reward}, {env_steps} steps, Delta={q['eval_delta']:.2f}",
                         REACH_RADIUS)  # fmt: skip
         return q
 
@@ -227,13 +223,14 @@ METHOD = Method(
     make_evaluator=make_evaluator,
     columns=tuple(HIERARCHICAL_COLUMNS),
     navigator=navigate,
-    validate=validate,
     progress=lambda row: {"r": f"{row['task_reward']:.1f}", "alpha": f"{row['alpha']:.3f}"},
-    summary=lambda cfg, models, row: {"goal_reward": cfg.goal_reward, "goal_range": cfg.goal_range},
+    summary=lambda cfg, models, row: {"goal_reward": cfg.method.goal_reward,
+                                      "goal_range": cfg.method.goal_range},
     trained_by="goal-conditioned RL is trained with `dads gcrl --reward dense|sparse`",
     no_skills="a GCRL run, with no skills to analyze; measure it with dads evaluate",
     acts_by="policy",
-    own_reward=lambda cfg: cfg.goal_reward,
+    own_reward=lambda cfg: cfg.method.goal_reward,
     flat_metric="eval_delta",
     command="gcrl",
+    config=GCRLConfig,
 )

@@ -38,6 +38,7 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from dads.config import ConfigError, TrainConfig
 from dads.envs import EnvSpec, env_factory
 from dads.method import Method
+from dads.methods.configs import HierarchicalConfig
 from dads.metrics import HIERARCHICAL_COLUMNS
 from dads.plots import plot_navigation
 from dads.run_files import load_config_file
@@ -132,21 +133,21 @@ def make_meta_env(cfg: TrainConfig, num_envs: int | None = None,
     """``make_env`` for ``--algorithm hierarchical``: a lockstep vector env of meta-environments
     on the skills run's frozen policy, and its EnvSpec (no global dims: the meta-observation
     already holds the goal delta in their place)."""
-    low_cfg = _skills_config(cfg.skills_run)
+    low_cfg = _skills_config(cfg.method.skills_run)
     if low_cfg.env != cfg.env:
         raise ConfigError(f"--env {cfg.env!r} differs from the skills run's {low_cfg.env!r}")
     if (low_cfg.skill_type, low_cfg.skill_dim) != (cfg.skill_type, cfg.skill_dim):
         raise ConfigError("--skill-type/--skill-dim must be the skills run's "
                           f"({low_cfg.skill_type}, {low_cfg.skill_dim})")  # fmt: skip
-    act, run = frozen_policy(cfg.skills_run)
+    act, run = frozen_policy(cfg.method.skills_run)
     spec = run.models.spec
     if len(spec.xy_dims) < 2:
         raise ConfigError(f"goal navigation needs x-y coordinates; {spec.name} declares {spec.xy_dims}")
     factory, _, _ = env_factory(replace(low_cfg, episode_length=cfg.episode_length), render_mode)
-    goal = parse_goal(cfg.goal)
+    goal = parse_goal(cfg.method.goal)
 
     def make():
-        return MetaControllerEnv(factory(), act, spec.local_dims, spec.xy_dims, goal, cfg.hold_steps,
+        return MetaControllerEnv(factory(), act, spec.local_dims, spec.xy_dims, goal, cfg.method.hold_steps,
                                  cfg.skill_dim, low_cfg.skill_type == "discrete")  # fmt: skip
 
     n = cfg.num_envs if num_envs is None else num_envs
@@ -173,16 +174,16 @@ def evaluate_controller(sac, actor, venv: SyncVectorEnv, cfg: TrainConfig, key: 
     """One episode per env of ``venv`` (meta-environments) with the meta-controller's mean
     action. Returns the mean navigation metrics (``eval_delta``, ``eval_success``,
     ``eval_final_distance``) and the x-y positions (episode_length + 1, n, 2), u_0 first."""
-    goal = np.asarray(parse_goal(cfg.goal), np.float32)
+    goal = np.asarray(parse_goal(cfg.method.goal), np.float32)
     obs, _ = venv.reset(seed=seed)
     n = venv.num_envs
     positions = [(goal - obs[:, -2:])[None]]  # u_0, from the observed goal delta g - u
     live = np.ones(n, bool)
-    decisions = cfg.episode_length // cfg.hold_steps
+    decisions = cfg.episode_length // cfg.method.hold_steps
     for k in jax.random.split(key, decisions):
         a, _ = act(sac, actor, jnp.asarray(obs), jnp.zeros((n, 0)), k, deterministic=True)
         obs, _, term, trunc, info = venv.step(np.asarray(a))
-        pos = step_positions(info, term | trunc, cfg.hold_steps)
+        pos = step_positions(info, term | trunc, cfg.method.hold_steps)
         pos[~live] = positions[-1][-1][~live][:, None]  # ended episodes hold their last position
         positions.append(pos.transpose(1, 0, 2))
         live &= ~(term | trunc)
@@ -192,15 +193,16 @@ def evaluate_controller(sac, actor, venv: SyncVectorEnv, cfg: TrainConfig, key: 
 
 
 def validate(cfg: TrainConfig) -> None:
-    if not cfg.skills_run:
+    own = cfg.method
+    if not own.skills_run:
         raise ConfigError("a hierarchical run needs --skills-run (a DADS or DIAYN run directory)")
-    if cfg.hold_steps < 1:
-        raise ConfigError(f"--hold-steps must be >= 1, got {cfg.hold_steps}")
-    if cfg.episode_length % cfg.hold_steps:
+    if own.hold_steps < 1:
+        raise ConfigError(f"--hold-steps must be >= 1, got {own.hold_steps}")
+    if cfg.episode_length % own.hold_steps:
         raise ConfigError(f"--episode-length ({cfg.episode_length}) must be a multiple of "
-                          f"--hold-steps ({cfg.hold_steps})")  # fmt: skip
+                          f"--hold-steps ({own.hold_steps})")  # fmt: skip
     try:
-        parse_goal(cfg.goal)
+        parse_goal(own.goal)
     except ValueError as e:
         raise ConfigError(str(e)) from None
 
@@ -216,7 +218,7 @@ def make_evaluator(models: Models, run_dir: Path, stack):
     cfg, sac = models.cfg, models.sac
     venv, _ = make_meta_env(cfg, num_envs=EVAL_EPISODES)
     stack.callback(venv.close)
-    goals = np.repeat([parse_goal(cfg.goal)], EVAL_EPISODES, 0)
+    goals = np.repeat([parse_goal(cfg.method.goal)], EVAL_EPISODES, 0)
 
     def evaluate(name: str, sac_state, skill_state, key: jax.Array, env_steps: int) -> dict[str, float]:
         q, positions = evaluate_controller(sac, sac_state.actor, venv, cfg, key, cfg.seed + 12345)
@@ -248,11 +250,13 @@ METHOD = Method(
     columns=tuple(HIERARCHICAL_COLUMNS),
     navigator=WHY_NOT,
     validate=validate,
-    steps_per_transition=lambda cfg: cfg.hold_steps,
+    steps_per_transition=lambda cfg: cfg.method.hold_steps,
     progress=lambda row: {"r": f"{row['task_reward']:.1f}", "alpha": f"{row['alpha']:.3f}"},
-    summary=lambda cfg, models, row: {"goal": list(parse_goal(cfg.goal)), "skills_run": cfg.skills_run},
+    summary=lambda cfg, models, row: {"goal": list(parse_goal(cfg.method.goal)),
+                                      "skills_run": cfg.method.skills_run},
     trained_by="a meta-controller is trained with `dads hierarchical --run SKILLS_RUN --goal X,Y`",
     no_skills="a meta-controller run; analyze it with --figure hierarchical --compare RUN ...",
     flat_metric="eval_delta",
     command="hierarchical",
+    config=HierarchicalConfig,
 )

@@ -48,6 +48,7 @@ from dads.collect import Collector
 from dads.config import ConfigError, TrainConfig
 from dads.envs import EnvSpec, make_env, to_env_action
 from dads.method import Method
+from dads.methods.configs import MBRLConfig
 from dads.methods.ensemble import Ensemble, EnsembleState, action_returns, ensemble_for
 from dads.metrics import MetricsLogger
 from dads.planning import MPPIConfig, mppi_refine
@@ -124,8 +125,9 @@ class GoalPrior:
 
 def planner_config(cfg: TrainConfig) -> MPPIConfig:
     """The MPPI settings of the action planner (horizon slots = actions, each held one step)."""
-    return MPPIConfig(horizon_slots=cfg.plan_horizon, skill_steps=1, candidates=cfg.plan_candidates,
-                      refinements=cfg.plan_refinements, temperature=TEMPERATURE,
+    own = cfg.method
+    return MPPIConfig(horizon_slots=own.plan_horizon, skill_steps=1, candidates=own.plan_candidates,
+                      refinements=own.plan_refinements, temperature=TEMPERATURE,
                       sigma=ACTION_SIGMA).validate()  # fmt: skip
 
 
@@ -157,7 +159,7 @@ class ActionPlanner:
     def __init__(self, ens: Ensemble, cfg: TrainConfig, xy_dims, n: int, sparse: bool = False,
                  sparse_reward: str = "released"):  # fmt: skip
         self.decide = make_decide(ens, cfg, xy_dims, sparse, sparse_reward)
-        self.means = np.zeros((n, cfg.plan_horizon, ens.act_dim), np.float32)
+        self.means = np.zeros((n, cfg.method.plan_horizon, ens.act_dim), np.float32)
         self.calls, self.seconds = 0, 0.0
 
     def __call__(self, state: EnsembleState, obs: np.ndarray, goals: np.ndarray, key: jax.Array):
@@ -193,9 +195,9 @@ def eval_goals(cfg: TrainConfig) -> np.ndarray:
     """Training-time evaluation goals: strong-oracle's goal; else the first ``EVAL_GOALS`` seeded
     random-goals draws at least 5 m from the start (as fig. 7's), scaled from [-15, 15]^2 to
     [-goal_range, goal_range]^2 (the test distribution)."""
-    if cfg.mbrl_variant == "strong-oracle":
-        return np.asarray([parse_goal(cfg.goal)], np.float32)
-    goals = goal_set("random-goals", num_random=EVAL_GOALS, min_distance=5.0) * cfg.goal_range / 15.0
+    if cfg.method.mbrl_variant == "strong-oracle":
+        return np.asarray([parse_goal(cfg.method.goal)], np.float32)
+    goals = goal_set("random-goals", num_random=EVAL_GOALS, min_distance=5.0) * cfg.method.goal_range / 15.0
     return goals.astype(np.float32)
 
 
@@ -278,10 +280,10 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], 
         xy = list(spec.xy_dims[:2])
         n = cfg.num_envs
         fixed = {"random": np.full((n, 2), np.nan, np.float32),  # no goal behind random actions
-                 "strong-oracle": np.repeat([parse_goal(cfg.goal or "0,0")], n, 0).astype(np.float32)}
+                 "strong-oracle": np.repeat([parse_goal(cfg.method.goal or "0,0")], n, 0).astype(np.float32)}
         planner = ActionPlanner(ens, cfg, spec.xy_dims, n)
-        behaviour = random_actions(spec.act_dim) if cfg.mbrl_variant == "random" else planner
-        collector = Collector(venv, spec, GoalPrior(cfg.goal_range), None, seed=cfg.seed,
+        behaviour = random_actions(spec.act_dim) if cfg.method.mbrl_variant == "random" else planner
+        collector = Collector(venv, spec, GoalPrior(cfg.method.goal_range), None, seed=cfg.seed,
                               fixed_skills=fixed["random"], policy=random_actions(spec.act_dim))
         buffer = ReplayBuffer(cfg.buffer_size, spec.obs_dim, 2, spec.act_dim)
         sample_rng = np.random.default_rng(cfg.seed + 1)
@@ -327,7 +329,7 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], 
                 env_steps, episodes = env_steps + len(traj.obs), episodes + traj.episodes
             save_checkpoint(0)
             stop.check(cfg.run_dir, 0, None)
-        collector.policy, collector.fixed_skills = behaviour, fixed.get(cfg.mbrl_variant)
+        collector.policy, collector.fixed_skills = behaviour, fixed.get(cfg.method.mbrl_variant)
         collector.reset()  # the variant's goals and behaviour from here on
         goals_eval = eval_goals(cfg)
         while (iteration == 0 or env_steps < cfg.total_env_steps) and not flat.flat:
@@ -367,7 +369,8 @@ def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], 
                 stop.check(cfg.run_dir, iteration, None if saved else lambda i=iteration: save_checkpoint(i))
 
         def summary_of(row: dict[str, Any]) -> dict[str, Any]:
-            return {"env": cfg.env, "algorithm": "mbrl", "variant": cfg.mbrl_variant, "env_steps": env_steps,
+            return {"env": cfg.env, "algorithm": "mbrl", "variant": cfg.method.mbrl_variant,
+                    "env_steps": env_steps,
                     "iterations": iteration, "episodes": episodes, "seconds": round(time.time() - start, 1),
                     **{k: row[k] for k in ("model_nll", "model_error", "eval_delta", "eval_success",
                                            "eval_final_distance") if k in row},
@@ -381,28 +384,27 @@ def _evaluate(ens, state, cfg, spec, goals, run_dir, name, env_steps) -> dict[st
     traj, _, metrics, _ = run_episodes(ens, state, cfg, spec.xy_dims, goals, cfg.episode_length,
                                        cfg.seed + 12345)  # fmt: skip
     out = eval_navigation(metrics)
-    title = f"MBRL {cfg.mbrl_variant}, {env_steps} steps, Delta={out['eval_delta']:.2f}"
+    title = f"MBRL {cfg.method.mbrl_variant}, {env_steps} steps, Delta={out['eval_delta']:.2f}"
     plot_navigation(traj, goals, run_dir / "plots" / f"navigation_{name}.png", title, REACH_RADIUS)
     return out
 
 
 def validate(cfg: TrainConfig) -> None:
-    if cfg.mbrl_variant not in MBRL_VARIANTS:
+    own = cfg.method
+    if own.mbrl_variant not in MBRL_VARIANTS:
         raise ConfigError(f"--variant must be one of {', '.join(MBRL_VARIANTS)}, "
-                          f"got {cfg.mbrl_variant!r}")  # fmt: skip
-    if cfg.skills_run:
-        raise ConfigError("--skills-run is for meta-controller runs (dads hierarchical)")
-    if (cfg.mbrl_variant == "strong-oracle") != bool(cfg.goal):
+                          f"got {own.mbrl_variant!r}")  # fmt: skip
+    if (own.mbrl_variant == "strong-oracle") != bool(own.goal):
         raise ConfigError("--goal X,Y is required by --variant strong-oracle and only by it "
                           "(the others train without a fixed goal)")  # fmt: skip
-    if cfg.goal:
+    if own.goal:
         try:
-            parse_goal(cfg.goal)
+            parse_goal(own.goal)
         except ValueError as e:
             raise ConfigError(str(e)) from None
     for name in ("ensemble_size", "plan_horizon", "plan_candidates", "plan_refinements"):
-        if getattr(cfg, name) < 1:
-            raise ConfigError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(cfg, name)}")
+        if getattr(own, name) < 1:
+            raise ConfigError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(own, name)}")
 
 
 def build_models(cfg: TrainConfig, spec: EnvSpec) -> Models:
@@ -427,4 +429,5 @@ METHOD = Method(
               "holds the model: plan or evaluate the run directory)",
     flat_metric="eval_delta",
     command="mbrl",
+    config=MBRLConfig,
 )

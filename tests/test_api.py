@@ -249,3 +249,28 @@ def test_an_env_that_cannot_be_made_says_how_to_make_it_visible(env, needle, tmp
 def test_bad_env_kwargs_are_one_line(tmp_path):
     r = dads("train", "--env-kwargs", "[1, 2]", "--run-dir", tmp_path / "x", *TINY)
     assert one_line_error(r, "--env-kwargs must be a JSON object")
+
+
+# ---- the shipped skill sets ---------------------------------------------------------------------
+@pytest.mark.parametrize("name,seed", [("ant-xy", 0), ("ant-xy-seed1", 1), ("ant-xy-seed2", 2)])
+def test_each_shipped_ant_seed_is_the_fast_preset_with_its_seed(name, seed):
+    from dads.run_files import load_config_file
+    from dads.shipped import shipped_dir
+
+    saved = json.loads(load_config_file(shipped_dir() / name / "config.json").to_json())
+    fresh = json.loads(dads_api.resolve_config("ant-xy-fast", seed=seed).to_json())
+    own = {"run_dir", "progress", "eval_every", "checkpoint_every", "keep_every"}  # the run's own cadence
+    def kept(cfg):
+        return {k: v for k, v in cfg.items() if k not in own}
+
+    assert kept(saved) == kept(fresh)
+
+
+def test_every_shipped_skill_set_has_its_card():
+    from dads.shipped import shipped, shipped_dir
+
+    cards = (HERE.parent / "docs" / "pretrained.md").read_text()
+    assert len(shipped()) >= 12
+    for name in shipped():
+        assert f"[`{name}`](#" in cards, name  # a row of the table, linking to its card
+        assert "dads train" in (shipped_dir() / name / "README.md").read_text(), name

@@ -199,14 +199,15 @@ def test_diayn_config():
             k: v for k, v in want.items() if k not in ("skill_type", "skill_dim")}
     with pytest.raises(ConfigError, match="--algorithm"):
         preset_config("point-mass", algorithm="vic").validate()
-    with pytest.raises(ConfigError, match="DADS reward only"):
+    with pytest.raises(ConfigError, match="--alt-sharing is a DADS field; a DIAYN run has none"):
         preset_config("point-mass-diayn", alt_sharing="batch").validate()
-    assert preset_config("point-mass-diayn", discriminator_noise=1.0).validate().discriminator_noise == 1.0
+    noisy = preset_config("point-mass-diayn", discriminator_noise=1.0).validate()
+    assert noisy.method.discriminator_noise == 1.0
     with pytest.raises(ConfigError, match="--discriminator-noise must be >= 0"):
         preset_config("point-mass-diayn", discriminator_noise=-0.5).validate()
-    with pytest.raises(ConfigError, match="a DADS run has no discriminator"):
+    with pytest.raises(ConfigError, match="--discriminator-noise is a DIAYN field; a DADS run has none"):
         preset_config("point-mass", discriminator_noise=1.0).validate()
-    with pytest.raises(ConfigError, match="--discriminator-noise-final is DIAYN's"):
+    with pytest.raises(ConfigError, match="--discriminator-noise-final is a DIAYN field"):
         preset_config("point-mass", discriminator_noise_final=1.0).validate()
     with pytest.raises(ConfigError, match="--discriminator-noise-final must be >= 0"):
         preset_config("point-mass-diayn", discriminator_noise_final=-1.0).validate()
@@ -214,10 +215,10 @@ def test_diayn_config():
         preset_config("point-mass-diayn", discriminator_noise_final=2.0,
                       discriminator_noise_anneal_steps=0).validate()  # fmt: skip
     delta = preset_config("point-mass-diayn", discriminator_input="delta").validate()
-    assert delta.discriminator_input == "delta"
+    assert delta.method.discriminator_input == "delta"
     with pytest.raises(ConfigError, match="--discriminator-input must be 'state' or 'delta'"):
         preset_config("point-mass-diayn", discriminator_input="velocity").validate()
-    with pytest.raises(ConfigError, match="--discriminator-input is DIAYN's"):
+    with pytest.raises(ConfigError, match="--discriminator-input is a DIAYN field"):
         preset_config("point-mass", discriminator_input="delta").validate()
 
 
@@ -289,8 +290,8 @@ def test_analyze_compare_dads_and_diayn(tmp_path, capsys):
 
 
 def test_the_discriminator_noise_is_refused_where_there_is_no_discriminator(capsys, tmp_path):
-    assert refused(capsys, "a DADS run has no discriminator", "train", "--discriminator-noise", "1",
-                   "--run-dir", tmp_path / "r")  # fmt: skip
+    assert refused(capsys, "--discriminator-noise is a DIAYN field; a DADS run has none", "train",
+                   "--discriminator-noise", "1", "--run-dir", tmp_path / "r")  # fmt: skip
     assert refused(capsys, "--discriminator-noise must be >= 0", "train", "--preset", "point-mass-diayn",
                    "--discriminator-noise=-1", "--run-dir", tmp_path / "r")  # fmt: skip
     assert not (tmp_path / "r").exists()

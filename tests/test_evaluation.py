@@ -488,3 +488,12 @@ def test_an_evaluation_reports_its_own_spread_over_planning_seeds():
     assert out["half_width"] == pytest.approx((hi - lo) / 2)
     one = aggregate([r for r in rows if r["seed"] == 0])["delta"]
     assert one["seed_means"] == pytest.approx([0.3]) and np.isnan(one["half_width"])  # 1 seed: no interval
+
+
+def test_the_interquartile_mean_over_training_seeds_and_its_interval():
+    from dads.statistics import iqm_ci
+
+    point, lo, hi = iqm_ci([0.9, 0.4, 0.6, 0.7, 0.5])  # cut one at each end: mean(0.5, 0.6, 0.7), by hand
+    assert point == pytest.approx(0.6) and 0.4 <= lo < point < hi <= 0.9
+    assert np.isnan(iqm_ci([0.4, 0.6])[1])  # two seeds: no interval
+    assert iqm_ci([0.5, 0.5, 0.5]) == (0.5, 0.5, 0.5)

@@ -106,7 +106,7 @@ def test_meta_episodes_truncate_with_the_low_level_episode_and_positions_survive
 
 def test_hierarchical_config_is_the_papers_and_refuses_bad_input(tmp_path):
     cfg = hierarchical_config(SKILLS, "6,6").validate()
-    assert (cfg.algorithm, cfg.hidden, cfg.actor_lr, cfg.critic_lr, cfg.hold_steps) == (
+    assert (cfg.algorithm, cfg.hidden, cfg.actor_lr, cfg.critic_lr, cfg.method.hold_steps) == (
         "hierarchical", 128, 3e-4, 3e-4, 10)  # fmt: skip
     assert (cfg.env, cfg.skill_dim, cfg.episode_length) == ("point-mass", 2, 100)
     with pytest.raises(ConfigError, match="multiple of --hold-steps"):
@@ -146,7 +146,7 @@ def test_meta_controller_on_dads_skills_reaches_a_goal_random_skills_do_not(meta
 def test_meta_run_directory_counts_env_steps_and_resumes(meta_run, tmp_path):
     summary, run_dir = meta_run
     cfg = json.loads((run_dir / "config.json").read_text())
-    assert cfg["algorithm"] == "hierarchical" and cfg["goal"] == "6.0,6.0"
+    assert cfg["algorithm"] == "hierarchical" and cfg["method"]["goal"] == "6.0,6.0"
     assert summary["env_steps"] == 12_000  # low-level steps: 10 per stored transition
     rows = list(csv.DictReader(open(run_dir / "metrics.csv")))
     assert {"task_reward", "eval_delta", "q_mean"} <= set(rows[0]) and "dynamics_nll" not in rows[0]
@@ -188,7 +188,7 @@ def test_hierarchical_figure_and_refusals(meta_run, tmp_path):
     (["hierarchical", "--resume", "{run}", "--goal", "1,1"], "drop --run"),
     (["hierarchical", "--resume", str(SKILLS)], "not a meta-controller run"),
     (["train", "--algorithm", "hierarchical"], "dads hierarchical"),
-    (["train", "--goal", "1,1"], "for meta-controller runs"),
+    (["train", "--goal", "1,1"], "--goal is a meta-controller and MBRL field; a DADS run has none"),
 ])  # fmt: skip
 def test_meta_controller_refusals_are_one_line(meta_run, tmp_path, capsys, argv, needle):
     _, run_dir = meta_run

@@ -75,7 +75,7 @@ def test_strong_oracle_collects_for_its_one_goal(runs):
     g = data["skill"][400:]
     np.testing.assert_allclose(g, np.broadcast_to([3.0, -2.0], g.shape))
     cfg = json.loads((runs["strong-oracle"][0] / "config.json").read_text())
-    assert cfg["goal"] == "3,-2" and cfg["mbrl_variant"] == "strong-oracle"
+    assert cfg["method"]["goal"] == "3,-2" and cfg["method"]["mbrl_variant"] == "strong-oracle"
 
 
 def test_goal_prior_is_the_box():
@@ -142,7 +142,8 @@ def test_cli_trains_plans_and_refuses_what_it_cannot(tmp_path, capsys):
                  "--dynamics-steps", "5", "--episode-length", "20", "--run-dir", str(run),
                  "--plan-dtype", "bfloat16", "--keep-every", "300", "--no-progress"]) == 0  # fmt: skip
     assert json.loads(capsys.readouterr().out)["variant"] == "strong-oracle"
-    assert json.loads((run / "config.json").read_text())["plan_dtype"] == "bfloat16"  # the opt-in, kept
+    saved = json.loads((run / "config.json").read_text())
+    assert saved["method"]["plan_dtype"] == "bfloat16"  # the opt-in, kept
     assert load_run(run).models.skill_model.plan_dtype == "bfloat16"  # and what plans with it
     kept = run / "checkpoints" / "kept" / "ckpt_000001.npz"  # 200 -> 400 steps passed 300
     with np.load(kept) as f:

@@ -38,7 +38,7 @@ def test_every_shipped_flat_config_json_loads_with_its_own_values(path):
     flat = cfg.flat()
     assert {k: flat[k] for k in flat if k in old} == {k: old[k] for k in flat if k in old}  # nothing changed
     dropped = set(old) - set(flat)  # only other methods' fields
-    assert dropped and not dropped & own and all(  # every file held some other method's fields
+    assert not dropped & own and all(  # older files lack the fields added since
         any(k in {f.name for f in dataclasses.fields(c)} for c in method_configs().values()) for k in dropped)
     assert TrainConfig.from_dict(json.loads(cfg.to_json())) == cfg  # and the new format reads back
 
@@ -84,7 +84,8 @@ def test_help_groups_the_flags_by_method():
     r = dads("train", "--help")
     assert r.returncode == 0
     text = r.stdout
-    heads = ["fields of every method:", "DADS fields (--algorithm dads):", "DIAYN fields (--algorithm diayn):",
+    heads = ["fields of every method:", "DADS fields (--algorithm dads):",
+             "DIAYN fields (--algorithm diayn):",
              "meta-controller fields (--algorithm hierarchical):", "GCRL fields (--algorithm gcrl):",
              "MBRL fields (--algorithm mbrl):"]  # fmt: skip
     at = [text.index(h) for h in heads]
@@ -110,3 +111,4 @@ def test_an_old_format_run_resumes(tmp_path, capsys):
     assert int(rows[-1].split(",")[1]) >= 500
     resumed = load_config_file(run / "config.json")
     assert resumed.replace(total_env_steps=cfg.total_env_steps) == cfg
+    assert "plan_horizon" not in json.loads((run / "config.json").read_text())  # rewritten nested

@@ -34,13 +34,14 @@ def test_pretrained_ant_is_small_and_documented(ant):
 def test_the_fast_preset_is_the_schedule_of_the_shipped_ant_skills():
     """`dads train --preset ant-xy-fast --seed 0` trains with the config of pretrained/ant-xy:
     every field but the run's own (folder, progress, evaluation and checkpoint cadence)."""
-    from dads.config import TrainConfig, preset_config
+    from dads.config import preset_config
+    from dads.run_files import load_config_file
 
-    shipped = TrainConfig.from_dict(json.loads((ANT / "config.json").read_text()))
-    fast = preset_config("ant-xy-fast", seed=0)
+    shipped = load_config_file(ANT / "config.json").flat()  # its flat config.json of every method's fields
+    fast = preset_config("ant-xy-fast", seed=0).flat()
     own = {"run_dir", "progress", "eval_every", "checkpoint_every", "keep_every"}
-    differ = {f for f in fast.__dict__ if f not in own and getattr(fast, f) != getattr(shipped, f)}
-    assert not differ, {f: (getattr(fast, f), getattr(shipped, f)) for f in differ}
+    differ = {f for f in fast if f not in own and fast[f] != shipped[f]}
+    assert not differ, {f: (fast[f], shipped[f]) for f in differ}
 
 
 def test_pretrained_ant_plans_to_paper_goals(ant):

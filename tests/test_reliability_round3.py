@@ -42,20 +42,32 @@ def _method_defaults():
 
 
 def test_every_size_flag_has_a_documented_upper_bound_above_every_preset():
-    docs = field_docs()
-    for name, bound in UPPER_BOUNDS.items():
-        assert f"At most {bound:,}" in docs[name], name  # in the field docstring, so in --help
-        for values in [*PRESETS.values(), *_method_defaults(), dataclasses.asdict(TrainConfig())]:
-            assert values.get(name, 0) * 4 <= bound, (name, values.get(name))  # generously above
-        assert bound < MAX_INT
+    from dads.method import method_configs
+
+    defaults = [dataclasses.asdict(TrainConfig()),
+                *(dataclasses.asdict(c()) for c in method_configs().values())]  # fmt: skip
+    for cls in (TrainConfig, *method_configs().values()):  # the shared bounds and each method's own
+        docs = field_docs(cls)
+        for name, bound in (UPPER_BOUNDS if cls is TrainConfig else cls.__dict__.get("BOUNDS", {})).items():
+            assert f"At most {bound:,}" in docs[name], name  # in the field docstring, so in --help
+            for values in [*PRESETS.values(), *_method_defaults(), *defaults]:
+                assert values.get(name, 0) * 4 <= bound, (name, values.get(name))  # generously above
+            assert bound < MAX_INT
 
 
-@pytest.mark.parametrize("name", sorted(UPPER_BOUNDS))
+DADS_BOUNDS = {"num_experts": 64, "num_alt_skills": 10_000}
+"""DADS's own size bounds (``DADSConfig.BOUNDS``), flags of ``dads train`` too."""
+
+
+@pytest.mark.parametrize("name", sorted({**UPPER_BOUNDS, **DADS_BOUNDS}))
 def test_a_size_flag_over_its_bound_is_one_line_before_anything_is_written(tmp_path, capsys, name):
+    from dads.methods.configs import DADSConfig
+
+    assert DADSConfig.BOUNDS == DADS_BOUNDS
     run = tmp_path / "run"
-    over = UPPER_BOUNDS[name] + 1
-    assert refused(capsys, f"{_flag(name)} must be <= {UPPER_BOUNDS[name]:,}", "train", "--run-dir", run,
-                   _flag(name), over)  # fmt: skip
+    bound = {**UPPER_BOUNDS, **DADS_BOUNDS}[name]
+    assert refused(capsys, f"{_flag(name)} must be <= {bound:,}", "train", "--run-dir", run,
+                   _flag(name), bound + 1)  # fmt: skip
     assert not run.exists()
 
 
@@ -77,10 +89,10 @@ def test_a_config_validate_accepts_is_read_back_from_its_config_json(tmp_path, c
         cfg = preset_config("point-mass", **{name: bound}).validate()
         path.write_text(cfg.to_json())
         assert load_config_file(path) == cfg
-    cfg = preset_config("point-mass", skill_dim=256, seed=MAX_INT, goal_range=1e15).validate()
+    cfg = preset_config("point-mass", skill_dim=256, seed=MAX_INT, arena_size=1e15).validate()
     path.write_text(cfg.to_json())
     assert load_config_file(path) == cfg
-    for big in ({"total_env_steps": 10**18}, {"seed": MAX_INT + 1}, {"goal_range": 1e16}):
+    for big in ({"total_env_steps": 10**18}, {"seed": MAX_INT + 1}, {"arena_size": 1e16}):
         with pytest.raises(ConfigError, match="out of range|must be <="):
             preset_config("point-mass", **big).validate()
     assert refused(capsys, "--total-env-steps must be <= 1,000,000,000,000", "train", "--run-dir",

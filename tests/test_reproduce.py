@@ -274,8 +274,8 @@ def test_paper_scale_skills_runs_share_the_shipped_schedule(tmp_path, monkeypatc
              ("diayn", "discrete", 20, True), ("dads", "continuous", 3, False),
              ("diayn", "continuous", 3, False)]  # D = 3 without the prior: the paper's appendix
     assert got == [(*k, 256, 2_002_000) for k in kinds]
-    assert (configs[0].alt_sharing, configs[0].num_alt_skills) == ("batch", 500)
-    assert (configs[3].alt_sharing, configs[3].num_alt_skills) == ("per-transition", 100)
+    assert (configs[0].method.alt_sharing, configs[0].method.num_alt_skills) == ("batch", 500)
+    assert (configs[3].method.alt_sharing, configs[3].method.num_alt_skills) == ("per-transition", 100)
 
 
 def test_paper_hours_follow_from_the_budgets_and_throughputs():

@@ -1,7 +1,6 @@
 """`dads sweep`: configs x seeds as Ray Tune trials, fault retries, re-runs, refusals, the report."""
 
 import csv
-import dataclasses
 import json
 import math
 import os
@@ -79,7 +78,8 @@ def test_local_sweep_retries_a_killed_trial_and_reports_the_trials_metrics(tmp_p
     for n in names:  # ordinary run directories: config, metrics, TensorBoard, checkpoints, summary
         trial = out / n
         cfg = json.loads((trial / "config.json").read_text())
-        assert cfg["num_alt_skills"] == int(n[15]) and cfg["seed"] == int(n[-1]) and cfg["hidden"] == 32
+        assert cfg["method"]["num_alt_skills"] == int(n[15])
+        assert cfg["seed"] == int(n[-1]) and cfg["hidden"] == 32
         assert (trial / "tb").is_dir() and list((trial / "checkpoints").glob("ckpt_*.npz"))
         assert json.loads((trial / "summary.json").read_text())["env_steps"] == 3000
         finals[n] = [r["eval_reward"] for r in read_metrics(trial) if math.isfinite(r["eval_reward"])][-1]
@@ -176,8 +176,8 @@ def test_a_trial_config_older_than_a_field_is_rerun_and_another_config_refused(t
     (t,) = Sweep.from_args("point-mass", "0", [], ["total_env_steps=500"], str(tmp_path)).trials()
     run = Path(t.cfg.run_dir)
     run.mkdir(parents=True)
-    saved = dataclasses.asdict(t.cfg)
-    del saved["discriminator_noise"]  # a config.json written before the field existed
+    saved = t.cfg.flat()  # the flat config.json of an older run
+    del saved["reward_dtype"]  # written before the field existed
     (run / "config.json").write_text(json.dumps({**saved, "total_env_steps": 300}))
     check_existing([t])  # its default is what the sweep asks for; a new budget is allowed
     (run / "config.json").write_text(json.dumps({**saved, "hidden": 7}))
@@ -208,7 +208,8 @@ def test_algorithm_flag_and_skills_run_paths(tmp_path, monkeypatch):
     rel = os.path.relpath(given, tmp_path)
     sets = ["algorithm=hierarchical", f"skills_run={rel}", "goal=6,6"]
     sw = Sweep.from_args("point-mass", "0", [], sets, "sw")
-    assert sw.trials()[0].cfg.skills_run == str(given.resolve())  # trials run in Tune's own directories
+    # trials run in Tune's own directories
+    assert sw.trials()[0].cfg.method.skills_run == str(given.resolve())
 
 
 def test_baselines_take_their_own_defaults():
@@ -216,12 +217,14 @@ def test_baselines_take_their_own_defaults():
     from dads.methods.mbrl import DEFAULTS as MBRL
 
     g = trial_config("point-mass", {"algorithm": "gcrl", "goal_reward": "sparse"})
-    assert (g.algorithm, g.env, g.goal_reward) == ("gcrl", "point-mass", "sparse")
-    assert g.goal_range == GCRL["goal_range"]
+    assert (g.algorithm, g.env, g.method.goal_reward) == ("gcrl", "point-mass", "sparse")
+    assert g.method.goal_range == GCRL["goal_range"]
     m = trial_config("ant-xy-offpolicy", {"algorithm": "mbrl", "mbrl_variant": "weak-oracle"})
-    assert (m.algorithm, m.env, m.mbrl_variant, m.hidden) == ("mbrl", "ant", "weak-oracle", MBRL["hidden"])
+    assert (m.algorithm, m.env, m.method.mbrl_variant, m.hidden) == ("mbrl", "ant", "weak-oracle",
+                                                                      MBRL["hidden"])
     d = trial_config("point-mass", {"algorithm": "diayn"})
-    assert d.algorithm == "diayn" and d.num_alt_skills == 100  # a DIAYN run on the preset's schedule
+    assert d.algorithm == "diayn" and d.batch_size == 256  # a DIAYN run on the preset's schedule
+    assert not hasattr(d.method, "num_alt_skills")  # without the preset's DADS fields
     with pytest.raises(ConfigError, match="skills_run=RUN"):
         trial_config("point-mass", {"algorithm": "hierarchical"})
 

@@ -7,7 +7,10 @@
 - ``<!-- dads:columns MODULE:NAME -->`` becomes the list of metric columns held by the list
   ``NAME`` of module ``MODULE`` (e.g. ``dads.metrics:COLUMNS``), in the order of metrics.csv.
 
-An unknown marker, module or name fails the build (mkdocs reports the exception).
+- ``<!-- dads:results NAME -->`` becomes the table of results/NAME.json (its ``columns`` and
+  ``rows``, as the command that measured them wrote them; the file keeps the provenance).
+
+An unknown marker, module, name or results file fails the build (mkdocs reports the exception).
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import sys
 from pathlib import Path
 
 WIDTH = "100"  # argparse wraps help at $COLUMNS
-MARKER = re.compile(r"<!-- dads:(\w+)(?: ([\w.:]+))? -->")
+MARKER = re.compile(r"<!-- dads:(\w+)(?: ([\w.:-]+))? -->")
 
 
 def _subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
@@ -61,6 +64,15 @@ def claims_table(page) -> str:
     return claims.table("../" * depth)
 
 
+def results_table(name: str) -> str:
+    import json
+
+    data = json.loads((Path(__file__).parents[2] / "results" / f"{name}.json").read_text())
+    lines = ["| " + " | ".join(data["columns"]) + " |", "|" + "---|" * len(data["columns"])]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in data["rows"]]
+    return "\n".join(lines)
+
+
 def on_page_markdown(markdown: str, page, config, files) -> str:
     def replace(m: re.Match) -> str:
         kind, arg = m.group(1), m.group(2)
@@ -70,6 +82,8 @@ def on_page_markdown(markdown: str, page, config, files) -> str:
             return claims_table(page)
         if kind == "columns" and arg:
             return columns(arg)
+        if kind == "results" and arg:
+            return results_table(arg)
         raise ValueError(f"{page.file.src_uri}: unknown marker {m.group(0)}")
 
     return MARKER.sub(replace, markdown)

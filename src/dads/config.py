@@ -303,9 +303,10 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any], legacy: bool = False) -> TrainConfig:
         """A TrainConfig from flat fields (the method's own among them) or config.json's nesting
-        (its own under "method"). A field of another method is refused in one line ("--plan-horizon
-        is an MBRL field; a DADS run has none"), except with ``legacy`` (a flat config.json of an
-        older run, which held every method's fields): then they are dropped. Not validated."""
+        (its own under "method"; a field given flat too takes the flat value). A field of another
+        method is refused in one line ("--plan-horizon is an MBRL field; a DADS run has none"),
+        except with ``legacy`` (a flat config.json of an older run, which held every method's
+        fields): then they are dropped. Not validated."""
         data = dict(data)
         algorithm = data.get("algorithm", "dads")
         nested = data.pop("method", None)
@@ -317,11 +318,7 @@ class TrainConfig:
         own = {k: data.pop(k) for k in list(data) if k not in shared and k in own_names}
         if nested is not None and not isinstance(nested, dict):
             nested = dataclasses.asdict(nested)
-        if nested:
-            twice = sorted(set(own) & set(nested))
-            if twice:
-                raise ConfigError(f"field(s) {twice} given both flat and under 'method'")
-            own.update(nested)
+        own = {**(nested or {}), **own}  # a flat field wins ({**cfg.__dict__, "num_alt_skills": 5})
         foreign = sorted(set(data) - shared)
         if foreign and legacy:
             data = {k: v for k, v in data.items() if k in shared or not field_owners(k)}
@@ -554,6 +551,9 @@ def preset_config(name: str, **overrides: Any) -> TrainConfig:
     DADS fields); an override of one is refused."""
     if name not in PRESETS:
         raise ConfigError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
+    nested = overrides.pop("method", None)  # a TrainConfig's own fields, e.g. from cfg.__dict__
+    if nested is not None:
+        overrides = {**(nested if isinstance(nested, dict) else dataclasses.asdict(nested)), **overrides}
     algorithm = overrides.get("algorithm", PRESETS[name].get("algorithm", "dads"))
     try:
         own = _names(config_class(algorithm))

@@ -30,7 +30,10 @@ What each field is for, in the order of one training iteration (``dads.trainer``
   one-line reason why it cannot;
 - ``train``: its own training loop when it has one (MBRL: no SAC), else None (the trainer's);
 - ``command``: the subcommand that resumes its runs; ``flat_metric``: what ``--stop-when-flat``
-  watches (``dads.run_dir.FlatStop``, in both loops).
+  watches (``dads.run_dir.FlatStop``, in both loops);
+- ``config``: its own config fields, a dataclass whose instance is a run's ``cfg.method`` (the
+  built-in ones: ``dads.methods.configs``); ``method_configs`` gives every method's without
+  importing the built-in methods, so the command line builds its flags before JAX is imported.
 """
 
 from __future__ import annotations

@@ -39,4 +39,25 @@ def iqm(values: np.ndarray) -> np.ndarray:
     return np.asarray(trim_mean(np.asarray(values, float), 0.25, axis=0))
 
 
-__all__ = ["MIN_CI_SEEDS", "iqm", "mean_ci"]
+def iqm_ci(values: np.ndarray, min_seeds: int = MIN_CI_SEEDS) -> tuple[float, float, float]:
+    """The interquartile mean over seeds (``iqm``) and its 95% bootstrap interval (percentile,
+    2,000 resamples of the seeds, seeded): with one task, rliable's stratified bootstrap of the
+    IQM is this bootstrap over training seeds. Fewer than ``min_seeds`` seeds: NaN bounds."""
+    from scipy.stats import bootstrap
+
+    v = np.asarray(values, float).ravel()
+    point = float(iqm(v))
+    if len(v) < min_seeds:
+        return point, float("nan"), float("nan")
+    if np.all(v == v[0]):
+        return point, point, point
+    def statistic(x, axis):
+        return iqm(np.moveaxis(x, axis, 0))
+
+    res = bootstrap((v,), statistic, confidence_level=0.95, n_resamples=2000, method="percentile",
+                    random_state=np.random.default_rng(0), vectorized=True)  # fmt: skip
+    lo, hi = res.confidence_interval
+    return point, float(lo), float(hi)
+
+
+__all__ = ["MIN_CI_SEEDS", "iqm", "iqm_ci", "mean_ci"]

@@ -18,6 +18,8 @@ The names are imported on first use (``import dads`` does not import JAX). The b
 from __future__ import annotations
 
 import importlib
+import sys
+import types
 from typing import TYPE_CHECKING
 
 from dads import method as _method
@@ -45,6 +47,20 @@ if TYPE_CHECKING:
     from dads.skill_env import GoalReward, SkillEnv
     from dads.skill_planner import SkillPlanner
     from dads.skill_set import Skills, load
+
+
+class _Package(types.ModuleType):
+    """``dads`` itself: the function ``dads.intrinsic_reward`` keeps its name when its module
+    ``dads.intrinsic_reward`` is first imported (the import system sets a submodule as an attribute
+    of its package; before the names were imported on first use, ``__init__`` rebound it)."""
+
+    def __setattr__(self, name: str, value) -> None:
+        if name in _NAMES and isinstance(value, types.ModuleType):
+            return
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package
 
 
 def __getattr__(name: str):

@@ -52,13 +52,42 @@ def episodes(skills, seed: int, steps: int, perturb: bool) -> list[float]:
     return [navigation_metrics(pos[:, i], goals[i])["delta"] for i in range(len(goals))]
 
 
+def table(values: dict) -> tuple[list[str], list[list[str]]]:
+    """The docs' table of ``values`` (docs/planning.md, ``<!-- dads:results eval_spread_ant-xy -->``)."""
+    widths = ", ".join(f"{n}: {w:.3f}" for n, w in values["half_width_by_seeds"].items())
+    lo, hi = values["three_seed_means_p2.5_p97.5"]
+    rows = [
+        ["mean dense Delta over the planning seeds", f"{values['mean']:.3f}"],
+        ["the same episodes, each one's first action one float32 ulp larger",
+         f"{values['mean_perturbed']:.3f}"],
+        ["episodes the one-ulp change alters", f"{values['episodes_changed_by_one_ulp']:.0%}"],
+        ["mean change of an episode's Delta from one ulp",
+         f"{values['episode_abs_change_from_one_ulp']:.3f}"],
+        ["mean difference of an episode's Delta between two planning seeds",
+         f"{values['episode_abs_difference_between_seeds']:.3f}"],
+        ["standard deviation of one planning seed's 6-goal mean", f"{values['sd_of_seed_means']:.3f}"],
+        ["95% range of a 3-seed evaluation's mean", f"[{lo:.3f}, {hi:.3f}]"],
+        ["95% interval half-width of the mean, by planning seeds", widths],
+        ["planning seeds for a half-width of 0.02 (normal approximation)",
+         str(values["seeds_for_half_width_0.02"])],
+    ]  # fmt: skip
+    return ["measure", "value"], rows
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--run", default="ant-xy")
     p.add_argument("--seeds", type=int, default=30)
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--out", default=None)
+    p.add_argument("--table-of", default=None, metavar="FILE",
+                   help="instead of measuring: rewrite FILE (this script's output) with its docs table")
     a = p.parse_args(argv)
+    if a.table_of:
+        record = json.loads(Path(a.table_of).read_text())
+        record["columns"], record["rows"] = table(record["values"])
+        Path(a.table_of).write_text(json.dumps(record, indent=2) + "\n")
+        return
     skills = dads.load(a.run)
     start = time.time()
     plain = np.array([episodes(skills, s, a.steps, False) for s in range(a.seeds)])
@@ -90,6 +119,7 @@ def main(argv=None):
                   "run": a.run, "seeds": a.seeds, "steps": a.steps, "seconds": round(seconds, 1),
                   "cpu": platform.processor() or platform.machine(), "date": time.strftime("%Y-%m-%d"),
                   "values": values}  # fmt: skip
+        record["columns"], record["rows"] = table(values)
         Path(a.out).parent.mkdir(parents=True, exist_ok=True)
         Path(a.out).write_text(json.dumps(record, indent=2) + "\n")
 

@@ -1,6 +1,7 @@
 """The front door: README.md as a landing page, the documentation's nav, the claims table as
-data, and no lab notebook (dates, issue numbers) in the README, docs or bench/. The site itself
-is built and checked by `make test` (`mkdocs build --strict`, the Makefile's docs-check)."""
+data, the results tables as data (results/*.json), and no lab notebook (dates, issue numbers) in
+the README, docs, bench/ or the shipped cards (src/dads/pretrained/*/README.md). The site itself is
+built and checked by `make test` (`mkdocs build --strict`, the Makefile's docs-check)."""
 
 from __future__ import annotations
 
@@ -84,7 +85,7 @@ NOTEBOOK = [
     (re.compile(r"\b20\d\d-\d\d-\d\d\b"), "a date"),
     (re.compile(r"\b[Ii]ssue \d+"), "an issue number"),
     (re.compile(r"\bspec sections? \d"), "a spec section"),
-    (re.compile(r"\bsession \d+"), "a session"),
+    (re.compile(r"\b[Ss]ession \d+"), "a session"),
 ]
 # the reliability page belongs to its own owner's clean-up
 EXEMPT = {"docs/reliability.md"}
@@ -95,9 +96,10 @@ def _product_files():
     yield from DOCS.rglob("*.md")
     for ext in ("*.py", "*.sh", "*.md"):
         yield from (ROOT / "bench").glob(ext)
+    yield from (ROOT / "src" / "dads" / "pretrained").glob("*/README.md")  # the shipped cards
 
 
-def test_no_lab_notebook_in_the_readme_docs_or_bench():
+def test_no_lab_notebook_in_the_readme_docs_bench_or_the_cards():
     found = []
     for path in _product_files():
         rel = path.relative_to(ROOT).as_posix()
@@ -119,3 +121,109 @@ def test_the_cli_reference_hook_renders_every_subcommand():
                     "sweep", "export", "demo"):  # fmt: skip
         assert f"## dads {command}\n" in text, command
     assert "--total-env-steps" in text
+
+
+# Results as data: every table of results in the docs is a `<!-- dads:results NAME -->` marker,
+# rendered at build time from results/NAME.json (the command that measured it, its budget, CPU
+# and the commit that recorded it live there, not in the page).
+RESULTS = ROOT / "results"
+RESULTS_MARKER = re.compile(r"<!-- dads:results ([\w.:-]+) -->")
+# the pages whose results tables were moved into results/*.json: each must keep its markers
+# fmt: off
+CONVERTED = {
+    "methods/off-dads.md": ["ant-xy-paper-goals"],
+    "pretrained.md": ["pretrained"],
+    "reproduction.md": [
+        "ant-claims", "figures-status", "fig8-gcrl-quick", "fig8-gcrl-ant", "fig8-gcrl-ant-training",
+        "fig8-gcrl-ant-along", "fig7-mbrl-quick", "fig7-mbrl-ant", "fig7-mbrl-ant-training",
+        "fig7-mbrl-ant-reduced", "ant-1.5m-continuous-vs-discrete", "fig5-skill-space-quick",
+        "fig6-variance-quick", "fig6-variance-ant", "fig6-variance-ant-no-prior", "diayn-ant-settings",
+        "fig8-hierarchical-quick", "fig8-hierarchical-ant",
+    ],
+    "benchmarks.md": [
+        "cli_startup", "bench-sac-throughput", "bench-reward-throughput", "bench-loop-throughput",
+        "bench-planner-latency", "bench-mbrl-planner", "bench-memory", "bench-scaling",
+        "bench-bf16-effect", "bench-alt-sharing-learning", "bench-sweep-wallclock",
+    ],
+    "methods/hierarchical.md": ["hierarchical-point-mass"],
+    "methods/diayn.md": ["diayn-ant-discriminator-options"],
+}
+# fmt: on
+
+
+def _doc_pages():
+    return [p for p in DOCS.rglob("*.md") if "hooks" not in p.relative_to(DOCS).parts]
+
+
+def _results_markers() -> list[tuple[str, str]]:
+    return [(p.relative_to(DOCS).as_posix(), name) for p in _doc_pages()
+            for name in RESULTS_MARKER.findall(p.read_text())]  # fmt: skip
+
+
+def _results_tables() -> dict[str, dict]:
+    tables = {}
+    for path in sorted(RESULTS.glob("*.json")):
+        data = json.loads(path.read_text())
+        if "columns" in data:
+            tables[path.stem] = data
+    return tables
+
+
+def _cells(line: str) -> tuple[str, ...]:
+    return tuple(c.strip() for c in re.split(r"(?<!\\)\|", line.strip())[1:-1])
+
+
+def test_every_results_marker_names_a_consistent_results_file():
+    markers = _results_markers()
+    assert markers
+    for page, name in markers:
+        path = RESULTS / f"{name}.json"
+        assert path.is_file(), f"docs/{page}: <!-- dads:results {name} --> has no results/{name}.json"
+        data = json.loads(path.read_text())
+        columns, rows = data["columns"], data["rows"]
+        assert columns and all(isinstance(c, str) for c in columns), name
+        assert rows, name
+        for row in rows:
+            assert isinstance(row, list) and len(row) == len(columns), (name, row)
+        assert data.get("command"), f"results/{name}.json: no command that measured it"
+        if "cpu_per_row" in data:
+            assert len(data["cpu_per_row"]) == len(rows), name
+
+
+def test_every_results_table_is_shown_in_the_docs():
+    shown = {name for _, name in _results_markers()}
+    assert set(_results_tables()) - shown == set(), "results files no docs page shows"
+
+
+def test_the_converted_pages_show_their_tables_from_the_data():
+    for page, names in CONVERTED.items():
+        text = (DOCS / page).read_text()
+        for name in names:
+            assert f"<!-- dads:results {name} -->" in text, f"docs/{page} lost its table {name}"
+
+
+def test_no_page_copies_a_results_table_by_hand():
+    # docs/reproduction/*.md are the summaries `dads reproduce` wrote (data, out of the nav)
+    pages = [p for p in _doc_pages() if p.relative_to(DOCS).parts[0] != "reproduction"]
+    rows = {tuple(str(c) for c in row): name for name, data in _results_tables().items()
+            for row in data["rows"] if sum(1 for c in row if str(c).strip()) >= 2}  # fmt: skip
+    assert rows
+    found = []
+    for path in [ROOT / "README.md", *pages]:
+        for n, line in enumerate(path.read_text().splitlines(), 1):
+            if line.startswith("|") and _cells(line) in rows:
+                rel = path.relative_to(ROOT).as_posix()
+                found.append(f"{rel}:{n}: a row of results/{rows[_cells(line)]}.json: use its marker")
+    assert not found, "\n".join(found)
+
+
+def test_the_results_hook_renders_the_data_and_refuses_a_bad_file(tmp_path, monkeypatch):
+    spec = importlib.util.spec_from_file_location("cli_reference", DOCS / "hooks" / "cli_reference.py")
+    hook = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hook)
+    data = json.loads((RESULTS / "ant-xy-paper-goals.json").read_text())
+    table = hook.results_table("ant-xy-paper-goals").splitlines()
+    assert _cells(table[0]) == tuple(data["columns"])
+    assert [_cells(line) for line in table[2:]] == [tuple(r) for r in data["rows"]]
+    with pytest.raises(FileNotFoundError):
+        hook.results_table("no-such-results")

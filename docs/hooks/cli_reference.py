@@ -67,7 +67,11 @@ def claims_table(page) -> str:
 def results_table(name: str) -> str:
     import json
 
-    data = json.loads((Path(__file__).parents[2] / "results" / f"{name}.json").read_text())
+    path = Path(__file__).parents[2] / "results" / f"{name}.json"
+    data = json.loads(path.read_text())
+    for row in data["rows"]:
+        if len(row) != len(data["columns"]):
+            raise ValueError(f"{path}: a row of {len(row)} cells under {len(data['columns'])} columns")
     lines = ["| " + " | ".join(data["columns"]) + " |", "|" + "---|" * len(data["columns"])]
     lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in data["rows"]]
     return "\n".join(lines)

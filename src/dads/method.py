@@ -177,8 +177,16 @@ def _ensure_builtins() -> None:
 
 
 def register(method: Method) -> Method:
-    """Make ``method`` the one of ``--algorithm method.name`` (a later one of the same name
-    replaces it). Returns it."""
+    """Make ``method`` the one of ``--algorithm method.name``.
+
+    A later registration under the same name replaces it.
+
+    Args:
+        method: the method to register.
+
+    Returns:
+        ``method`` itself.
+    """
     _ensure_builtins()
     _REGISTRY[method.name] = method
     return method

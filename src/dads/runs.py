@@ -231,12 +231,24 @@ def _inference_tree(models: Models, sac_state: SACState | None, skill_state: Any
 
 def export_run(run_dir: str | Path, out_dir: str | Path, checkpoint: str | Path | None = None,
                run: LoadedRun | None = None) -> Path:  # fmt: skip
-    """Write the newest good checkpoint of ``run_dir`` (or its ``checkpoint`` file, e.g. a kept one)
-    as an exported run in ``out_dir`` (see the module docstring): a few MB instead of a training
-    checkpoint's optimiser and replay state.
-    ``out_dir`` must not hold a run (``run_files.holds_run``; ConfigError): its files would be
-    replaced under its checkpoints. ``run``: ``load_run(run_dir, checkpoint)`` when the caller
-    has already loaded it (``dads export`` does, to refuse a run with no loadable checkpoint)."""
+    """Write a checkpoint of a run as an exported run (see the module docstring): a few MB
+    instead of a training checkpoint's optimiser and replay state.
+
+    Args:
+        run_dir: the run directory to export.
+        out_dir: where to write the exported run; it must not hold a run
+            (``run_files.holds_run``): its files would be replaced under its checkpoints.
+        checkpoint: a checkpoint file of ``run_dir`` (e.g. a kept one); default: its newest good
+            checkpoint.
+        run: ``load_run(run_dir, checkpoint)`` when the caller has already loaded it
+            (``dads export`` does, to refuse a run with no loadable checkpoint).
+
+    Returns:
+        ``out_dir``, as a Path.
+
+    Raises:
+        ConfigError: ``out_dir`` holds a run.
+    """
     run_dir, out_dir = Path(run_dir), Path(out_dir)
     held = holds_run(out_dir)
     if held:
@@ -306,8 +318,19 @@ def model_file(run_dir: str | Path) -> Path | None:
 
 
 def load_run(run_dir: str | Path, checkpoint: str | Path | None = None) -> LoadedRun:
-    """Load the config and newest good checkpoint of a run directory, or the checkpoint file
-    ``checkpoint`` (e.g. a kept one, ``list_kept``) of that run."""
+    """Load the config and a checkpoint of a run directory.
+
+    Args:
+        run_dir: a run directory (a training run or an exported one).
+        checkpoint: a checkpoint file of that run (e.g. a kept one, ``list_kept``); default: its
+            newest good checkpoint.
+
+    Returns:
+        The loaded run.
+
+    Raises:
+        ConfigError: ``run_dir`` is not a dads run directory (no config.json).
+    """
     run_dir = Path(run_dir)
     cfg_path = run_dir / "config.json"
     if not cfg_path.is_file():

@@ -119,17 +119,25 @@ def eval_navigation(metrics: list[dict[str, float]]) -> dict[str, float]:
 
 def navigation_metrics(positions: np.ndarray, goal: np.ndarray,
                        radius: float = REACH_RADIUS) -> dict[str, float]:  # fmt: skip
-    """Metrics of one fixed-horizon episode. ``positions`` (H, 2) are u_1..u_H (after each step).
+    """Metrics of one fixed-horizon episode.
 
-    - ``delta``: (1/H) sum_t ||g - u_t|| / ||g|| (lower is better; the code reports -delta;
-      NaN for a goal at the origin);
-    - ``steps_to_goal``: first step t (1-based) with ||g - u_t|| <= radius, NaN if never;
-    - ``final_distance``: ||g - u_H||;
-    - ``success``: 1.0 if the goal was reached within ``radius`` at *some* step, even when the
-      episode ends farther away (the paper's and the released code's measure);
-    - ``reached``: the same number under a name that says so (``success`` is kept for old
-      readers);
-    - ``final_success``: 1.0 if the *last* position is within ``radius`` of the goal.
+    Args:
+        positions: (H, 2), the x-y positions u_1..u_H (after each step).
+        goal: (2,), the goal g.
+        radius: the reach radius in metres.
+
+    Returns:
+        A dict of floats:
+
+        - ``delta``: (1/H) sum_t ||g - u_t|| / ||g|| (lower is better; the code reports -delta;
+          NaN for a goal at the origin);
+        - ``steps_to_goal``: first step t (1-based) with ||g - u_t|| <= radius, NaN if never;
+        - ``final_distance``: ||g - u_H||;
+        - ``success``: 1.0 if the goal was reached within ``radius`` at *some* step, even when
+          the episode ends farther away (the paper's and the released code's measure);
+        - ``reached``: the same number under a name that says so (``success`` is kept for old
+          readers);
+        - ``final_success``: 1.0 if the *last* position is within ``radius`` of the goal.
     """
     positions, goal = np.asarray(positions, float), np.asarray(goal, float)
     d = np.linalg.norm(goal - positions, axis=-1)

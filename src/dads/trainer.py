@@ -152,12 +152,20 @@ EVAL_SUMMARY = ("eval_reward", "eval_distinctness", "eval_prediction_error", "ev
 
 def train(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], None] | None = None
           ) -> dict[str, Any]:  # fmt: skip
-    """Train a run as ``cfg`` says; returns the summary also written to summary.json.
+    """Train a run as ``cfg`` says.
 
-    ``resume=True`` continues the run in ``cfg.run_dir`` from its newest good checkpoint. A method
-    with its own loop (``Method.train``, e.g. MBRL: no SAC) is trained by it, sharing the run
-    directory, checkpoints, replay and metrics. ``on_row`` receives every metrics row once it is
-    written (``dads sweep`` reports them to Ray Tune)."""
+    A method with its own loop (``Method.train``, e.g. MBRL: no SAC) is trained by it, sharing the
+    run directory, checkpoints, replay and metrics.
+
+    Args:
+        cfg: the resolved configuration; ``cfg.run_dir`` is the run directory.
+        resume: continue the run in ``cfg.run_dir`` from its newest good checkpoint.
+        on_row: called with every metrics row once it is written (``dads sweep`` reports them to
+            Ray Tune).
+
+    Returns:
+        The run's summary, also written to summary.json.
+    """
     method = method_for(cfg)
     if method.train is not None:
         return method.train(cfg, resume, on_row)

@@ -136,11 +136,32 @@ def navigate(run: LoadedRun, goals: np.ndarray, sparse: bool = False, planner: M
              steps: int = 200, seed: int = 0, deterministic: bool = False,
              make_task: Callable[[jax.Array], Callable] | None = None, render: bool = False,
              random_skills: bool = False, sparse_reward: str = "released") -> NavigationResult:  # fmt: skip
-    """One episode of ``steps`` environment steps towards each goal (n, 2), as the run's method
-    acts (``Method.navigator``): for skills, ``navigate_skills``; an MBRL run plans with its
-    action planner, a GCRL run acts with its goal-conditioned policy (``sparse`` is then moot: the
-    policy was trained for its own reward). A method that cannot act towards goals is refused in
-    one line. The options are ``navigate_skills``'s."""
+    """One episode of ``steps`` environment steps towards each goal, as the run's method acts.
+
+    The run's method decides how (``Method.navigator``): for skills, ``navigate_skills``; an MBRL
+    run plans with its action planner, a GCRL run acts with its goal-conditioned policy
+    (``sparse`` is then moot: the policy was trained for its own reward). A method that cannot
+    act towards goals is refused in one line.
+
+    Args:
+        run: a loaded run (``load_run``, ``dads.load``).
+        goals: the goals, (n, 2) x-y positions; one episode each, run side by side.
+        sparse: plan for the sparse reward instead of the dense one.
+        planner: the MPPI settings; default: ``planner_defaults(sparse)``.
+        steps: environment steps per episode.
+        seed: the planning seed.
+        deterministic: act with the policy's mean action instead of sampling it.
+        make_task: ``make_task(goal) -> reward``, another task to plan for (default:
+            GoalNavigation, dense or sparse).
+        render: record RGB frames of the first goal's episode.
+        random_skills: skills drawn from the prior at each decision instead of planned ones (the
+            baseline that planning must beat).
+        sparse_reward: the sparse planning reward: ``"released"`` 5 * 1[d < 2] or ``"unit"``
+            1[d <= 1.5].
+
+    Returns:
+        One episode per goal: positions, skills, metrics (``navigation_metrics``) and frames.
+    """
     nav = method_for(run.models.cfg).navigator
     if isinstance(nav, str):
         raise ConfigError(f"this is {nav}")

@@ -77,6 +77,9 @@ def main(argv=None):
                   "skills": a.skills, "goal": goal.tolist(), "timesteps": a.timesteps, "episodes": a.episodes,
                   "train_seconds": round(seconds, 1), "cpu": platform.processor() or platform.machine(),
                   "date": time.strftime("%Y-%m-%d"), "values": result}  # fmt: skip
+        record["columns"] = ["agent on SkillEnv", "Delta", "final distance (m)"]
+        record["rows"] = [[name, f"{r['delta']:.3f}", f"{r['final_distance']:.2f}"]
+                          for name, r in result.items()]  # fmt: skip
         Path(a.out).parent.mkdir(parents=True, exist_ok=True)
         Path(a.out).write_text(json.dumps(record, indent=2) + "\n")
     return result

@@ -270,7 +270,10 @@ def test_every_shipped_skill_set_has_its_card():
     from dads.shipped import shipped, shipped_dir
 
     cards = (HERE.parent / "docs" / "pretrained.md").read_text()
+    headings = [ln[3:].split(", ") for ln in cards.splitlines() if ln.startswith("## ")]
+    table = json.loads((HERE.parent / "results" / "pretrained.json").read_text())["rows"]  # the page's table
     assert len(shipped()) >= 12
     for name in shipped():
-        assert f"[`{name}`](#" in cards, name  # a row of the table, linking to its card
+        assert any(row[0].startswith(f"[`{name}`](#") for row in table), name  # a row, linking to its card
+        assert any(name in h for h in headings), name
         assert "dads train" in (shipped_dir() / name / "README.md").read_text(), name

@@ -66,6 +66,8 @@ def run_demo(run_dir: Path, total_env_steps: int | None = None, seed: int = 0) -
         f"zero-shot planning (dense MPPI, {PLAN_STEPS} steps) to goals in four quadrants: "
         f"Delta = {plan['delta']:.3f} (random skills {plan['random_delta']:.3f}), "
         f"reached {plan['reached']}/4",
+        "  (Delta: the mean distance to the goal over the episode divided by its distance at the start; "
+        "0 at the goal throughout, 1 no closer on average; reached: within 1.5 m at some step)",
         f"figures: {run_dir / 'skills.png'}, {run_dir / 'planning.png'}",
     ])  # fmt: skip
     write_text(run_dir / "summary.txt", text + "\n")

@@ -252,7 +252,7 @@ def test_bad_env_kwargs_are_one_line(tmp_path):
 
 
 # ---- the shipped skill sets ---------------------------------------------------------------------
-@pytest.mark.parametrize("name,seed", [("ant-xy", 0), ("ant-xy-seed1", 1), ("ant-xy-seed2", 2)])
+@pytest.mark.parametrize("name,seed", [("ant-xy", 0)] + [(f"ant-xy-seed{s}", s) for s in (1, 2, 3, 4)])
 def test_each_shipped_ant_seed_is_the_fast_preset_with_its_seed(name, seed):
     from dads.run_files import load_config_file
     from dads.shipped import shipped_dir
@@ -272,7 +272,7 @@ def test_every_shipped_skill_set_has_its_card():
     cards = (HERE.parent / "docs" / "pretrained.md").read_text()
     headings = [ln[3:].split(", ") for ln in cards.splitlines() if ln.startswith("## ")]
     table = json.loads((HERE.parent / "results" / "pretrained.json").read_text())["rows"]  # the page's table
-    assert len(shipped()) >= 12
+    assert len(shipped()) >= 14
     for name in shipped():
         assert any(row[0].startswith(f"[`{name}`](#") for row in table), name  # a row, linking to its card
         assert any(name in h for h in headings), name

@@ -74,8 +74,9 @@ from dads.plots import (
 from dads.run_files import load_config_file
 from dads.runs import LoadedRun, load_run
 from dads.safe_io import write_text
+from dads.skill_planner import dynamics_predictor
 from dads.tasks import parse_goal
-from dads.zero_shot import dynamics_predictor, navigate, rollout_run
+from dads.zero_shot import navigate, rollout_run
 
 
 def rollout_skills(run: LoadedRun, skills: np.ndarray, steps: int, seed: int = 0,

@@ -122,8 +122,7 @@ def train(preset: str | TrainConfig | None = None, *, resume: bool = False,
     """
     from dads.trainer import train as train_cfg
 
-    if resume:
-        from dads.config import resume_changes
+    if resume:  # the trainer refuses a change of the run's own fields (config.resume_changes)
         from dads.run_files import load_config_file
 
         if not isinstance(preset, TrainConfig) and "run_dir" not in fields_:
@@ -133,7 +132,6 @@ def train(preset: str | TrainConfig | None = None, *, resume: bool = False,
             raise ConfigError(f"{run_dir}: not a dads run directory (no config.json)")
         saved = load_config_file(run_dir / "config.json")
         cfg = saved.replace(**{k: v for k, v in fields_.items() if k != "run_dir"})
-        resume_changes(saved, cfg, f"resume {run_dir}")
     else:
         cfg = resolve_config(preset, **fields_)
     summary = train_cfg(cfg.validate(), resume=resume, on_row=on_row)

@@ -42,6 +42,19 @@ def planner_defaults(sparse: bool) -> MPPIConfig:
     return SPARSE if sparse else DENSE
 
 
+def dynamics_predictor(run) -> Callable[[jax.Array, jax.Array], jax.Array]:
+    """predict(obs, z) -> next obs for a loaded run (``dads.runs.LoadedRun``): the deterministic
+    skill-dynamics step on the dynamics target dims; other dims are held (under the faithful x-y
+    prior nothing else is needed)."""
+    dyn, state = run.models.dynamics, run.skill_state
+    target = jnp.asarray(dyn.target_dims, int)
+
+    def predict(obs, z):
+        return obs.at[..., target].set(dyn.predict(state, obs, z))
+
+    return predict
+
+
 class SkillPlanner:
     """MPPI in skill space towards a goal or for a reward (module docstring)."""
 
@@ -106,12 +119,8 @@ class SkillPlanner:
         self._step_keys: jax.Array | None = None
 
     def _decider(self, make_task):
-        cfg, prior, dyn, state = self.config, self.prior, self.skills.dynamics, self.skills.run.skill_state
-        target = jnp.asarray(dyn.target_dims, int)
-
-        def predict(obs, z):
-            return obs.at[..., target].set(dyn.predict(state, obs, z))
-
+        cfg, prior, dyn = self.config, self.prior, self.skills.dynamics
+        predict = dynamics_predictor(self.skills.run)
         state_free = len(dyn.input_dims) == 0  # the faithful x-y prior: q(delta | z)
         if self.random_skills:
             def decide(key, mean, obs, goal):

@@ -15,7 +15,6 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from dads.config import ConfigError
@@ -68,18 +67,6 @@ def skills_speed(run: LoadedRun, steps: int, seed: int = 0, deterministic: bool 
     """``skills_reach``'s median speed (m per step), or None for a run with no skills."""
     reach = skills_reach(run, steps, seed, deterministic)
     return None if reach is None else reach["median_speed"]
-
-
-def dynamics_predictor(run: LoadedRun) -> Callable[[jax.Array, jax.Array], jax.Array]:
-    """predict(obs, z) -> next obs: the deterministic skill-dynamics step on the dynamics target
-    dims; other dims are held (under the faithful x-y prior nothing else is needed)."""
-    dyn, state = run.models.dynamics, run.skill_state
-    target = jnp.asarray(dyn.target_dims, int)
-
-    def predict(obs, z):
-        return obs.at[..., target].set(dyn.predict(state, obs, z))
-
-    return predict
 
 
 @dataclass

@@ -72,3 +72,46 @@ def no_jax_cache_env(own_cache=None) -> dict[str, str]:
     resumed process loads what a killed one compiled."""
     env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
     return {**env, "DADS_JAX_CACHE": "off" if own_cache is None else str(own_cache)}
+
+
+def point_mass_spec():
+    """The EnvSpec of the point-mass (what an untrained test run is built for)."""
+    from dads.envs import EnvSpec
+
+    return EnvSpec("point-mass", 3, 2, (0, 1), (0, 1))
+
+
+def checkpoint_meta(it: int) -> dict:
+    """The metadata of a test checkpoint of iteration ``it`` (counters and generator states)."""
+    import numpy as np
+
+    return {"iteration": it, "env_steps": 1000 + 400 * it, "episodes": it,
+            "rng": {"collector": np.random.default_rng(0).bit_generator.state,
+                    "sample": np.random.default_rng(1).bit_generator.state}}  # fmt: skip
+
+
+def untrained_run(tmp_path, iterations=(1, 2), kept=()):
+    """A run directory with config.json, env_spec.json, and untrained checkpoints of ``iterations``
+    (rotating) and ``kept`` (checkpoints/kept/): (run, models)."""
+    import json
+
+    import jax
+
+    from dads import checkpoint
+    from dads.config import preset_config
+    from dads.runs import Models, checkpoint_path, kept_dir, spec_to_json
+
+    run = tmp_path / "run"
+    cfg = preset_config("point-mass", hidden=16, run_dir=str(run))
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "config.json").write_text(cfg.to_json())
+    (run / "env_spec.json").write_text(json.dumps(spec_to_json(point_mass_spec())))
+    models = Models.build(cfg, point_mass_spec())
+    for it in iterations:
+        checkpoint.save(checkpoint_path(run, it), models.init_fast(jax.random.PRNGKey(it)),
+                        checkpoint_meta(it))  # fmt: skip
+    for it in kept:
+        kept_dir(run).mkdir(parents=True, exist_ok=True)
+        checkpoint.save(kept_dir(run) / f"ckpt_{it:06d}.npz", models.init_fast(jax.random.PRNGKey(it)),
+                        checkpoint_meta(it))  # fmt: skip
+    return run, models

@@ -16,45 +16,19 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
-from cli_helpers import TINY, refused
+from cli_helpers import TINY, checkpoint_meta, point_mass_spec, refused, untrained_run
 
 from dads import checkpoint, safe_io
 from dads.checkpoint import CheckpointError
 from dads.config import ConfigError, preset_config
-from dads.envs import EnvSpec
 from dads.errors import Interrupted
 from dads.metrics import read_metrics, truncate_metrics, whole_rows
-from dads.runs import Models, checkpoint_path, kept_dir, list_checkpoints, load_latest, load_run, spec_to_json
+from dads.runs import Models, checkpoint_path, list_checkpoints, load_latest, load_run
 
 PRETRAINED = Path(__file__).parents[1] / "pretrained" / "point-mass-dads"
 
 
-def _spec():
-    return EnvSpec("point-mass", 3, 2, (0, 1), (0, 1))
-
-
-def _meta(it):
-    return {"iteration": it, "env_steps": 1000 + 400 * it, "episodes": it,
-            "rng": {"collector": np.random.default_rng(0).bit_generator.state,
-                    "sample": np.random.default_rng(1).bit_generator.state}}  # fmt: skip
-
-
-def _run(tmp_path, iterations=(1, 2), kept=()):
-    """A run directory with config.json, env_spec.json, and untrained checkpoints of ``iterations``
-    (rotating) and ``kept`` (checkpoints/kept/)."""
-    run = tmp_path / "run"
-    cfg = preset_config("point-mass", hidden=16, run_dir=str(run))
-    (run / "checkpoints").mkdir(parents=True)
-    (run / "config.json").write_text(cfg.to_json())
-    (run / "env_spec.json").write_text(json.dumps(spec_to_json(_spec())))
-    models = Models.build(cfg, _spec())
-    for it in iterations:
-        checkpoint.save(checkpoint_path(run, it), models.init_fast(jax.random.PRNGKey(it)), _meta(it))
-    for it in kept:
-        kept_dir(run).mkdir(parents=True, exist_ok=True)
-        checkpoint.save(kept_dir(run) / f"ckpt_{it:06d}.npz", models.init_fast(jax.random.PRNGKey(it)),
-                        _meta(it))  # fmt: skip
-    return run, models
+_spec, _meta, _run = point_mass_spec, checkpoint_meta, untrained_run
 
 
 @pytest.fixture

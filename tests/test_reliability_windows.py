@@ -16,15 +16,14 @@ import warnings
 from pathlib import Path
 
 import jax
-import numpy as np
 import pytest
-from cli_helpers import dads, refused
+from cli_helpers import checkpoint_meta, dads, refused, untrained_run
 
 from dads import checkpoint
 from dads.config import preset_config
 from dads.envs import EnvSpec
 from dads.method import get_method
-from dads.runs import Models, checkpoint_path, list_checkpoints, load_latest, load_run, spec_to_json
+from dads.runs import checkpoint_path, list_checkpoints, load_latest, load_run
 
 SMALL = ["--checkpoint-every", "1", "--eval-every", "0", "--hidden", "16", "--num-alt-skills", "4",
          "--no-progress"]  # fmt: skip
@@ -169,22 +168,11 @@ def test_an_mbrl_summary_lost_after_the_final_checkpoint_is_rebuilt(tmp_path, ca
 
 def _training_run(tmp_path, iterations):
     """A run directory with config.json, env_spec.json and checkpoints of ``iterations``."""
-    run = tmp_path / "run"
-    cfg = preset_config("point-mass", hidden=16, run_dir=str(run))
-    (run / "checkpoints").mkdir(parents=True)
-    (run / "config.json").write_text(cfg.to_json())
-    (run / "env_spec.json").write_text(json.dumps(spec_to_json(_spec())))
-    models = Models.build(cfg, _spec())
-    for it in iterations:
-        _save(run, models, it)
-    return run, models
+    return untrained_run(tmp_path, iterations)
 
 
 def _save(run, models, it):
-    meta = {"iteration": it, "env_steps": 1000 + 400 * it, "episodes": it,
-            "rng": {"collector": np.random.default_rng(0).bit_generator.state,
-                    "sample": np.random.default_rng(1).bit_generator.state}}  # fmt: skip
-    checkpoint.save(checkpoint_path(run, it), models.init_fast(jax.random.PRNGKey(it)), meta)
+    checkpoint.save(checkpoint_path(run, it), models.init_fast(jax.random.PRNGKey(it)), checkpoint_meta(it))
 
 
 def _rotate_after_listing(monkeypatch, run, models, rotations):

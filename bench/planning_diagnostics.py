@@ -86,7 +86,7 @@ def summarise(episodes: list[tuple[np.ndarray, np.ndarray]]) -> dict:
         per_goal.setdefault(f"{g[0]:g},{g[1]:g}", []).append(x["delta"])
     return {"delta_mean": float(np.mean([x["delta"] for x in m])),
             "delta_std": float(np.std([x["delta"] for x in m])),
-            "reached": float(np.mean([x["success"] for x in m])),
+            "reached": float(np.mean([x["reached"] for x in m])),
             "holding_after_arrival": float(np.nanmean(hold)) if np.isfinite(hold).any() else None,
             "final_distance_mean": float(np.mean([x["final_distance"] for x in m])),
             "delta_per_goal": {k: round(float(np.mean(v)), 3) for k, v in per_goal.items()}}  # fmt: skip

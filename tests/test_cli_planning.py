@@ -40,7 +40,7 @@ def test_plan_prints_metrics_and_writes_a_figure(runs):
     r = dads("plan", "--run", runs / "point-mass", "--goal", "3,3", "--steps", "30")
     assert r.returncode == 0, r.stderr[-2000:]
     report = json.loads(r.stdout)
-    assert set(report) >= {"delta", "steps_to_goal", "final_distance", "success", "figure"}
+    assert set(report) >= {"delta", "steps_to_goal", "final_distance", "reached", "figure"}
     assert (runs / "point-mass" / "plans" / "plan_3_3_dense.png").stat().st_size > 1000
     # the floor the skills' own speed sets: a straight run to the 4.24 m goal at their median speed
     from dads.tasks import speed_floor_delta

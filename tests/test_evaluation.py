@@ -478,7 +478,7 @@ def test_an_evaluation_reports_its_own_spread_over_planning_seeds():
 
     # two goals per seed; the seeds' means are 0.3, 0.5 and 0.9 (by hand)
     deltas = {0: (0.2, 0.4), 1: (0.5, 0.5), 2: (0.8, 1.0)}
-    rows = [{"seed": s, "delta": d, "steps_to_goal": float("nan"), "final_distance": 1.0, "success": 0.0,
+    rows = [{"seed": s, "delta": d, "steps_to_goal": float("nan"), "final_distance": 1.0,
              "reached": 0.0, "final_success": 0.0} for s, ds in deltas.items() for d in ds]  # fmt: skip
     out = aggregate(rows)["delta"]
     assert out["seed_means"] == pytest.approx([0.3, 0.5, 0.9])

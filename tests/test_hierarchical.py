@@ -134,7 +134,7 @@ def test_meta_controller_on_dads_skills_reaches_a_goal_random_skills_do_not(meta
     summary, run_dir = meta_run
     skills = load_run(SKILLS)
     random = [navigate(skills, [GOAL], steps=100, seed=s, random_skills=True).metrics[0] for s in range(3)]
-    assert all(m["success"] == 0 for m in random), random  # random skills never get there
+    assert all(m["reached"] == 0 for m in random), random  # random skills never get there
     assert np.mean([m["delta"] for m in random]) > 0.7
     evals = _evals(run_dir)
     first, last = float(evals[0]["eval_delta"]), float(evals[-1]["eval_delta"])
@@ -185,7 +185,7 @@ def test_hierarchical_figure_and_refusals(meta_run, tmp_path):
     (["hierarchical", "--goal", "1,1"], "needs --run"),
     (["hierarchical", "--run", str(SKILLS), "--goal", "1,y"], "two finite numbers"),
     (["hierarchical", "--run", str(SKILLS), "--goal", "1,1", "--hold-steps", "7"], "multiple of"),
-    (["hierarchical", "--resume", "{run}", "--goal", "1,1"], "drop --run"),
+    (["hierarchical", "--resume", "{run}", "--goal", "1,1"], "drop --goal"),
     (["hierarchical", "--resume", str(SKILLS)], "not a meta-controller run"),
     (["train", "--algorithm", "hierarchical"], "dads hierarchical"),
     (["train", "--goal", "1,1"], "--goal is a meta-controller and MBRL field; a DADS run has none"),

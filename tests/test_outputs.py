@@ -65,7 +65,7 @@ def test_plan_prints_and_writes_strict_json_with_reached(tmp_path, capsys):
     assert main(["plan", "--run", str(PM), "--goal", "9,-9", "--steps", "3", "--out", str(tmp_path)]) == 0
     report = strict_loads(capsys.readouterr().out)
     assert report["steps_to_goal"] is None  # 12.7 m away, 3 steps: never reached (was a bare NaN)
-    assert report["reached"] == report["success"] == 0.0 and report["final_success"] == 0.0
+    assert report["reached"] == 0.0 and report["final_success"] == 0.0 and "success" not in report
     assert strict_loads((tmp_path / "plan_9_-9_dense.json").read_text()) == report
 
 
@@ -79,7 +79,7 @@ def test_evaluate_summary_is_strict_json_with_reached(tmp_path, capsys):
     summary = strict_loads((tmp_path / "summary.json").read_text())
     res = summary["results"]["dense/planner"]
     assert res["steps_to_goal"]["mean"] is None and res["steps_to_goal"]["n"] == 0
-    assert res["reached"] == res["success"] and res["reached"]["mean"] == 0.0 and "final_success" in res
+    assert res["reached"]["mean"] == 0.0 and "final_success" in res and "success" not in res
     assert printed["dense/planner"] == res
     assert b"\r" not in (tmp_path / "episodes.csv").read_bytes()
 
@@ -89,7 +89,7 @@ def test_navigation_metrics_say_reached_at_some_step_and_final_success():
 
     pos = np.array([[0.0, 0.0], [5.0, 0.0], [0.0, 0.0]])  # passes the goal (5, 0), ends 5 m away
     m = navigation_metrics(pos, np.array([5.0, 0.0]))
-    assert m["success"] == m["reached"] == 1.0 and m["final_success"] == 0.0
+    assert m["reached"] == 1.0 and m["final_success"] == 0.0 and "success" not in m
 
 
 # ---- metrics.csv and TensorBoard -------------------------------------------------------------

@@ -98,9 +98,9 @@ def test_navigation_metrics_on_a_hand_made_trajectory():
     pos = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 3.0], [3.0, 4.0]])
     m = navigation_metrics(pos, goal)
     np.testing.assert_allclose(m["delta"], (5 + 4 + 1 + 0) / 4 / 5)
-    assert m["steps_to_goal"] == 3 and m["final_distance"] == 0.0 and m["success"] == 1.0
+    assert m["steps_to_goal"] == 3 and m["final_distance"] == 0.0 and m["reached"] == 1.0
     m = navigation_metrics(pos[:2], goal)
-    assert np.isnan(m["steps_to_goal"]) and m["success"] == 0.0
+    assert np.isnan(m["steps_to_goal"]) and m["reached"] == 0.0
 
 
 @pytest.mark.parametrize("bad", ["10", "a,b", "1,2,3", "nan,1", ""])

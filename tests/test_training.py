@@ -57,7 +57,7 @@ def test_zero_shot_planning_reaches_goals(trained, reward):
     random_delta = np.mean([m["delta"] for m in rnd.metrics])
     assert delta < MAX_DELTA[reward], (delta, res.metrics)
     assert random_delta > MIN_RANDOM_DELTA, random_delta
-    assert sum(m["success"] for m in res.metrics) >= 3
+    assert sum(m["reached"] for m in res.metrics) >= 3
 
 
 def test_discrete_skills_learn_too(tmp_path):

@@ -69,24 +69,6 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"dads: error: {_one_line(message)}\n")
 
 
-HIERARCHICAL_FLAGS = ("total_env_steps", "run_dir", "seed", "hold_steps", "episode_length", "num_envs",
-                      "hidden", "agent_steps", "batch_size", "collect_steps", "initial_collect_steps",
-                      "buffer_size", "reward_scale", "gamma", "eval_every", "stop_when_flat",
-                      "checkpoint_every", "progress")  # fmt: skip
-"""The TrainConfig fields ``dads hierarchical`` takes as flags (the rest are the skills run's or
-``dads.methods.hierarchical.DEFAULTS``)."""
-
-
-_COMMON_FLAGS = ("total_env_steps", "run_dir", "seed", "episode_length", "num_envs", "hidden",
-                 "batch_size", "collect_steps", "initial_collect_steps", "buffer_size", "eval_every",
-                 "stop_when_flat", "checkpoint_every", "keep_every", "arena_size", "progress")  # fmt: skip
-GCRL_FLAGS = _COMMON_FLAGS + ("goal_range", "agent_steps", "reward_scale", "gamma", "actor_lr", "critic_lr")
-"""The TrainConfig fields ``dads gcrl`` takes as flags (the rest: ``dads.methods.gcrl``)."""
-MBRL_FLAGS = _COMMON_FLAGS + ("goal_range", "ensemble_size", "dynamics_lr", "dynamics_steps", "plan_horizon",
-                              "plan_candidates", "plan_refinements", "plan_dtype")  # fmt: skip
-"""The TrainConfig fields ``dads mbrl`` takes as flags (the rest: ``dads.methods.mbrl``)."""
-
-
 _BASELINE_DEFAULTS = ("The defaults shown are TrainConfig's; {what} replace many of them (e.g. the "
                       "episode length and widths), and any flag given overrides both: --print-config "
                       "shows what a run gets.")  # fmt: skip
@@ -109,39 +91,32 @@ def _config_fields(cls: type) -> list[dataclasses.Field]:
     return [f for f in dataclasses.fields(cls) if f.init and f.name != "method"]
 
 
-def _add_field_flag(p, f: dataclasses.Field, doc: str, note: str = "") -> None:
-    help_text = _plain(f"{doc}{' ' if doc else ''}{note}(default: {_shown_default(f.default)})")
+def _add_field_flag(p, f: dataclasses.Field, doc: str, note: str = "", flag: str = "",
+                    default=dataclasses.MISSING) -> None:  # fmt: skip
+    """The flag of the config field ``f`` (``flag``: another name than --FIELD-NAME; ``default``:
+    the one its command shows instead of the field's)."""
+    shown = _shown_default(f.default if default is dataclasses.MISSING else default)
+    help_text = _plain(f"{doc}{' ' if doc else ''}{note}(default: {shown})")
     kw = {"help": help_text, "default": argparse.SUPPRESS, "dest": f.name}
-    flag = "--" + f.name.replace("_", "-")
+    flag = flag or "--" + f.name.replace("_", "-")
     if f.type in (bool, "bool"):
         p.add_argument(flag, action=argparse.BooleanOptionalAction, **kw)
     else:
         typ = {"int": int, "float": float, "str": str}.get(str(f.type), f.type)
-        p.add_argument(flag, type=typ, metavar=f.name.upper(), **kw)
+        p.add_argument(flag, type=typ, metavar=flag[2:].upper().replace("-", "_"), **kw)
 
 
-def _add_config_flags(p: argparse.ArgumentParser, only: tuple[str, ...] | None = None,
-                      method: str | None = None) -> None:  # fmt: skip
+def _add_config_flags(p: argparse.ArgumentParser) -> None:
     """One flag per config field, its docstring as help with the field's default appended
-    (parsing keeps ``argparse.SUPPRESS``: an absent flag leaves the preset's value). ``only``: those
-    fields of TrainConfig and of ``method``'s config; None: every TrainConfig field, then one
-    argument group per method with its own fields (a field several methods have, once, in the
-    first one's group), from ``method_configs`` (no method is imported)."""
-    configs = method_configs()
-    if only is not None:
-        own = configs[method] if method else None
-        for cls in (TrainConfig, own) if own else (TrainConfig,):
-            docs = field_docs(cls)
-            for f in _config_fields(cls):
-                if f.name in only:
-                    _add_field_flag(p, f, docs.get(f.name, ""))
-        return
+    (parsing keeps ``argparse.SUPPRESS``: an absent flag leaves the preset's value): every
+    TrainConfig field, then one argument group per method with its own fields (a field several
+    methods have, once, in the first one's group), from ``method_configs`` (no method is imported)."""
     shared = p.add_argument_group("fields of every method")
     docs = field_docs()
     for f in _config_fields(TrainConfig):
         _add_field_flag(shared, f, docs.get(f.name, ""))
     added = {f.name for f in _config_fields(TrainConfig)}
-    for name, cls in configs.items():
+    for name, cls in method_configs().items():
         fields = [f for f in _config_fields(cls) if f.name not in added]
         if not fields:
             continue
@@ -158,6 +133,26 @@ def _add_config_flags(p: argparse.ArgumentParser, only: tuple[str, ...] | None =
             added.add(f.name)
 
 
+def _add_method_command(sub, name: str, help_text: str, description: str) -> None:
+    """The parser of a method's own command (``dads hierarchical|gcrl|mbrl``), generated from its
+    config dataclass's ``COMMAND`` (``dads.methods.configs.CommandFlags``) and fields: its shared
+    fields, then its own (renamed where ``COMMAND`` says), ``--resume`` and ``--print-config``."""
+    cls = method_configs()[name]
+    command = cls.COMMAND
+    p = sub.add_parser(name, help=help_text, description=description)
+    shared_docs, own_docs = field_docs(), field_docs(cls)
+    for f in _config_fields(TrainConfig):
+        if f.name in command.shared:
+            shown = {"env": command.default_env, "run_dir": command.run_dir}.get(f.name)
+            _add_field_flag(p, f, shared_docs.get(f.name, ""), default=shown or dataclasses.MISSING)
+    for f in _config_fields(cls):
+        _add_field_flag(p, f, own_docs.get(f.name, ""), flag=command.flag(f.name))
+    p.add_argument("--resume", metavar="RUN", default=None,
+                   help=f"continue the {method_title(name)} run in RUN from its newest good checkpoint, "
+                        "with its config.json")  # fmt: skip
+    p.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
+
+
 def build_parser(reproduce_details: bool = True) -> argparse.ArgumentParser:
     """The ``dads`` parser. ``reproduce_details=False`` leaves out what only ``dads reproduce``
     needs (its figure names and hours, from ``dads.reproduce``, which imports JAX), so that every
@@ -166,6 +161,19 @@ def build_parser(reproduce_details: bool = True) -> argparse.ArgumentParser:
                 epilog="Compiled programs are cached in $XDG_CACHE_HOME/dads/jax (~/.cache/dads/jax): "
                 "DADS_JAX_CACHE=DIR moves the cache, DADS_JAX_CACHE=off turns it off.")  # fmt: skip
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _add_train(sub)
+    _add_plan(sub)
+    _add_evaluate(sub)
+    _add_analyze(sub)
+    _add_method_commands(sub)
+    _add_reproduce(sub, reproduce_details)
+    _add_sweep(sub)
+    _add_export_demo(sub)
+    return p
+
+
+def _add_train(sub) -> None:
+    """``dads train``."""
     t = sub.add_parser("train", help="learn skills and their skill dynamics",
                        description="Learn skills and their skill dynamics. The defaults shown are "
                        "TrainConfig's; --preset (default point-mass) sets some fields to its own "
@@ -180,6 +188,10 @@ def build_parser(reproduce_details: bool = True) -> argparse.ArgumentParser:
                    help="continue the run in RUN from its newest good checkpoint with its config.json; "
                         "only --total-env-steps, --checkpoint-every, --keep-every, --eval-every, "
                         "--stop-when-flat and --progress may change (recorded in RUN/resumes.jsonl)")
+
+
+def _add_plan(sub) -> None:
+    """``dads plan``."""
     pl = sub.add_parser("plan", help="zero-shot: plan in skill space to a goal and execute it")
     pl.add_argument("--run", required=True, help="a training run directory")
     pl.add_argument("--goal", required=True, help="goal x,y, e.g. 10,10 (write --goal=-5,3 for a minus)")
@@ -193,6 +205,10 @@ def build_parser(reproduce_details: bool = True) -> argparse.ArgumentParser:
     pl.add_argument("--deterministic", action="store_true", help="policy mean instead of sampling")
     pl.add_argument("--video", action="store_true", help="also write an MP4 of the episode")
     pl.add_argument("--out", default=None, help="output directory (default RUN/plans)")
+
+
+def _add_evaluate(sub) -> None:
+    """``dads evaluate``."""
     ev = sub.add_parser("evaluate", help="the paper's navigation protocols, dense and sparse")
     ev.add_argument("--run", required=True, help="a training run directory")
     ev.add_argument("--protocol", required=True, choices=["paper-goals", "random-goals", "distance-sweep"])
@@ -215,6 +231,10 @@ def build_parser(reproduce_details: bool = True) -> argparse.ArgumentParser:
                     help=_CHECKPOINT_HELP)
     ev.add_argument("--out", default=None, help="output directory (default RUN/eval/PROTOCOL, with --along "
                     "RUN/eval/along-PROTOCOL, with --checkpoint RUN/eval/PROTOCOL-CKPT)")  # fmt: skip
+
+
+def _add_analyze(sub) -> None:
+    """``dads analyze``."""
     an = sub.add_parser("analyze", help="figures about the skills (paper fig. 5, 6, appendix)")
     an.add_argument("--run", default=None, help="a training run directory")
     an.add_argument("--checkpoint", default=None, metavar="CKPT", help="with --run: " + _CHECKPOINT_HELP)
@@ -235,39 +255,32 @@ def build_parser(reproduce_details: bool = True) -> argparse.ArgumentParser:
                     help="with --run: also an MP4 (OUT/skills.mp4) of one episode per skill, one after "
                          "another: continuous skills as 'z0,z1' separated by ';' (e.g. '0.9,0.9;-0.9,-0.9'), "
                          "discrete ones by index ('3;7')")  # fmt: skip
-    h = sub.add_parser("hierarchical", help="train a meta-controller that composes a run's frozen "
-                       "skills to reach a goal (paper fig. 8 left)",
-                       description="Train a meta-controller on a run's frozen skills. " + _BASELINE_DEFAULTS
-                       .format(what="the skills run and the meta-controller's defaults"))  # fmt: skip
-    h.add_argument("--run", default=None, help="the skills run (DADS or DIAYN) whose policy is frozen")
-    h.add_argument("--goal", default=None, help="goal x,y (write --goal=-5,3 for a minus)")
-    h.add_argument("--resume", metavar="RUN", default=None,
-                   help="continue the meta-controller run in RUN from its newest good checkpoint")
-    h.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
-    _add_config_flags(h, HIERARCHICAL_FLAGS, "hierarchical")
-    g = sub.add_parser("gcrl", help="train goal-conditioned SAC on goals in [-10, 10]^2 (paper fig. 8 right)",
-                       description="Train goal-conditioned SAC. " + _BASELINE_DEFAULTS
-                       .format(what="GCRL's defaults for --env"))  # fmt: skip
-    g.add_argument("--env", default=None, help="point-mass or ant (default ant)")
-    g.add_argument("--reward", default=None, choices=["dense", "sparse"],
-                   help="dense -||g - u|| (default) or sparse 1[||u - g|| <= 1.5]")
-    g.add_argument("--resume", metavar="RUN", default=None,
-                   help="continue the GCRL run in RUN from its newest good checkpoint")
-    g.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
-    _add_config_flags(g, GCRL_FLAGS, "gcrl")
-    m = sub.add_parser("mbrl", help="train a PETS-style model-based RL baseline (paper fig. 7)",
-                       description="Train a PETS-style model-based RL baseline. " + _BASELINE_DEFAULTS
-                       .format(what="MBRL's defaults for --env"))  # fmt: skip
-    m.add_argument("--variant", default=None, choices=["random", "weak-oracle", "strong-oracle"],
-                   help="random (rMBRL, random-action data; default), weak-oracle (WO-MBRL, planner "
-                        "data for a goal per episode) or strong-oracle (SO-MBRL, planner data for --goal)")
-    m.add_argument("--env", default=None, help="point-mass or ant (default ant)")
-    m.add_argument("--goal", default=None, help="strong-oracle: its goal x,y (write --goal=-5,3 for a minus)")
-    m.add_argument("--resume", metavar="RUN", default=None,
-                   help="continue the MBRL run in RUN from its newest good checkpoint")
-    m.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
-    _add_config_flags(m, MBRL_FLAGS, "mbrl")
-    if reproduce_details:  # the figures and their hours come from dads.reproduce (it imports JAX)
+    an.add_argument("--figure", default=None, choices=["hierarchical"],
+                    help="with --compare: 'hierarchical' plots Delta against meta-training env "
+                         "steps of meta-controller runs, grouped by label (default: the skills "
+                         "run's algorithm), with zero-shot MPPI and random skills on the DADS "
+                         "skills runs for reference")
+    an.add_argument("--seeds", type=int, default=3, help="--figure hierarchical: seeds of the "
+                    "reference MPPI and random-skills episodes (default 3)")
+
+
+def _add_method_commands(sub) -> None:
+    """``dads hierarchical``, ``dads gcrl`` and ``dads mbrl``, generated from their config dataclasses."""
+    meta = _BASELINE_DEFAULTS.format(what="the skills run and the meta-controller's defaults")
+    _add_method_command(sub, "hierarchical", "train a meta-controller that composes a run's frozen skills "
+                        "to reach a goal (paper fig. 8 left)",
+                        f"Train a meta-controller on a run's frozen skills. {meta}")  # fmt: skip
+    gcrl = _BASELINE_DEFAULTS.format(what="GCRL's defaults for --env")
+    _add_method_command(sub, "gcrl", "train goal-conditioned SAC on goals in [-10, 10]^2 (paper fig. 8 "
+                        "right)", f"Train goal-conditioned SAC. {gcrl}")  # fmt: skip
+    mbrl = _BASELINE_DEFAULTS.format(what="MBRL's defaults for --env")
+    _add_method_command(sub, "mbrl", "train a PETS-style model-based RL baseline (paper fig. 7)",
+                        f"Train a PETS-style model-based RL baseline. {mbrl}")  # fmt: skip
+
+
+def _add_reproduce(sub, details: bool) -> None:
+    """``dads reproduce``; its figure names and hours only with ``details`` (they import JAX)."""
+    if details:  # the figures and their hours come from dads.reproduce (it imports JAX)
         from dads.reproduce import FIGURES, HOURS
 
         hours, figures = ", ".join(f"{f} ~{h} h" for f, h in HOURS.items()), list(FIGURES)
@@ -291,6 +304,10 @@ def build_parser(reproduce_details: bool = True) -> argparse.ArgumentParser:
     rp.add_argument("--goals", type=int, default=None,
                     help="test goals of fig7-mbrl (one SO-MBRL run each, at most 2 at --scale paper) and "
                          "fig8-hierarchical (default: quick 3, paper 6)")  # fmt: skip
+
+
+def _add_sweep(sub) -> None:
+    """``dads sweep``."""
     sw = sub.add_parser("sweep", help="configs x seeds as Ray Tune trials (one machine or a Ray cluster), "
                         "each an ordinary run directory; --report: statistics over seeds")  # fmt: skip
     sw.add_argument("--preset", default="point-mass", choices=list(PRESETS),
@@ -323,13 +340,10 @@ def build_parser(reproduce_details: bool = True) -> argparse.ArgumentParser:
     sw.add_argument("--by", action="append", default=None, metavar="FIELD",
                     help="--report: group by these fields (default: the sweep's --grid fields)")
     sw.add_argument("--out", default=None, help="--report: output directory (default DIR/report)")
-    an.add_argument("--figure", default=None, choices=["hierarchical"],
-                    help="with --compare: 'hierarchical' plots Delta against meta-training env "
-                         "steps of meta-controller runs, grouped by label (default: the skills "
-                         "run's algorithm), with zero-shot MPPI and random skills on the DADS "
-                         "skills runs for reference")
-    an.add_argument("--seeds", type=int, default=3, help="--figure hierarchical: seeds of the "
-                    "reference MPPI and random-skills episodes (default 3)")
+
+
+def _add_export_demo(sub) -> None:
+    """``dads export`` and ``dads demo``."""
     ex = sub.add_parser("export", help="write a run's policy and skill dynamics as a small, "
                         "plan-only run directory (what pretrained/ holds)")
     ex.add_argument("--run", required=True, help="a training run directory")
@@ -343,8 +357,6 @@ def build_parser(reproduce_details: bool = True) -> argparse.ArgumentParser:
     d.add_argument("--run-dir", default="runs/demo")
     d.add_argument("--total-env-steps", type=int, default=None)
     d.add_argument("--seed", type=int, default=0)
-    return p
-
 
 def _overrides(ns: argparse.Namespace) -> dict:
     names = {f.name for cls in (TrainConfig, *method_configs().values()) for f in _config_fields(cls)}
@@ -407,57 +419,55 @@ def cmd_train(ns: argparse.Namespace) -> int:
     return _run_training(cfg, ns)
 
 
+def _resume_method_run(ns: argparse.Namespace, algorithm: str, given: dict) -> TrainConfig:
+    """The config of ``dads hierarchical|gcrl|mbrl --resume RUN``: its method's fields and env come
+    from its config.json (given ones are refused in one line), the rest as ``dads train --resume``."""
+    command = method_configs()[algorithm].COMMAND
+    fixed = {f.name for f in _config_fields(method_configs()[algorithm])} | {"env"}
+    dropped = [command.flag(k) for k in given if k in fixed]
+    if dropped:
+        raise ConfigError(f"--resume takes {', '.join(dropped)} from the run's config.json; "
+                          f"drop {' and '.join(dropped)}")  # fmt: skip
+    cfg = _resume_config(ns.resume, given)
+    if method_for(cfg) is not get_method(algorithm):
+        raise ConfigError(f"--resume {ns.resume}: not a {method_title(algorithm)} run (resume it with "
+                          f"dads {method_for(cfg).command})")  # fmt: skip
+    return cfg
+
+
+def _method_config(algorithm: str, given: dict) -> TrainConfig:
+    """A new run of ``dads ALGORITHM``: the method's defaults for ``--env`` with the flags given."""
+    command = method_configs()[algorithm].COMMAND
+    values = {"run_dir": command.run_dir, **given}
+    env = values.pop("env", command.default_env)
+    return get_method(algorithm).defaults(env, values).validate()
+
+
 def cmd_hierarchical(ns: argparse.Namespace) -> int:
-    overrides = {k: v for k, v in _overrides(ns).items() if k != "goal"}
+    given = _overrides(ns)
     if ns.resume is not None:
-        if ns.run is not None or ns.goal is not None:
-            raise ConfigError("--resume takes the skills run and goal from the run's config.json; "
-                              "drop --run and --goal")  # fmt: skip
-        cfg = _resume_config(ns.resume, overrides)
-        if method_for(cfg) is not get_method("hierarchical"):
-            raise ConfigError(f"--resume {ns.resume}: not a meta-controller run (resume it with dads train)")
-        return _run_training(cfg, ns)
-    if ns.run is None or ns.goal is None:
+        return _run_training(_resume_method_run(ns, "hierarchical", given), ns)
+    if "skills_run" not in given or "goal" not in given:
         raise ConfigError("dads hierarchical needs --run SKILLS_RUN and --goal X,Y (or --resume RUN)")
-    if not Path(ns.run).is_dir():
-        raise ConfigError(f"--run {ns.run}: no such run directory")
-    overrides.setdefault("run_dir", "runs/hierarchical")
-    values = {"skills_run": ns.run, "goal": ns.goal, **overrides}
-    cfg = get_method("hierarchical").defaults("", values).validate()
+    if not Path(given["skills_run"]).is_dir():
+        raise ConfigError(f"--run {given['skills_run']}: no such run directory")
+    cfg = _method_config("hierarchical", given)
     _goal_reachable(cfg)
     return _run_training(cfg, ns)
 
 
-def _resume_baseline(ns: argparse.Namespace, algorithm: str, given: dict) -> TrainConfig:
-    """The config of ``dads gcrl|mbrl --resume RUN``; its method flags come from config.json."""
-    dropped = [f"--{k}" for k, v in given.items() if v is not None]
-    if dropped:
-        raise ConfigError(f"--resume takes {', '.join(dropped)} from the run's config.json; drop them")
-    cfg = _resume_config(ns.resume, _overrides(ns))
-    if method_for(cfg) is not get_method(algorithm):
-        raise ConfigError(f"--resume {ns.resume}: not a {algorithm.upper()} run (it is {cfg.algorithm!r})")
-    return cfg
-
-
 def cmd_gcrl(ns: argparse.Namespace) -> int:
+    given = _overrides(ns)
     if ns.resume is not None:
-        return _run_training(_resume_baseline(ns, "gcrl", {"reward": ns.reward, "env": ns.env}), ns)
-    overrides = _overrides(ns)
-    overrides.setdefault("run_dir", "runs/gcrl")
-    overrides.pop("env", None)
-    cfg = get_method("gcrl").defaults(ns.env or "ant", {"goal_reward": ns.reward or "dense", **overrides})
-    cfg.validate()
-    return _run_training(cfg, ns)
+        return _run_training(_resume_method_run(ns, "gcrl", given), ns)
+    return _run_training(_method_config("gcrl", given), ns)
 
 
 def cmd_mbrl(ns: argparse.Namespace) -> int:
+    given = _overrides(ns)
     if ns.resume is not None:
-        given = {"variant": ns.variant, "goal": ns.goal, "env": ns.env}
-        return _run_training(_resume_baseline(ns, "mbrl", given), ns)
-    overrides = {k: v for k, v in _overrides(ns).items() if k not in ("goal", "env")}
-    overrides.setdefault("run_dir", "runs/mbrl")
-    values = {"mbrl_variant": ns.variant or "random", "goal": ns.goal or "", **overrides}
-    cfg = get_method("mbrl").defaults(ns.env or "ant", values).validate()
+        return _run_training(_resume_method_run(ns, "mbrl", given), ns)
+    cfg = _method_config("mbrl", given)
     _goal_reachable(cfg)
     return _run_training(cfg, ns)
 

@@ -92,7 +92,7 @@ def _plan_quadrants(run_dir: Path, seed: int) -> dict:
         "episodes": res.metrics,
         "delta": delta,
         "random_delta": float(np.mean([m["delta"] for m in rnd.metrics])),
-        "reached": int(sum(m["success"] for m in res.metrics)),
+        "reached": int(sum(m["reached"] for m in res.metrics)),
     }
     write_text(run_dir / "planning.json", dumps(out, indent=2))
     return out

@@ -48,10 +48,10 @@ from dads.zero_shot import navigate, skills_reach
 
 PAPER_GOALS = np.array([[10, 10], [-10, 10], [-10, -10], [10, -10], [0, -10], [5, 10]], float)
 PROTOCOLS = ("paper-goals", "random-goals", "distance-sweep")
-METRICS = ("delta", "steps_to_goal", "final_distance", "success", "reached", "final_success")
-"""Summarised per reward and mode (``dads.tasks.navigation_metrics``): ``success`` and ``reached``
-are the same number, 1 when the goal was within 1.5 m at some step; ``final_success`` 1 when the
-episode ended within 1.5 m."""
+METRICS = ("delta", "steps_to_goal", "final_distance", "reached", "final_success")
+"""Summarised per reward and mode (``dads.tasks.navigation_metrics``): ``reached`` 1 when the goal
+was within 1.5 m at some step (the paper's "success"); ``final_success`` 1 when the episode ended
+within 1.5 m."""
 
 
 def goal_set(protocol: str, num_random: int = 20, directions: int = 8,
@@ -368,7 +368,7 @@ def _evaluate_one(run_dir: Path, path: Path, key: str, name: str, sub: Path, pro
     run = load_run(run_dir, checkpoint=path)
     summary = evaluate_protocol(run, protocol, sub, rewards, seeds, steps, scale, random_baseline, num_random)
     results = {k: {"delta_mean": v["delta"]["mean"], "delta_std": v["delta"]["std"],
-                   "reached": v["success"]["mean"], "episodes": v["success"]["n"],
+                   "reached": v["reached"]["mean"], "episodes": v["reached"]["n"],
                    "delta_floor": v.get("delta_floor")}
                for k, v in summary["results"].items()}  # fmt: skip
     return {"key": key, "checkpoint": name, "iteration": int(run.meta["iteration"]),

@@ -111,10 +111,11 @@ def arena_refusal(goals, env: str, arena_size: float, radius: float = REACH_RADI
 
 
 def eval_navigation(metrics: list[dict[str, float]]) -> dict[str, float]:
-    """The training-time columns ``eval_delta``, ``eval_success``, ``eval_final_distance``: the
-    mean over episodes of ``navigation_metrics``."""
-    names = ("delta", "success", "final_distance")
-    return {f"eval_{m}": float(np.mean([r[m] for r in metrics])) for m in names}
+    """The training-time columns ``eval_delta``, ``eval_success`` (the fraction of episodes that
+    ``reached`` their goal: the paper's "success"), ``eval_final_distance``: the mean over episodes
+    of ``navigation_metrics``."""
+    columns = {"eval_delta": "delta", "eval_success": "reached", "eval_final_distance": "final_distance"}
+    return {column: float(np.mean([r[m] for r in metrics])) for column, m in columns.items()}
 
 
 def navigation_metrics(positions: np.ndarray, goal: np.ndarray,
@@ -133,10 +134,8 @@ def navigation_metrics(positions: np.ndarray, goal: np.ndarray,
           NaN for a goal at the origin);
         - ``steps_to_goal``: first step t (1-based) with ||g - u_t|| <= radius, NaN if never;
         - ``final_distance``: ||g - u_H||;
-        - ``success``: 1.0 if the goal was reached within ``radius`` at *some* step, even when
-          the episode ends farther away (the paper's and the released code's measure);
-        - ``reached``: the same number under a name that says so (``success`` is kept for old
-          readers);
+        - ``reached``: 1.0 if the goal was reached within ``radius`` at *some* step, even when
+          the episode ends farther away (the paper's and the released code's "success");
         - ``final_success``: 1.0 if the *last* position is within ``radius`` of the goal.
     """
     positions, goal = np.asarray(positions, float), np.asarray(goal, float)
@@ -146,7 +145,6 @@ def navigation_metrics(positions: np.ndarray, goal: np.ndarray,
         "delta": float(d.mean() / np.linalg.norm(goal)) if np.linalg.norm(goal) > 0 else float("nan"),
         "steps_to_goal": float(reached[0] + 1) if len(reached) else float("nan"),
         "final_distance": float(d[-1]),
-        "success": float(len(reached) > 0),
         "reached": float(len(reached) > 0),
         "final_success": float(d[-1] <= radius),
     }

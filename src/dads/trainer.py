@@ -26,42 +26,26 @@ from __future__ import annotations
 
 import contextlib
 import shutil
-import time
 from collections.abc import Callable
-from dataclasses import asdict, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from tqdm import tqdm
 
-from dads import checkpoint
+from dads import run_loop
 from dads.collect import Collector
 from dads.config import TrainConfig
 from dads.envs import make_env
-from dads.errors import NumericsError
 from dads.method import Method, method_for
-from dads.metrics import MetricsLogger, whole_rows
 from dads.networks import tanh_gaussian_log_prob_of_action
 from dads.replay import ReplayBuffer
-from dads.run_dir import (
-    FlatStop,
-    check_finite,
-    finish,
-    passes_keep,
-    prepare_run_dir,
-    read_summary,
-    record_resume,
-    resume_at,
-    save_kept,
-    save_rotating,
-    stop_on_signals,
-    write_json,
-)
+from dads.run_dir import FlatStop, check_finite, read_summary
 from dads.run_files import load_config_file
-from dads.runs import Models, list_checkpoints, load_latest, spec_to_json
+from dads.run_loop import Loop, LoopState
+from dads.runs import Models, list_checkpoints
 from dads.sac import SACBatch
 from dads.skill_dynamics import importance_weights
 
@@ -170,8 +154,12 @@ def train(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], None]
     if method.train is not None:
         return method.train(cfg, resume, on_row)
     cfg.validate()
-    with contextlib.ExitStack() as stack:
-        return _train(cfg, method, resume, stack, on_row)
+
+    def build(venv, spec, run_dir, stack):
+        return SACLoop(cfg, method, venv, spec, run_dir, stack).loop()
+
+    return run_loop.run(cfg, resume, build, method.make_env or make_env, method.command, method.flat_metric,
+                        on_row)  # fmt: skip
 
 
 def run_state(cfg: TrainConfig) -> str:
@@ -208,143 +196,89 @@ def train_to_budget(cfg: TrainConfig, on_row: Callable[[dict], None] | None = No
     return state, train(cfg.validate(), on_row=on_row)
 
 
-def _train(cfg: TrainConfig, method: Method, resume: bool, stack: contextlib.ExitStack,
-           on_row: Callable[[dict], None] | None = None) -> dict[str, Any]:  # fmt: skip
-    """The loop of every SAC method: collect, fit the skill model, compute rewards, update the
-    agent, evaluate, checkpoint (module docstring); what differs by method comes from ``method``."""
-    venv, spec = (method.make_env or make_env)(cfg)
-    stack.callback(venv.close)
-    run_dir, lock, resume, changes = prepare_run_dir(cfg, resume)
-    stack.callback(lock.close)
-    stop = stack.enter_context(stop_on_signals(method.command))  # SIGINT/SIGTERM: a checkpoint, then exit
-    models = method.build_models(cfg, spec)
-    sac, prior = models.sac, models.prior
-    phases = make_phases(models)
-    per_transition = method.steps_per_transition(cfg)  # env steps behind a stored transition
-    buffer = ReplayBuffer(cfg.buffer_size if not cfg.on_policy else max(cfg.collect_steps + cfg.num_envs, 1),
-                          spec.obs_dim, prior.dim, spec.act_dim)  # fmt: skip
-    collector = Collector(venv, spec, prior, sac.act, seed=cfg.seed, resample_prob=cfg.resample_prob,
-                          resample_min_steps=cfg.resample_min_steps)  # fmt: skip
-    sample_rng = np.random.default_rng(cfg.seed + 1)
-    evaluate = method.make_evaluator(models, run_dir, stack)
+class SACLoop:
+    """One iteration of every SAC method (module docstring) as the run loop's ``Loop``
+    (``dads.run_loop``): its machinery (models, update phases, collector, replay, generators,
+    evaluator) is built once; the loop state is the explicit ``LoopState`` each call takes and
+    returns."""
 
-    if resume:
-        tree, meta, extra = load_latest(models, run_dir, whole_rows(run_dir))  # nothing written before
-        sac_state, skill_state, key = tree["sac"], tree.get(models.skill_key), tree["key"]
-        iteration, env_steps, episodes = meta["iteration"], meta["env_steps"], meta["episodes"]
-        collector.rng.bit_generator.state = meta["rng"]["collector"]
-        sample_rng.bit_generator.state = meta["rng"]["sample"]
-        if extra:
-            buffer.load_state_dict({k[len("replay/"):]: v for k, v in extra.items()})
-        resume_at(run_dir, iteration, list(method.columns), env_steps)
-        record_resume(run_dir, iteration, env_steps, changes)
-    else:
-        state = models.init_fast(jax.random.PRNGKey(cfg.seed))  # the same numbers as op-by-op init (tested)
-        sac_state, skill_state, key = state["sac"], state.get(models.skill_key), state["key"]
-        iteration = env_steps = episodes = 0
-    flat = FlatStop(cfg, method.flat_metric, run_dir, resume)  # --stop-when-flat
-    checkpoint.atomic_write_bytes(run_dir / "config.json", lambda f: f.write(cfg.to_json().encode()))
-    write_json(run_dir / "env_spec.json", spec_to_json(spec))
+    def __init__(self, cfg: TrainConfig, method: Method, venv, spec, run_dir: Path,
+                 stack: contextlib.ExitStack):  # fmt: skip
+        self.cfg, self.method = cfg, method
+        self.models = models = method.build_models(cfg, spec)
+        self.phases = make_phases(models)
+        self.per_transition = method.steps_per_transition(cfg)  # env steps behind a stored transition
+        capacity = cfg.buffer_size if not cfg.on_policy else max(cfg.collect_steps + cfg.num_envs, 1)
+        self.buffer = ReplayBuffer(capacity, spec.obs_dim, models.prior.dim, spec.act_dim)
+        self.collector = Collector(venv, spec, models.prior, models.sac.act, seed=cfg.seed,
+                                   resample_prob=cfg.resample_prob, resample_min_steps=cfg.resample_min_steps)
+        self.sample_rng = np.random.default_rng(cfg.seed + 1)
+        self.evaluator = method.make_evaluator(models, run_dir, stack)
 
-    def save_checkpoint(iteration: int, kept: bool = False) -> None:
-        logger.sync()  # the rows on disk are never older than a checkpoint
-        tree = {"sac": sac_state, "key": key}
-        if models.skill_key:
-            tree[models.skill_key] = skill_state
-        meta = {"config": asdict(cfg), "iteration": iteration, "env_steps": env_steps,
-                "episodes": episodes, "env_spec": spec_to_json(spec),
-                "rng": {"collector": collector.rng.bit_generator.state,
-                        "sample": sample_rng.bit_generator.state}}  # fmt: skip
-        if kept:  # --keep-every: outside the rotation, without the replay buffer
-            save_kept(run_dir, iteration, tree, meta)
-            return
-        extra = {f"replay/{k}": v for k, v in buffer.state_dict().items()} if not cfg.on_policy else {}
-        save_rotating(run_dir, iteration, tree, meta, extra)
+    def loop(self) -> Loop:
+        """This method's part of the run loop."""
+        method = self.method
+        return Loop(self.models, method.columns, self.iterate, self.evaluate, self.summary,
+                    {"collector": self.collector.rng, "sample": self.sample_rng}, initial=self.initial,
+                    buffer=None if self.cfg.on_policy else self.buffer,
+                    may_checkpoint=lambda: not self.collector.nonfinite_streak.any(),
+                    progress=method.progress)  # fmt: skip
 
-    def collect(steps: int, k: jax.Array):
-        nonlocal env_steps, episodes
-        traj = collector.collect(sac_state.actor, -(-steps // (cfg.num_envs * per_transition)), k)
-        buffer.add(**traj.as_dict())
-        env_steps += len(traj.obs) * per_transition
-        episodes += traj.episodes
-        bar.update(min(len(traj.obs) * per_transition, max(bar.total - bar.n, 0)))  # ends at the budget
-        return traj
+    def collect(self, state: LoopState, steps: int, key: jax.Array):
+        """Collect ``steps`` environment steps into the buffer: (state after, trajectory)."""
+        per_env = -(-steps // (self.cfg.num_envs * self.per_transition))
+        traj = self.collector.collect(state.tree["sac"].actor, per_env, key)
+        self.buffer.add(**traj.as_dict())
+        return state.collected(len(traj.obs) * self.per_transition, traj.episodes), traj
 
-    logger = MetricsLogger(run_dir, columns=list(method.columns), on_row=on_row)
-    stack.callback(logger.close)
-    bar = tqdm(total=cfg.total_env_steps, initial=min(env_steps, cfg.total_env_steps), unit="step",
-               disable=not cfg.progress, dynamic_ncols=True, mininterval=1.0)  # fmt: skip
-    stack.callback(bar.close)
-    start = time.time()
-    row: dict[str, Any] = {}
-    last_eval: dict[str, Any] = {}  # the progress bar shows the last evaluation's numbers until the next
-    try:
-        if not resume:
-            if not cfg.on_policy and cfg.initial_collect_steps > 0:
-                key, k = jax.random.split(key)
-                collect(cfg.initial_collect_steps, k)
-            save_checkpoint(0)
-            stop.check(cfg.run_dir, 0, None)
-        while (iteration == 0 or env_steps < cfg.total_env_steps) and not flat.flat:
-            t0, steps_before = time.time(), env_steps
-            iteration += 1
-            key, k_col, k_agent, k_eval = jax.random.split(key, 4)
-            traj = collect(cfg.collect_steps, k_col)  # 1. collect
-            if phases.dynamics is not None:  # 2. fit the skill model (a task-reward method has none)
-                batches = buffer.sample(sample_rng, cfg.dynamics_steps, cfg.batch_size)
-                new_skill, dinfo = phases.dynamics(skill_state, sac_state.actor, batches)
-            else:
-                new_skill, dinfo = skill_state, {}
-            if cfg.on_policy:  # 3-4. rewards once over the iteration's transitions (spec section 4)
-                data = buffer.contents()
-                k_rew, k_upd = jax.random.split(k_agent)
-                reward, rinfo = phases.rewards(new_skill, data, k_rew)
-                idx = buffer.sample_indices(sample_rng, cfg.agent_steps, cfg.batch_size)
-                new_sac, ainfo = phases.agent_fixed(sac_state, data, reward, idx, k_upd)
-                ainfo = {**ainfo, **rinfo}
-            else:  # 3-4. rewards recomputed for every SAC batch
-                batches = buffer.sample(sample_rng, cfg.agent_steps, cfg.batch_size)
-                new_sac, ainfo = phases.agent(sac_state, new_skill, batches, k_agent)
-            infos = {k: float(v) for k, v in {**dinfo, **ainfo}.items()}
-            check_finite(iteration, infos, {
-                f"{method.skill_model_name} parameters": getattr(new_skill, "params", None),
-                "actor parameters": new_sac.actor,
-                "critic parameters": new_sac.critic, "temperature": new_sac.log_alpha})  # fmt: skip
-            skill_state, sac_state = new_skill, new_sac
-            if cfg.on_policy:
-                buffer.clear()
-            train_s = time.time() - t0  # collection + updates; evaluation and checkpoints excluded
+    def initial(self, state: LoopState) -> LoopState:
+        """Off-policy: ``initial_collect_steps`` with the untrained policy."""
+        if self.cfg.on_policy or self.cfg.initial_collect_steps <= 0:
+            return state
+        key, k = jax.random.split(state.tree["key"])
+        state = replace(state, tree={**state.tree, "key": key})
+        return self.collect(state, self.cfg.initial_collect_steps, k)[0]
 
-            row = {"iteration": iteration, "env_steps": env_steps, "episodes": episodes,
-                   "nonfinite_resets": traj.nonfinite_resets, **infos,
-                   "env_steps_per_s": len(traj.obs) * per_transition / max(train_s, 1e-9)}  # fmt: skip
-            last = env_steps >= cfg.total_env_steps
-            if (cfg.eval_every and iteration % cfg.eval_every == 0) or last:  # 5. evaluate
-                name = "final" if last else f"{iteration:06d}"
-                row.update(evaluate(name, sac_state, skill_state, k_eval, env_steps))
-                last = flat.add(row) or last  # flat: the run ends here, as at its budget
-            logger.log(row)
-            saved = iteration % cfg.checkpoint_every == 0 or last
-            if saved and not last and collector.nonfinite_streak.any():
-                saved = False  # an env mid-fault: the rotation keeps the checkpoints from before it
-            if saved:  # 6. checkpoint
-                save_checkpoint(iteration)
-            if passes_keep(cfg, steps_before, env_steps):
-                save_checkpoint(iteration, kept=True)
-            last_eval.update({k: v for k, v in row.items() if k.startswith("eval_")})
-            bar.set_postfix(method.progress({**last_eval, **row}))
-            if not last:  # a signal in the last iteration lets the run finish
-                stop.check(cfg.run_dir, iteration, None if saved else lambda i=iteration: save_checkpoint(i))
-    except NumericsError as e:
-        good = list_checkpoints(run_dir)
-        last_good = good[0] if good else "none"
-        raise NumericsError(f"{e}; run stopped, last good checkpoint: {last_good}") from None
+    def iterate(self, state: LoopState) -> tuple[LoopState, dict[str, Any], jax.Array]:
+        """Collect, fit the skill model, compute rewards, update the agent."""
+        cfg, phases, buffer, skill_key = self.cfg, self.phases, self.buffer, self.models.skill_key
+        key, k_col, k_agent, k_eval = jax.random.split(state.tree["key"], 4)
+        sac_state, skill_state = state.tree["sac"], state.tree.get(skill_key)
+        state, traj = self.collect(state, cfg.collect_steps, k_col)  # 1. collect
+        if phases.dynamics is not None:  # 2. fit the skill model (a task-reward method has none)
+            batches = buffer.sample(self.sample_rng, cfg.dynamics_steps, cfg.batch_size)
+            skill_state, dinfo = phases.dynamics(skill_state, sac_state.actor, batches)
+        else:
+            dinfo = {}
+        if cfg.on_policy:  # 3-4. rewards once over the iteration's transitions (spec section 4)
+            data = buffer.contents()
+            k_rew, k_upd = jax.random.split(k_agent)
+            reward, rinfo = phases.rewards(skill_state, data, k_rew)
+            idx = buffer.sample_indices(self.sample_rng, cfg.agent_steps, cfg.batch_size)
+            sac_state, ainfo = phases.agent_fixed(sac_state, data, reward, idx, k_upd)
+            ainfo = {**ainfo, **rinfo}
+        else:  # 3-4. rewards recomputed for every SAC batch
+            batches = buffer.sample(self.sample_rng, cfg.agent_steps, cfg.batch_size)
+            sac_state, ainfo = phases.agent(sac_state, skill_state, batches, k_agent)
+        infos = {k: float(v) for k, v in {**dinfo, **ainfo}.items()}
+        check_finite(state.iteration + 1, infos, {
+            f"{self.method.skill_model_name} parameters": getattr(skill_state, "params", None),
+            "actor parameters": sac_state.actor,
+            "critic parameters": sac_state.critic, "temperature": sac_state.log_alpha})  # fmt: skip
+        if cfg.on_policy:
+            buffer.clear()
+        tree = {**state.tree, "sac": sac_state, "key": key}
+        if skill_key:
+            tree[skill_key] = skill_state
+        row = {"nonfinite_resets": traj.nonfinite_resets, **infos}
+        return replace(state, iteration=state.iteration + 1, tree=tree), row, k_eval
 
-    def summary_of(row: dict[str, Any]) -> dict[str, Any]:
-        return {"env": cfg.env, "env_steps": env_steps, "iterations": iteration, "episodes": episodes,
-                "seconds": round(time.time() - start, 1), **method.summary(cfg, models, row),
-                **{k: row[k] for k in EVAL_SUMMARY if k in row},
-                **({"stopped_flat": True} if flat.flat else {})}
+    def evaluate(self, state: LoopState, name: str, key: jax.Array) -> dict[str, Any]:
+        """The method's training-time evaluation of ``state``."""
+        return self.evaluator(name, state.tree["sac"], state.tree.get(self.models.skill_key), key,
+                              state.env_steps)  # fmt: skip
 
-    # resumed a finished run: its summary, or rebuilt from its last metrics row if the process died first
-    return finish(run_dir, iteration, row, summary_of)
+    def summary(self, row: dict[str, Any]) -> dict[str, Any]:
+        """The method's fields of summary.json and the last evaluation's (``EVAL_SUMMARY``)."""
+        own = self.method.summary(self.cfg, self.models, row)
+        return {**own, **{k: row[k] for k in EVAL_SUMMARY if k in row}}

@@ -6,7 +6,9 @@ the command line (``--num-alt-skills 500``). Each field's docstring is its ``--h
 names the method in ``--help``'s groups and in the refusal of another method's flag ("--plan-horizon
 is an MBRL field; a DADS run has none"); ``BOUNDS`` and ``POSITIVE`` are its size checks and
 ``check(cfg)`` its other checks of single fields, run by ``TrainConfig.validate`` (the method's
-``validate`` checks what needs its models or files).
+``validate`` checks what needs its models or files). ``COMMAND`` (``CommandFlags``) says what a
+method with a command of its own (``dads hierarchical``, ``gcrl``, ``mbrl``) takes as flags: the
+command line builds that command's parser from it and the dataclasses' fields.
 
 These five live in one module that imports no JAX, so that ``dads train --help`` and a bad flag are
 answered before JAX is imported (``dads/__init__.py`` hands the registry ``CONFIGS``). A method of
@@ -15,10 +17,37 @@ your own declares its config dataclass in its own module (docs/architecture.md, 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from dads.config import ConfigError, TrainConfig
+
+
+@dataclass(frozen=True)
+class CommandFlags:
+    """The flags of a method's own command (``dads hierarchical|gcrl|mbrl``): every field of the
+    method's config, the ``shared`` fields of ``TrainConfig``, and ``--resume RUN`` and
+    ``--print-config``. The rest of a run's config comes from the method's defaults."""
+
+    shared: tuple[str, ...]
+    """The ``TrainConfig`` fields it takes as flags."""
+    renamed: dict[str, str] = field(default_factory=dict)
+    """Its flag names of fields that it names otherwise, {field: flag without --} (``dads mbrl
+    --variant`` for ``mbrl_variant``)."""
+    default_env: str = ""
+    """Its ``--env`` default (one of ``shared``); '' when the command has no ``--env``."""
+    run_dir: str = ""
+    """Its ``--run-dir`` default."""
+
+    def flag(self, name: str) -> str:
+        """The command's flag of the field ``name``, e.g. '--variant'."""
+        return "--" + self.renamed.get(name, name).replace("_", "-")
+
+
+_BASELINE_SHARED = ("total_env_steps", "run_dir", "seed", "episode_length", "num_envs", "hidden",
+                    "batch_size", "collect_steps", "initial_collect_steps", "buffer_size", "eval_every",
+                    "stop_when_flat", "checkpoint_every", "keep_every", "arena_size", "progress")  # fmt: skip
+"""The shared fields of ``dads gcrl`` and ``dads mbrl`` (episodes, widths, schedule, budget, files)."""
 
 
 def _choice(flag: str, value: str, choices: tuple[str, ...]) -> None:
@@ -113,6 +142,11 @@ class HierarchicalConfig:
 
     TITLE: ClassVar[str] = "meta-controller"
     BOUNDS: ClassVar[dict[str, int]] = {"hold_steps": 10_000}
+    COMMAND: ClassVar[CommandFlags] = CommandFlags(
+        shared=("total_env_steps", "run_dir", "seed", "episode_length", "num_envs", "hidden",
+                "agent_steps", "batch_size", "collect_steps", "initial_collect_steps", "buffer_size",
+                "reward_scale", "gamma", "eval_every", "stop_when_flat", "checkpoint_every", "progress"),
+        renamed={"skills_run": "run"}, run_dir="runs/hierarchical")  # fmt: skip
 
     skills_run: str = ""
     """The run directory (DADS or DIAYN) whose frozen skill policy the meta-controller commands
@@ -128,6 +162,9 @@ class GCRLConfig:
     """Goal-conditioned SAC's fields (``dads gcrl``)."""
 
     TITLE: ClassVar[str] = "GCRL"
+    COMMAND: ClassVar[CommandFlags] = CommandFlags(
+        shared=("env", *_BASELINE_SHARED, "agent_steps", "reward_scale", "gamma", "actor_lr", "critic_lr"),
+        renamed={"goal_reward": "reward"}, default_env="ant", run_dir="runs/gcrl")  # fmt: skip
 
     goal_reward: str = "dense"
     """'dense' -||g - u|| or 'sparse' 1[||u - g|| <= 1.5]."""
@@ -137,7 +174,7 @@ class GCRLConfig:
 
     def check(self, cfg: TrainConfig) -> None:
         del cfg
-        _choice("--goal-reward", self.goal_reward, ("dense", "sparse"))
+        _choice("--goal-reward (dads gcrl --reward)", self.goal_reward, ("dense", "sparse"))
         if not self.goal_range > 0:
             raise ConfigError(f"--goal-range must be > 0, got {self.goal_range}")
 
@@ -150,6 +187,9 @@ class MBRLConfig:
     BOUNDS: ClassVar[dict[str, int]] = {"ensemble_size": 64, "plan_horizon": 1_000, "plan_candidates": 65_536,
                                         "plan_refinements": 100}  # fmt: skip
     POSITIVE: ClassVar[tuple[str, ...]] = ()  # the method's own check says "--variant ..." first
+    COMMAND: ClassVar[CommandFlags] = CommandFlags(
+        shared=("env", *_BASELINE_SHARED, "dynamics_lr", "dynamics_steps"),
+        renamed={"mbrl_variant": "variant"}, default_env="ant", run_dir="runs/mbrl")  # fmt: skip
 
     mbrl_variant: str = "random"
     """'random' (rMBRL, data from uniformly random actions), 'weak-oracle' (WO-MBRL, the planner's

@@ -44,7 +44,8 @@ from dads.plots import plot_navigation
 from dads.run_files import load_config_file
 from dads.runs import Models, load_run
 from dads.sac import act, sac_for
-from dads.skill_env import GoalReward, SkillEnv
+from dads.skill_env import GoalReward, SkillEnv, skills_policy
+from dads.skill_set import Skills
 from dads.skills import SkillPrior
 from dads.tasks import REACH_RADIUS, eval_navigation, navigation_metrics, parse_goal
 
@@ -93,19 +94,12 @@ def _skills_config(skills_run: str) -> TrainConfig:
 
 @lru_cache(maxsize=8)
 def _frozen_policy(skills_run: str, mtime: float):
-    """(jitted act(obs, z, seed, count) -> action in [-1, 1], the skills run) for one observation;
-    the sampling key is fold_in(PRNGKey(seed), count), so an episode is reproducible."""
+    """(act(obs, z, seed, count) -> action in [-1, 1], the skills run) for one observation: the
+    skills' policy of ``dads.skill_env.skills_policy`` (the sampling key is fold_in(PRNGKey(seed),
+    count), so an episode is reproducible)."""
+    del mtime  # the cache key: a run trained further is loaded again
     run = load_run(skills_run)
-    sac, actor = run.models.sac, run.sac_state.actor
-    local = jnp.asarray(run.models.spec.local_dims, int)
-
-    @jax.jit
-    def act(params, obs, z, seed, count):
-        key = jax.random.fold_in(jax.random.PRNGKey(seed), count)
-        a, _ = sac.act(params, obs[None, local], z[None], key)
-        return a[0]
-
-    return (lambda obs, z, seed, count: np.asarray(act(actor, obs, z, seed, count))), run
+    return skills_policy(Skills(run, Path(skills_run))), run
 
 
 def frozen_policy(skills_run: str | Path):

@@ -32,10 +32,9 @@
 
 from __future__ import annotations
 
-import contextlib
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import Any
 
@@ -43,32 +42,20 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dads import checkpoint
+from dads import run_loop
 from dads.collect import Collector
 from dads.config import ConfigError, TrainConfig
 from dads.envs import EnvSpec, make_env, to_env_action
 from dads.method import Method
 from dads.methods.configs import MBRLConfig
 from dads.methods.ensemble import Ensemble, EnsembleState, action_returns, ensemble_for
-from dads.metrics import MetricsLogger
 from dads.planning import MPPIConfig, mppi_refine
 from dads.plots import plot_navigation
 from dads.protocols import goal_set
 from dads.replay import ReplayBuffer
-from dads.run_dir import (
-    FlatStop,
-    check_finite,
-    finish,
-    passes_keep,
-    prepare_run_dir,
-    record_resume,
-    resume_at,
-    save_kept,
-    save_rotating,
-    stop_on_signals,
-    write_json,
-)
-from dads.runs import LoadedRun, Models, load_latest, spec_to_json
+from dads.run_dir import check_finite
+from dads.run_loop import Loop, LoopState
+from dads.runs import LoadedRun, Models
 from dads.skills import SkillPrior
 from dads.tasks import REACH_RADIUS, eval_navigation, goal_task, navigation_metrics, parse_goal
 from dads.zero_shot import NavigationResult, no_random_skills, record_episodes, xy_reached
@@ -261,123 +248,107 @@ def navigate(run: LoadedRun, goals: np.ndarray, sparse: bool = False, steps: int
     return NavigationResult(goals, traj, actions, metrics, frames or None)
 
 
+class MBRLLoop:
+    """One MBRL iteration (module docstring) as the run loop's ``Loop`` (``dads.run_loop``): collect
+    with the variant's behaviour, refit the normaliser, fit the ensemble; the loop state is the
+    explicit ``LoopState`` (tree: ``model`` and ``key``)."""
+
+    def __init__(self, cfg: TrainConfig, venv, spec: EnvSpec, run_dir, stack):
+        del stack
+        self.cfg, self.spec, self.run_dir = cfg, spec, run_dir
+        self.models = build_models(cfg, spec)
+        self.ens: Ensemble = self.models.skill_model
+        n = cfg.num_envs
+        goal = np.repeat([parse_goal(cfg.method.goal or "0,0")], n, 0).astype(np.float32)
+        self.fixed = {"random": np.full((n, 2), np.nan, np.float32),  # no goal behind random actions
+                      "strong-oracle": goal}  # fmt: skip
+        self.planner = ActionPlanner(self.ens, cfg, spec.xy_dims, n)
+        self.collector = Collector(venv, spec, GoalPrior(cfg.method.goal_range), None, seed=cfg.seed,
+                                   fixed_skills=self.fixed["random"], policy=random_actions(spec.act_dim))
+        self.buffer = ReplayBuffer(cfg.buffer_size, spec.obs_dim, 2, spec.act_dim)
+        self.sample_rng = np.random.default_rng(cfg.seed + 1)
+        self.fit = _fit_phase(self.ens)
+        self.goals = eval_goals(cfg)
+
+    def loop(self) -> Loop:
+        """MBRL's part of the run loop."""
+        return Loop(self.models, MBRL_COLUMNS, self.iterate, self.evaluate, self.summary,
+                    {"collector": self.collector.rng, "sample": self.sample_rng}, initial=self.initial,
+                    started=self.started, buffer=self.buffer)  # fmt: skip
+
+    def _collect(self, state: LoopState, per_env: int, key: jax.Array):
+        traj = self.collector.collect(state.tree["model"], per_env, key)
+        return state.collected(len(traj.obs), traj.episodes), traj
+
+    def initial(self, state: LoopState) -> LoopState:
+        """``initial_collect_steps`` random-action steps (an untrained model plans nothing useful)."""
+        if self.cfg.initial_collect_steps <= 0:
+            return state
+        key, k = jax.random.split(state.tree["key"])
+        state, traj = self._collect(replace(state, tree={**state.tree, "key": key}),
+                                    -(-self.cfg.initial_collect_steps // self.cfg.num_envs), k)  # fmt: skip
+        self.buffer.add(**traj.as_dict())
+        return state
+
+    def started(self) -> None:
+        """The variant's goals and behaviour from here on."""
+        variant = self.cfg.method.mbrl_variant
+        self.collector.policy = random_actions(self.spec.act_dim) if variant == "random" else self.planner
+        self.collector.fixed_skills = self.fixed.get(variant)
+        self.collector.reset()
+
+    def iterate(self, state: LoopState) -> tuple[LoopState, dict[str, Any], jax.Array]:
+        """Collect, measure the model's error on the new transitions, refit and fit the ensemble."""
+        cfg, ens, buffer = self.cfg, self.ens, self.buffer
+        key, k_col, k_eval = jax.random.split(state.tree["key"], 3)
+        model = state.tree["model"]
+        state, traj = self._collect(state, -(-cfg.collect_steps // cfg.num_envs), k_col)
+        xy = list(self.spec.xy_dims[:2])
+        error = (_model_error(ens, model, traj.obs, traj.action, traj.next_obs, xy) if state.iteration > 0
+                 else float("nan"))  # the model has not been fitted before the first iteration
+        buffer.add(**traj.as_dict())
+        data = buffer.contents()
+        model = ens.fit_normaliser(model, data["obs"], data["action"], data["next_obs"])
+        idx = self.sample_rng.integers(0, len(buffer), (cfg.dynamics_steps, ens.members, cfg.batch_size))
+        model, info = self.fit(model, data["obs"][idx], data["action"][idx], data["next_obs"][idx])
+        check_finite(state.iteration + 1, {}, {"model parameters": model.params})
+        row = {**{k: float(v) for k, v in info.items()}, "model_error": error,
+               "plan_ms": self.planner.take_ms(), "nonfinite_resets": traj.nonfinite_resets}  # fmt: skip
+        return replace(state, iteration=state.iteration + 1, tree={"model": model, "key": key}), row, k_eval
+
+    def evaluate(self, state: LoopState, name: str, key: jax.Array) -> dict[str, float]:
+        """The planner to the evaluation goals (``eval_goals``; deterministic: ``key`` unused)."""
+        del key
+        return _evaluate(self.ens, state.tree["model"], self.cfg, self.spec, self.goals, self.run_dir, name,
+                         state.env_steps)  # fmt: skip
+
+    def summary(self, row: dict[str, Any]) -> dict[str, Any]:
+        """MBRL's fields of summary.json."""
+        return {"algorithm": "mbrl", "variant": self.cfg.method.mbrl_variant,
+                **{k: row[k] for k in ("model_nll", "model_error", "eval_delta", "eval_success",
+                                       "eval_final_distance") if k in row}}  # fmt: skip
+
+
+def make_mbrl_env(cfg: TrainConfig, num_envs: int | None = None, render_mode: str | None = None):
+    """The plain environment, refused in one line without x-y coordinates to navigate with."""
+    venv, spec = make_env(cfg, num_envs=num_envs, render_mode=render_mode)
+    if len(spec.xy_dims) < 2:
+        venv.close()
+        raise ConfigError(f"goal navigation needs x-y coordinates; {cfg.env} declares {spec.xy_dims}")
+    return venv, spec
+
+
 def train_mbrl(cfg: TrainConfig, resume: bool = False, on_row: Callable[[dict], None] | None = None
                ) -> dict[str, Any]:  # fmt: skip
     """Train an MBRL baseline as ``cfg`` says (module docstring); returns the summary also written
     to summary.json. ``resume=True`` continues the run in ``cfg.run_dir``; ``on_row`` as
     ``dads.trainer.train``'s."""
     cfg.validate()
-    with contextlib.ExitStack() as stack:
-        venv, spec = make_env(cfg)
-        stack.callback(venv.close)
-        if len(spec.xy_dims) < 2:
-            raise ConfigError(f"goal navigation needs x-y coordinates; {cfg.env} declares {spec.xy_dims}")
-        run_dir, lock, resume, changes = prepare_run_dir(cfg, resume)
-        stack.callback(lock.close)
-        stop = stack.enter_context(stop_on_signals(METHOD.command))  # SIGINT/SIGTERM: a checkpoint, then exit
-        models = build_models(cfg, spec)
-        ens: Ensemble = models.skill_model
-        xy = list(spec.xy_dims[:2])
-        n = cfg.num_envs
-        fixed = {"random": np.full((n, 2), np.nan, np.float32),  # no goal behind random actions
-                 "strong-oracle": np.repeat([parse_goal(cfg.method.goal or "0,0")], n, 0).astype(np.float32)}
-        planner = ActionPlanner(ens, cfg, spec.xy_dims, n)
-        behaviour = random_actions(spec.act_dim) if cfg.method.mbrl_variant == "random" else planner
-        collector = Collector(venv, spec, GoalPrior(cfg.method.goal_range), None, seed=cfg.seed,
-                              fixed_skills=fixed["random"], policy=random_actions(spec.act_dim))
-        buffer = ReplayBuffer(cfg.buffer_size, spec.obs_dim, 2, spec.act_dim)
-        sample_rng = np.random.default_rng(cfg.seed + 1)
-        fit = _fit_phase(ens)
 
-        if resume:
-            tree, meta, extra = load_latest(models, run_dir)
-            state, key = tree["model"], tree["key"]
-            iteration, env_steps, episodes = meta["iteration"], meta["env_steps"], meta["episodes"]
-            collector.rng.bit_generator.state = meta["rng"]["collector"]
-            sample_rng.bit_generator.state = meta["rng"]["sample"]
-            buffer.load_state_dict({k[len("replay/"):]: v for k, v in extra.items()})
-            resume_at(run_dir, iteration, MBRL_COLUMNS, env_steps)
-            record_resume(run_dir, iteration, env_steps, changes)
-        else:
-            init = models.init_fast(jax.random.PRNGKey(cfg.seed))
-            state, key = init["model"], init["key"]
-            iteration = env_steps = episodes = 0
-        flat = FlatStop(cfg, METHOD.flat_metric, run_dir, resume)  # --stop-when-flat
-        checkpoint.atomic_write_bytes(run_dir / "config.json", lambda f: f.write(cfg.to_json().encode()))
-        write_json(run_dir / "env_spec.json", spec_to_json(spec))
+    def build(venv, spec, run_dir, stack):
+        return MBRLLoop(cfg, venv, spec, run_dir, stack).loop()
 
-        def save_checkpoint(it: int, kept: bool = False) -> None:
-            logger.sync()  # the rows on disk are never older than a checkpoint
-            rng = {"collector": collector.rng.bit_generator.state, "sample": sample_rng.bit_generator.state}
-            meta = {"config": asdict(cfg), "iteration": it, "env_steps": env_steps, "episodes": episodes,
-                    "env_spec": spec_to_json(spec), "rng": rng}
-            if kept:  # --keep-every: the model along the run, without the replay
-                save_kept(run_dir, it, {"model": state, "key": key}, meta)
-                return
-            extra = {f"replay/{k}": v for k, v in buffer.state_dict().items()}
-            save_rotating(run_dir, it, {"model": state, "key": key}, meta, extra)
-
-        logger = MetricsLogger(run_dir, columns=MBRL_COLUMNS, on_row=on_row)
-        stack.callback(logger.close)
-        per_iter = -(-cfg.collect_steps // n)
-        start, row = time.time(), {}
-        if not resume:
-            if cfg.initial_collect_steps > 0:
-                key, k = jax.random.split(key)
-                traj = collector.collect(state, -(-cfg.initial_collect_steps // n), k)
-                buffer.add(**traj.as_dict())
-                env_steps, episodes = env_steps + len(traj.obs), episodes + traj.episodes
-            save_checkpoint(0)
-            stop.check(cfg.run_dir, 0, None)
-        collector.policy, collector.fixed_skills = behaviour, fixed.get(cfg.method.mbrl_variant)
-        collector.reset()  # the variant's goals and behaviour from here on
-        goals_eval = eval_goals(cfg)
-        while (iteration == 0 or env_steps < cfg.total_env_steps) and not flat.flat:
-            t0 = time.time()
-            iteration += 1
-            steps_before = env_steps
-            key, k_col, k_eval = jax.random.split(key, 3)
-            traj = collector.collect(state, per_iter, k_col)
-            error = (_model_error(ens, state, traj.obs, traj.action, traj.next_obs, xy) if iteration > 1
-                     else float("nan"))  # the model has not been fitted before the first iteration
-            buffer.add(**traj.as_dict())
-            env_steps, episodes = env_steps + len(traj.obs), episodes + traj.episodes
-            data = buffer.contents()
-            state = ens.fit_normaliser(state, data["obs"], data["action"], data["next_obs"])
-            idx = sample_rng.integers(0, len(buffer), (cfg.dynamics_steps, ens.members, cfg.batch_size))
-            new_state, info = fit(state, data["obs"][idx], data["action"][idx], data["next_obs"][idx])
-            infos = {k: float(v) for k, v in info.items()}
-            check_finite(iteration, {}, {"model parameters": new_state.params})
-            state = new_state
-            train_s = time.time() - t0
-            row = {"iteration": iteration, "env_steps": env_steps, "episodes": episodes, **infos,
-                   "model_error": error, "plan_ms": planner.take_ms(),
-                   "nonfinite_resets": traj.nonfinite_resets,
-                   "env_steps_per_s": len(traj.obs) / max(train_s, 1e-9)}  # fmt: skip
-            last = env_steps >= cfg.total_env_steps
-            if (cfg.eval_every and iteration % cfg.eval_every == 0) or last:
-                name = "final" if last else f"{iteration:06d}"
-                row.update(_evaluate(ens, state, cfg, spec, goals_eval, run_dir, name, env_steps))
-                last = flat.add(row) or last  # flat: the run ends here, as at its budget
-            logger.log(row)
-            saved = iteration % cfg.checkpoint_every == 0 or last
-            if saved:
-                save_checkpoint(iteration)
-            if passes_keep(cfg, steps_before, env_steps):
-                save_checkpoint(iteration, kept=True)
-            if not last:  # a signal in the last iteration lets the run finish
-                stop.check(cfg.run_dir, iteration, None if saved else lambda i=iteration: save_checkpoint(i))
-
-        def summary_of(row: dict[str, Any]) -> dict[str, Any]:
-            return {"env": cfg.env, "algorithm": "mbrl", "variant": cfg.method.mbrl_variant,
-                    "env_steps": env_steps,
-                    "iterations": iteration, "episodes": episodes, "seconds": round(time.time() - start, 1),
-                    **{k: row[k] for k in ("model_nll", "model_error", "eval_delta", "eval_success",
-                                           "eval_final_distance") if k in row},
-                    **({"stopped_flat": True} if flat.flat else {})}  # fmt: skip
-
-        # resumed a finished run: its summary, or rebuilt from its last metrics row if the process died first
-        return finish(run_dir, iteration, row, summary_of)
+    return run_loop.run(cfg, resume, build, make_mbrl_env, METHOD.command, METHOD.flat_metric, on_row)
 
 
 def _evaluate(ens, state, cfg, spec, goals, run_dir, name, env_steps) -> dict[str, float]:

@@ -29,10 +29,14 @@ def _flat_file(cfg: TrainConfig) -> dict:
 
 
 @pytest.mark.parametrize("path", PRETRAINED, ids=lambda p: p.parent.name)
-def test_every_shipped_flat_config_json_loads_with_its_own_values(path):
+def test_every_shipped_config_json_loads_with_its_own_values(path):
     old = json.loads(path.read_text())
-    assert "method" not in old  # the flat format: every method's fields (of its day) at the top
     cfg = load_config_file(path)
+    if "method" in old:  # the nested format: the method's own fields under "method", read as written
+        assert json.loads(cfg.to_json()) == old
+        assert set(old["method"]) == {f.name for f in dataclasses.fields(method_configs()[cfg.algorithm])}
+        return
+    # the flat format: every method's fields (of its day) at the top
     own = {f.name for f in dataclasses.fields(method_configs()[cfg.algorithm])}
     assert type(cfg.method) is method_configs()[cfg.algorithm]
     flat = cfg.flat()

@@ -2,6 +2,7 @@
 traceback, nothing overwritten)."""
 
 import json
+import os
 
 import pytest
 from cli_helpers import TINY, dads, one_line_error, refused
@@ -73,3 +74,21 @@ def test_unwritable_run_dir(tmp_path):
     r = dads("train", "--run-dir", str(blocker / "run"), *TINY)
     assert r.returncode == 2 and "cannot write run directory" in r.stderr
     assert "Traceback" not in r.stderr
+
+
+PLAN = ["plan", "--run", "point-mass-dads", "--goal", "2,2", "--steps", "5", "--out", "{tmp}"]
+
+
+@pytest.mark.parametrize("argv", [["train", "--print-config"], PLAN])
+def test_a_reader_that_goes_away_is_no_traceback(argv, tmp_path):
+    # `dads train --print-config | head -c 1`: the pipe closes before dads writes to it
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "dads.cli", *[a.format(tmp=tmp_path) for a in argv]]
+    r, w = os.pipe()
+    os.close(r)  # the reader is gone before the first byte
+    proc = subprocess.run(cmd, stdout=w, stderr=subprocess.PIPE, text=True, timeout=300)
+    os.close(w)
+    assert "Traceback" not in proc.stderr and "Exception" not in proc.stderr, proc.stderr
+    assert proc.returncode == 141

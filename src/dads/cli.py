@@ -32,6 +32,9 @@ from dads.method import get_method, method_configs, method_for, method_title
 EXIT_USAGE = 2
 EXIT_NUMERICS = 3
 EXIT_DISK_FULL = 4
+EXIT_BROKEN_PIPE = 141
+"""The reader of stdout went away (``dads train --print-config | head``): no traceback, the shell's
+status of a process stopped by SIGPIPE (128 + 13)."""
 """No space left on the device (or quota) writing a run file: the last good checkpoint stays, no
 temporary file is left; free space and ``--resume``. For the commands that write outputs and train
 nothing (``OUTPUT_COMMANDS``) the line speaks of the command (``errors.disk_full_output``)."""
@@ -829,7 +832,12 @@ def main(argv: list[str] | None = None) -> int:
                     "analyze": cmd_analyze, "export": cmd_export, "demo": cmd_demo,
                     "hierarchical": cmd_hierarchical, "gcrl": cmd_gcrl, "mbrl": cmd_mbrl,
                     "reproduce": cmd_reproduce, "sweep": cmd_sweep}  # fmt: skip
-        return commands[ns.command](ns)
+        code = commands[ns.command](ns)
+        sys.stdout.flush()  # a reader that went away (dads ... | head) shows here, not at exit
+        return code
+    except BrokenPipeError:  # nothing is lost: the command's files were written before its output
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the exit's flush writes nowhere
+        return EXIT_BROKEN_PIPE
     except (ConfigError, CheckpointError) as e:
         print(f"dads: error: {_one_line(e)}", file=sys.stderr)
         return EXIT_USAGE

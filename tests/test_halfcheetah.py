@@ -35,6 +35,14 @@ def test_analyze_reports_each_skills_x_velocity_in_metres_per_second(tmp_path):
     assert result["running_forward"] == pytest.approx(np.mean(v >= 1.0))
     assert result["running_backward"] == pytest.approx(np.mean(v <= -1.0))
     assert not (out / "skill_ends_polar.png").exists()  # one x dim: no headings to plot
+    # upright: the torso within 90 degrees of level at each of the 12 steps (pitch = obs[2])
+    up = np.array([float(row["upright"]) for row in rows])
+    assert set(np.round(up * 12, 6)) <= set(range(13))  # a count of steps out of 12
+    stays = up >= 0.9
+    assert result["upright_skills"] == pytest.approx(np.mean(stays))
+    assert result["running_backward_upright"] == pytest.approx(np.mean((v <= -1.0) & stays))
+    assert result["running_forward_upright"] == pytest.approx(np.mean((v >= 1.0) & stays))
+    assert (out / "upright.png").stat().st_size > 1000
     # the video: one 12-step episode per skill, one after another
     assert result["video"] == str(out / "skills.mp4")
     frames = list(imageio.get_reader(out / "skills.mp4", format="FFMPEG").iter_data())
@@ -70,3 +78,16 @@ def test_parse_skills_reads_continuous_vectors_and_discrete_indices():
     for bad in ("4", "-1", "1.5", "0,1"):
         with pytest.raises(ConfigError, match="indices 0..3"):
             parse_skills(bad, SkillPrior("discrete", 4))
+
+
+def test_upright_is_the_torso_within_90_degrees_of_level_and_the_humanoids_healthy_height():
+    from dads.envs import UPRIGHT
+
+    cheetah, humanoid = UPRIGHT["halfcheetah"][1], UPRIGHT["humanoid"][1]
+    pitch = np.array([0.0, 1.5, 1.6, np.pi, -1.5, -1.6, 2 * np.pi + 0.1])  # obs[2] of HalfCheetah (rooty)
+    obs = np.zeros((len(pitch), 18))
+    obs[:, 2] = pitch
+    assert cheetah(obs).tolist() == [True, True, False, False, True, False, True]
+    obs = np.zeros((4, 45))
+    obs[:, 2] = [1.4, 0.99, 2.01, 1.0]  # torso height of the Humanoid (its healthy range is (1, 2))
+    assert humanoid(obs).tolist() == [True, False, False, False]

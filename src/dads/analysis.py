@@ -13,7 +13,11 @@ its data in a CSV of the same name, in ``RUN/analysis/``:
   mean x-velocity of each skill of a z grid (15 x 15 for 2-D continuous skills, a heatmap; else
   the prior's grid) over one episode, in m/s (m/step when the env gives no time step); the JSON
   reports its range and median and ``running_forward``/``running_backward``, the fractions of
-  those skills at least ``RUNNING_SPEED`` forward or backward;
+  those skills at least ``RUNNING_SPEED`` forward or backward; for a body that can flip or fall
+  (``dads.envs.UPRIGHT``: HalfCheetah, Humanoid) also each skill's fraction of steps upright
+  (``upright.png``, the CSV's ``upright``) and ``running_forward_upright``/
+  ``running_backward_upright``, the skills that run so while upright ``UPRIGHT_FRACTION`` of the
+  time;
 - ``skill_variance``: std of the x-y position over repeated rollouts of the same skill against
   time, normalised by the position norm (fig. 6): the median over skills with its interquartile
   band (a skill whose mean position is still near the origin makes the ratio spike), on the
@@ -52,7 +56,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dads.config import ConfigError, TrainConfig
-from dads.envs import env_dt
+from dads.envs import UPRIGHT, env_dt
 from dads.evaluation import (
     COVERAGE_RADIUS,
     COVERAGE_SECTORS,
@@ -208,6 +212,11 @@ RUNNING_SPEED = 1.0
 """m/s: a skill whose mean x-velocity is at least this (or at most minus this) runs forward (backward)."""
 
 
+UPRIGHT_FRACTION = 0.9
+"""A skill that is upright (``dads.envs.UPRIGHT``) at least this fraction of its steps counts as
+upright."""
+
+
 def _x_velocity(run: LoadedRun, out: Path, steps: int, seed: int, x: int, side: int) -> dict:
     """The ``x_velocity`` figure, CSV and results (module docstring)."""
     prior = run.models.prior
@@ -219,22 +228,43 @@ def _x_velocity(run: LoadedRun, out: Path, steps: int, seed: int, x: int, side: 
     velocity = (tr[-1][:, x] - tr[0][:, x]) / (taken * (dt or 1.0))
     unit = "m/s" if dt else "m/step"
     label, title = f"mean x-velocity ({unit})", f"x-velocity per skill, {steps} steps"
-    png = out / "x_velocity.png"
-    if two_d:
-        plot_heatmap(velocity.reshape(side, side), (-1, 1, -1, 1), png, "z0", "z1", label, title,
-                     cmap="coolwarm")  # fmt: skip
-    else:
-        plot_points(np.arange(len(zz)), {"skills": (velocity, np.zeros_like(velocity))}, png, "skill",
-                    label, title)  # fmt: skip
+    plot = _skill_plot(zz, two_d, side)
+    plot(velocity, out / "x_velocity.png", label, title, "coolwarm")
+    upright = UPRIGHT.get(run.models.cfg.env)
+    up = (upright[1](tr[1:]) & al[1:].astype(bool)).sum(0) / taken if upright else np.full(len(zz), np.nan)
+    if upright:
+        plot(up, out / "upright.png", "fraction of steps upright", f"upright per skill, {steps} steps",
+             "viridis")  # fmt: skip
     zcols = [f"z{j}" for j in range(prior.dim)]
-    _write_csv(out / "x_velocity.csv", [*zcols, "x_velocity", "x_start", "x_end", "steps", "dt"],
-               [[*zz[i], velocity[i], tr[0][i, x], tr[-1][i, x], int(taken[i]), dt or ""]
-                for i in range(len(zz))])  # fmt: skip
-    return {"x_velocity_unit": unit, "x_velocity_min": float(velocity.min()),
-            "x_velocity_max": float(velocity.max()), "x_velocity_median": float(np.median(velocity)),
-            "x_velocity_skills": len(zz),  # running: only in m/s (an env with a time step)
-            "running_forward": float(np.mean(velocity >= RUNNING_SPEED)) if dt else None,
-            "running_backward": float(np.mean(velocity <= -RUNNING_SPEED)) if dt else None}  # fmt: skip
+    _write_csv(out / "x_velocity.csv", [*zcols, "x_velocity", "x_start", "x_end", "steps", "dt", "upright"],
+               [[*zz[i], velocity[i], tr[0][i, x], tr[-1][i, x], int(taken[i]), dt or "",
+                 "" if np.isnan(up[i]) else up[i]] for i in range(len(zz))])  # fmt: skip
+    results = {"x_velocity_unit": unit, "x_velocity_min": float(velocity.min()),
+               "x_velocity_max": float(velocity.max()), "x_velocity_median": float(np.median(velocity)),
+               "x_velocity_skills": len(zz),  # running: only in m/s (an env with a time step)
+               "running_forward": float(np.mean(velocity >= RUNNING_SPEED)) if dt else None,
+               "running_backward": float(np.mean(velocity <= -RUNNING_SPEED)) if dt else None}  # fmt: skip
+    if upright and dt:
+        stays = up >= UPRIGHT_FRACTION
+        results.update({"upright_means": upright[0], "upright_median": float(np.median(up)),
+                        "upright_skills": float(np.mean(stays)),
+                        "running_forward_upright": float(np.mean((velocity >= RUNNING_SPEED) & stays)),
+                        "running_backward_upright": float(np.mean((velocity <= -RUNNING_SPEED) & stays))})
+    return results
+
+
+def _skill_plot(zz: np.ndarray, two_d: bool, side: int):
+    """``plot(values, png, label, title, cmap)``: one value per skill, a heatmap over 2-D skills,
+    else points against the skill's index."""
+
+    def plot(values, png, label, title, cmap):
+        if two_d:
+            plot_heatmap(values.reshape(side, side), (-1, 1, -1, 1), png, "z0", "z1", label, title, cmap=cmap)
+        else:
+            plot_points(np.arange(len(zz)), {"skills": (values, np.zeros_like(values))}, png, "skill",
+                        label, title)  # fmt: skip
+
+    return plot
 
 
 def parse_skills(text: str, prior) -> np.ndarray:

@@ -265,6 +265,22 @@ def make_env(
     return venv, spec
 
 
+def _cheetah_upright(obs: np.ndarray) -> np.ndarray:
+    return np.cos(obs[..., 2]) > 0.0  # pitch (rooty, qpos[2]) within 90 degrees of level: not on its back
+
+
+def _humanoid_upright(obs: np.ndarray) -> np.ndarray:
+    return (obs[..., 2] > 1.0) & (obs[..., 2] < 2.0)  # torso height (qpos[2]) in the healthy range
+
+
+UPRIGHT: dict[str, tuple[str, Callable[[np.ndarray], np.ndarray]]] = {
+    "halfcheetah": ("the torso within 90 degrees of level (not flipped onto its back)", _cheetah_upright),
+    "humanoid": ("the torso's height in the env's healthy range, 1-2 m", _humanoid_upright),
+}
+"""Of dads' own envs whose bodies can fall or flip: (what upright means, ``upright(obs) -> bool``
+per observation of the env's layout, x-y included)."""
+
+
 def env_dt(cfg: TrainConfig) -> float | None:
     """Seconds of simulated time per environment step of ``cfg.env`` (MuJoCo: ``unwrapped.dt``,
     HalfCheetah 0.05), or None for an env that does not say."""

@@ -91,3 +91,25 @@ def test_upright_is_the_torso_within_90_degrees_of_level_and_the_humanoids_healt
     obs = np.zeros((4, 45))
     obs[:, 2] = [1.4, 0.99, 2.01, 1.0]  # torso height of the Humanoid (its healthy range is (1, 2))
     assert humanoid(obs).tolist() == [True, False, False, False]
+
+
+def test_steps_upright_distance_and_heading_per_skill_by_hand(tmp_path):
+    from dads.analysis import _upright_steps
+    from dads.envs import UPRIGHT
+
+    # 2 skills, 4 steps, Humanoid-like obs (x, y, z): skill 0 walks +x and falls after 2 steps
+    # (z 0.9 at step 3); skill 1 walks +y the whole episode, its episode not ended
+    traj = np.zeros((5, 2, 45))
+    traj[:, 0, 0] = [0, 1, 2, 3, 4]
+    traj[:, 1, 1] = [0, 0.5, 1, 1.5, 2]
+    traj[:, :, 2] = 1.4
+    traj[3:, 0, 2] = 0.9
+    alive = np.ones((5, 2), bool)
+    skills = np.array([[0.5, 0], [0, 0.5]], np.float32)
+    res = _upright_steps(traj, alive, skills, [0, 1], UPRIGHT["humanoid"], tmp_path)
+    with open(tmp_path / "upright.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["steps_upright"]) for r in rows] == [2, 4]  # skill 0 is down at its 3rd step
+    assert [float(r["distance"]) for r in rows] == pytest.approx([2.0, 2.0])  # where it was at the fall
+    assert [float(r["heading_deg"]) for r in rows] == pytest.approx([0.0, 90.0])
+    assert res["steps_upright_median"] == 3.0 and res["skills_upright_whole_episode"] == 0.5

@@ -17,7 +17,9 @@ its data in a CSV of the same name, in ``RUN/analysis/``:
   (``dads.envs.UPRIGHT``: HalfCheetah, Humanoid) also each skill's fraction of steps upright
   (``upright.png``, the CSV's ``upright``) and ``running_forward_upright``/
   ``running_backward_upright``, the skills that run so while upright ``UPRIGHT_FRACTION`` of the
-  time;
+  time; with two x-y dims (the Humanoid) ``upright.csv``: per skill of the traces' grid the steps
+  before the body first falls, how far it got by then and its heading, and the JSON's
+  ``steps_upright_median``, ``skills_upright_whole_episode``, ``upright_distance_median_m``;
 - ``skill_variance``: std of the x-y position over repeated rollouts of the same skill against
   time, normalised by the position norm (fig. 6): the median over skills with its interquartile
   band (a skill whose mean position is still near the origin makes the ratio spike), on the
@@ -133,6 +135,10 @@ def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int =
     traj, alive = rollout_skills(run, skills, steps, seed)
     plot_traces(traj, alive, xy, skills, out / "traces.png", f"{cfg.env}: skill traces")
     _write_csv(out / "traces.csv", ["skill", *zcols, "t", *pos_cols], _trace_rows(traj, skills, xy))
+
+    # how long each skill keeps the body up (a body that can fall: the Humanoid), where it goes
+    if len(xy) >= 2 and cfg.env in UPRIGHT:
+        results.update(_upright_steps(traj, alive, skills, xy[:2], UPRIGHT[cfg.env], out))
 
     # orientation heatmap (2-D continuous skills)
     if not prior.discrete and prior.dim == 2 and len(xy) >= 2:
@@ -251,6 +257,26 @@ def _x_velocity(run: LoadedRun, out: Path, steps: int, seed: int, x: int, side: 
                         "running_forward_upright": float(np.mean((velocity >= RUNNING_SPEED) & stays)),
                         "running_backward_upright": float(np.mean((velocity <= -RUNNING_SPEED) & stays))})
     return results
+
+
+def _upright_steps(traj: np.ndarray, alive: np.ndarray, skills: np.ndarray, xy: list[int], upright,
+                   out: Path) -> dict:  # fmt: skip
+    """Per skill of the traces' grid: the steps before the body first leaves ``upright`` (or its
+    episode ends), the distance from the start to where it was then, and that displacement's
+    heading; ``upright.csv`` and the medians."""
+    steps = traj.shape[0] - 1
+    up = upright[1](traj[1:]) & alive[1:].astype(bool)  # (T, n)
+    fell = ~up
+    kept = np.where(fell.any(0), fell.argmax(0), steps)  # steps upright before the first fall
+    end = traj[kept, np.arange(traj.shape[1])][:, xy] - traj[0][:, xy]
+    distance, heading = np.linalg.norm(end, axis=1), np.degrees(np.arctan2(end[:, 1], end[:, 0]))
+    zcols = [f"z{j}" for j in range(skills.shape[1])]
+    _write_csv(out / "upright.csv", ["skill", *zcols, "steps_upright", "distance", "heading_deg"],
+               [[i, *skills[i], int(kept[i]), distance[i], heading[i]]
+                for i in range(len(skills))])  # fmt: skip
+    return {"upright_means": upright[0], "steps_upright_median": float(np.median(kept)),
+            "skills_upright_whole_episode": float(np.mean(kept == steps)),
+            "upright_distance_median_m": float(np.median(distance))}
 
 
 def _skill_plot(zz: np.ndarray, two_d: bool, side: int):

@@ -57,6 +57,18 @@ def test_every_claim_has_a_known_verdict_and_an_existing_evidence_page():
         assert (DOCS / page).is_file(), row["page"]
 
 
+def test_every_number_of_a_claims_row_is_in_its_sources_and_a_made_up_one_is_not():
+    claims = _claims_module()
+    rows = claims.load()
+    for row in rows:
+        assert row["per_seed"] and row["command"] and row["sources"], row["claim"]
+        for name in row["sources"]:
+            assert (ROOT / name).is_file(), name
+        assert claims.unsourced(row) == [], row["claim"]
+    made_up = {**rows[0], "per_seed": rows[0]["per_seed"] + "; 0.123456"}
+    assert claims.unsourced(made_up) == ["0.123456"]
+
+
 def test_the_claims_table_fails_on_an_unknown_verdict(tmp_path, monkeypatch):
     claims = _claims_module()
     data = json.loads((ROOT / "results" / "claims.json").read_text())

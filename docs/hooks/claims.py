@@ -10,6 +10,7 @@ rendered by the mkdocs hook at build time; tests/test_docs.py checks README.md's
 from __future__ import annotations
 
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -28,13 +29,35 @@ def load() -> list[dict]:
     return data["claims"]
 
 
-def table(link_prefix: str) -> str:
-    """The markdown table; evidence links are ``link_prefix + row['page']``."""
-    lines = ["| the paper's claim | figure | verdict | evidence |", "|---|---|---|---|"]
+def table(link_prefix: str, commands: bool = False) -> str:
+    """The markdown table, one short row per claim; the claim links to ``link_prefix +
+    row['page']`` (its detail). ``commands``: with the command column (the Reproduction page)."""
+    head = ["the paper's claim", "fig.", "ours, per training seed", "IQM [95%]", "verdict", "CPU-h"]
+    head += ["command"] if commands else []
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in load():
-        lines.append(f"| {r['claim']} | {r['figure']} | {BADGE[r['verdict']]} | "
-                     f"[{r['evidence']}]({link_prefix}{r['page']}) |")  # fmt: skip
+        cells = [f"[{r['claim']}]({link_prefix}{r['page']})", r["figure"], r["per_seed"], r["iqm"] or "—",
+                 BADGE[r["verdict"]], r["cpu_hours"] or "—"]  # fmt: skip
+        cells += [f"`{r['command']}`"] if commands else []
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+NUMBER = re.compile(r"-?\d+\.\d+")
+
+
+def unsourced(row: dict) -> list[str]:
+    """The numbers of a row's values (``per_seed``, ``iqm``) that none of its ``sources`` holds
+    (a source's number rounded to as many decimals as the row writes)."""
+    found: list[float] = []
+    for name in row["sources"]:
+        found += [float(x) for x in NUMBER.findall((ROOT / name).read_text())]
+    missing = []
+    for text in NUMBER.findall(f"{row['per_seed']} {row['iqm']}"):
+        decimals = len(text.split(".")[1])
+        if not any(round(v, decimals) == float(text) for v in found):
+            missing.append(text)
+    return missing
 
 
 def readme_block() -> str:

@@ -61,7 +61,7 @@ def claims_table(page) -> str:
     import claims
 
     depth = page.file.src_uri.count("/")
-    return claims.table("../" * depth)
+    return claims.table("../" * depth, commands=True)
 
 
 def results_table(name: str) -> str:

@@ -277,3 +277,29 @@ def test_every_shipped_skill_set_has_its_card():
         assert any(row[0].startswith(f"[`{name}`](#") for row in table), name  # a row, linking to its card
         assert any(name in h for h in headings), name
         assert "dads train" in (shipped_dir() / name / "README.md").read_text(), name
+
+
+def test_the_commands_that_take_skills_runs_take_a_shipped_name(tmp_path, capsys, monkeypatch):
+    # as --run NAME of plan/evaluate/analyze: dads hierarchical --run NAME, dads analyze --compare
+    # NAME..., dads reproduce --use METHOD=NAME
+    from dads import reproduce
+    from dads.cli import main
+    from dads.shipped import shipped_dir
+
+    shipped = str(shipped_dir() / "point-mass-dads")
+    assert main(["hierarchical", "--run", "point-mass-dads", "--goal", "2,2", "--print-config"]) == 0
+    assert json.loads(capsys.readouterr().out)["method"]["skills_run"] == shipped
+    out = tmp_path / "cmp"
+    assert main(["analyze", "--compare", "point-mass-dads", "point-mass-discrete", "--steps", "5",
+                 "--out", str(out)]) == 0  # fmt: skip
+    assert json.loads((out / "compare.json").read_text())["labels"] == ["dads", "dads"]
+    seen = {}
+
+    def validated(self, *args, use=None, **kwargs):  # what the reproduction is given: nothing trains
+        seen.update(use)
+        raise ConfigError("stop here")
+
+    monkeypatch.setattr(reproduce.Reproduction, "__init__", validated)
+    use = ["--use", "dads=point-mass-dads"]
+    assert main(["reproduce", "fig8-hierarchical", *use, "--out", str(tmp_path)]) == 2
+    assert seen == {"dads": shipped}

@@ -534,6 +534,11 @@ def _shipped_run(ns: argparse.Namespace) -> None:
     found = find(run) if isinstance(run, str) and run else None
     if found is not None:
         ns.out_base, ns.run = OUT_ROOT / run, str(found)
+    skills_run = getattr(ns, "skills_run", None)  # dads hierarchical --run NAME: its frozen skills
+    if isinstance(skills_run, str) and skills_run and find(skills_run) is not None:
+        ns.skills_run = str(find(skills_run))
+    if getattr(ns, "compare", None):  # dads analyze --compare NAME ...
+        ns.compare = [str(find(r) or r) for r in ns.compare]
 
 
 def _out_base(ns: argparse.Namespace) -> Path:
@@ -776,7 +781,9 @@ def cmd_reproduce(ns: argparse.Namespace) -> int:
         method, sep, run = item.partition("=")
         if not sep or not run:
             raise ConfigError(f"--use takes METHOD=RUN, got {item!r}")
-        use[method] = run
+        from dads.shipped import find
+
+        use[method] = str(find(run) or run)  # a shipped skill set by name, as --run NAME
     Reproduction(ns.figure, ns.scale, ns.seeds, out, ns.budget_factor, goals=ns.goals, use=use)  # validates
     _writable(out)
     result = reproduce(ns.figure, ns.scale, ns.seeds, out, ns.budget_factor,

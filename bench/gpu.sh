@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Benchmarks 1-4 on a GPU machine (JAX with CUDA), the same ratios as on CPU.
 # From the repository root on a machine with an NVIDIA GPU:
-#   bash bench/gpu.sh [NAME ...]     # default: sac_throughput reward_throughput loop_throughput planner_latency
+#   bash bench/gpu.sh [NAME[:ARGS] ...]  # default: sac_throughput reward_throughput loop_throughput planner_latency
+#   bash bench/gpu.sh "schedule_throughput:--suite humanoid-released"   # the released Humanoid config
 # Python: $PYTHON (default python3) when its JAX already sees a GPU (the project's device image),
 # else a new .venv-gpu with jax[cuda12] from the index. The packages that Python lacks go to
 # $DADS_SITE (default /tmp/dads-site): from ./.whl when it exists (wheels put there beforehand,
@@ -37,6 +38,8 @@ BENCHES=("$@")
 [ ${#BENCHES[@]} -gt 0 ] || BENCHES=(sac_throughput reward_throughput loop_throughput planner_latency)
 for b in "${BENCHES[@]}"; do
   echo "== $b"
-  DADS_BENCH_RESULTS="$OUTDIR" "$PY" bench/$b.py
+  args=()
+  [[ $b == *:* ]] && read -r -a args <<< "${b#*:}"  # NAME:ARGS, the script's own arguments
+  DADS_BENCH_RESULTS="$OUTDIR" "$PY" "bench/${b%%:*}.py" "${args[@]}"
 done
 echo "results in $OUTDIR (bench/check.py's floors are set for CPUs: not applied here)"

@@ -10,6 +10,11 @@ it with nothing else on the cores.
 - ``--suite humanoid``: the Humanoid (1,000-step episodes) with the x-y prior (D = 2) and with the
   full observation (D = 5), on- and off-policy, at the released width (1,024) and narrower;
   writes results/humanoid-throughput.json.
+- ``--suite humanoid-released``: the released Humanoid configuration alone (``humanoid-onpolicy``:
+  1,024 wide, D = 5, full observation) for ten iterations: what ``bash bench/gpu.sh
+  "schedule_throughput:--suite humanoid-released"`` runs on a GPU machine in one call.
+
+$DADS_BENCH_RESULTS (bench/gpu.sh) puts the file there instead of results/.
 
     python bench/schedule_throughput.py --suite ant-no-prior
 """
@@ -46,6 +51,9 @@ SUITES = {  # name: (results file, [(method, schedule, flags, env steps)])
         ("DADS full observation, D = 5", "on-policy (released), 1,024 wide", HON, 16_000),
         ("DADS full observation, D = 5", "on-policy, 256 wide", HON + W256, 24_000),
     ]),
+    "humanoid-released": ("humanoid-released-throughput", [
+        ("DADS full observation, D = 5", "on-policy (released), 1,024 wide", HON, 40_000),
+    ]),
 }  # fmt: skip
 
 
@@ -75,7 +83,7 @@ def main(argv=None):
               "load_average_1min": round(os.getloadavg()[0], 2),
               "columns": ["method", "schedule", "env steps/s (median)", "hours for 2M steps", "iterations"],
               "rows": rows}  # fmt: skip
-    out = Path(__file__).parents[1] / "results" / f"{name}.json"
+    out = Path(os.environ.get("DADS_BENCH_RESULTS", Path(__file__).parents[1] / "results")) / f"{name}.json"
     out.write_text(json.dumps(record, indent=2) + "\n")
 
 

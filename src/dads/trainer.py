@@ -11,15 +11,18 @@ Each iteration:
    are computed once and the SAC minibatches are drawn from them with those rewards;
 4. on-policy: clear the buffer.
 
-Both update phases are single jitted ``lax.scan`` calls over pre-sampled batches.
+Both update phases are single jitted ``lax.scan`` calls over pre-sampled batches. One iteration
+is ``SACLoop.iterate``, a function of the explicit loop state (``dads.run_loop.LoopState``); the
+skeleton around it (resume, evaluation, checkpoints, metrics, signals, the summary) is
+``dads.run_loop.run``, which MBRL's loop shares.
 
 The loop never names a method (docs/architecture.md): it asks the run's ``Method``
 (``dads.method.method_for(cfg)``) for its environment, models, reward, evaluation, metric columns
 and summary. DADS's reward comes from its skill dynamics, DIAYN's from its discriminator
 (``dads.methods.diayn``); a task-reward method (the meta-controller of
 ``dads.methods.hierarchical``, GCRL) fits no skill model, so phase 2 is skipped and SAC learns
-from the environment rewards stored at collection. A method with its own loop (MBRL) is handed
-to it by ``train``.
+from the environment rewards stored at collection. A method with its own iteration (MBRL: no
+SAC) is handed to its ``Method.train`` by ``train``.
 """
 
 from __future__ import annotations

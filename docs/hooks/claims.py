@@ -43,7 +43,7 @@ def table(link_prefix: str, commands: bool = False) -> str:
     return "\n".join(lines)
 
 
-NUMBER = re.compile(r"-?\d+\.\d+")
+NUMBER = re.compile(r"(?<![\d.])-?\d+\.\d+")  # a range "0.7-1.8" is two numbers
 
 
 def unsourced(row: dict) -> list[str]:

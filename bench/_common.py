@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import shlex
 import statistics
 import sys
 import time
@@ -88,6 +89,23 @@ def save(name: str, result: dict) -> None:
     out = {"benchmark": name, "machine": machine(), **result}
     (RESULTS / f"{name}.json").write_text(json.dumps(out, indent=2))
     print(json.dumps(out, indent=2))
+
+
+DOCS_RESULTS = Path(__file__).parents[1] / "results"
+"""The results files the documentation's tables are rendered from."""
+
+
+def write_docs_results(script: str, name: str, argv: list[str] | None, record: dict) -> Path:
+    """results/NAME.json ($DADS_BENCH_RESULTS/NAME.json when set): ``record`` after its command
+    line (``python bench/SCRIPT ARGS``; ``script``: the bench script's ``__file__``, the arguments
+    ``argv`` or sys.argv's) and where and when it ran."""
+    script = Path(script).name
+    given = sys.argv[1:] if argv is None else argv
+    head = {"command": shlex.join(["python", f"bench/{script}", *given]), "date": time.strftime("%Y-%m-%d"),
+            "cpu": platform.processor() or platform.machine(), "cores": os.cpu_count()}  # fmt: skip
+    out = Path(os.environ.get("DADS_BENCH_RESULTS", DOCS_RESULTS)) / f"{name}.json"
+    out.write_text(json.dumps({**head, **record}, indent=2, ensure_ascii=False) + "\n")
+    return out
 
 
 def point_mass_seeds(variants: dict[str, dict], seeds: int, keys: tuple[str, ...], after=None) -> list[dict]:

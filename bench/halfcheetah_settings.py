@@ -10,11 +10,9 @@ results/halfcheetah-settings.json (the table of docs/methods/dads.md, "HalfCheet
 import argparse
 import csv
 import json
-import os
-import platform
-import sys
-import time
 from pathlib import Path
+
+from _common import write_docs_results
 
 
 def setting(cfg: dict) -> str:
@@ -41,20 +39,15 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("runs", nargs="+", type=Path)
     a = p.parse_args(argv)
-    given = sys.argv[1:] if argv is None else argv
-    record = {"command": "python bench/halfcheetah_settings.py " + " ".join(given),
-              "about": "dads analyze --run RUN --steps 200 (RUN/analysis-200/analysis.json) of each run: "
+    record = {"about": "dads analyze --run RUN --steps 200 (RUN/analysis-200/analysis.json) of each run: "
                        "mean x-velocity of each skill of a 15 x 15 z grid over one 200-step episode (10 s), "
                        "running = at least 1 m/s, upright = the torso within 90 degrees of level, a skill "
                        "upright when it is so 90% of its steps",
-              "date": time.strftime("%Y-%m-%d"), "cpu": platform.processor() or platform.machine(),
-              "cores": os.cpu_count(),
               "columns": ["run", "skill dynamics sees", "width", "env steps", "x-velocity (m/s)",
                           "run forward upright", "run backward upright", "run forward (any pose)",
                           "upright skills", "median fraction upright"],
               "rows": [row(r) for r in a.runs]}  # fmt: skip
-    out = Path(__file__).parents[1] / "results" / "halfcheetah-settings.json"
-    out.write_text(json.dumps(record, indent=2) + "\n")
+    write_docs_results(__file__, "halfcheetah-settings", argv, record)
     print(json.dumps(record["rows"], indent=1))
 
 

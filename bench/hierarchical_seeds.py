@@ -11,14 +11,11 @@ bootstrap interval (``dads.statistics.iqm_ci``). Writes results/NAME.json.
 import argparse
 import csv
 import json
-import os
-import platform
 import re
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
+from _common import write_docs_results
 
 from dads.statistics import iqm_ci
 
@@ -55,16 +52,12 @@ def main(argv=None):
         rows.append([method, len(complete), " · ".join(f"{v:.3f}" for v in means),
                      f"{point:.3f} [{lo:.3f}, {hi:.3f}]" if np.isfinite(lo) else f"{point:.3f}",
                      " ".join(goals)])  # fmt: skip
-    given = sys.argv[1:] if argv is None else argv
-    record = {"command": "python bench/hierarchical_seeds.py " + " ".join(given),
-              "about": "final Delta of a meta-controller per skills seed (mean over its goals), the IQM "
+    record = {"about": "final Delta of a meta-controller per skills seed (mean over its goals), the IQM "
                        "over skills seeds [95% bootstrap]",
-              "meta_steps": sorted(steps), "date": time.strftime("%Y-%m-%d"),
-              "cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
+              "meta_steps": sorted(steps),
               "columns": ["skills", "skills seeds", "Delta per skills seed", "IQM [95%]", "goals"],
               "rows": rows}  # fmt: skip
-    out = Path(__file__).parents[1] / "results" / f"{a.name}.json"
-    out.write_text(json.dumps(record, indent=2, ensure_ascii=False) + "\n")
+    write_docs_results(__file__, a.name, argv, record)
     print(json.dumps(rows, indent=1, ensure_ascii=False))
 
 

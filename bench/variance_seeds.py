@@ -9,13 +9,10 @@ seeds and its 95% bootstrap interval (``dads.statistics.iqm_ci``). Writes result
 
 import argparse
 import json
-import os
-import platform
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
+from _common import write_docs_results
 
 from dads.statistics import iqm_ci
 
@@ -24,6 +21,7 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("compare", type=Path, help="the compare.json of dads analyze --compare")
     p.add_argument("--name", required=True, help="results/NAME.json")
+    p.add_argument("--compared-by", default="", help="the dads analyze --compare command (recorded)")
     a = p.parse_args(argv)
     data = json.loads(a.compare.read_text())
     labels = list(dict.fromkeys(r["label"] for r in data["runs"]))
@@ -36,18 +34,14 @@ def main(argv=None):
         rows.append([label, len(runs), " · ".join(f"{v:.2f}" for v in std),
                      f"{point:.2f} [{lo:.2f}, {hi:.2f}]" if np.isfinite(lo) else f"{point:.2f}",
                      " · ".join(f"{v:.1f}" for v in far)])  # fmt: skip
-    given = sys.argv[1:] if argv is None else argv
-    record = {"command": "python bench/variance_seeds.py " + " ".join(given),
-              "about": "normalised std of the x-y position at the last step "
+    record = {"compared_by": a.compared_by} if a.compared_by else {}
+    record |= {"about": "normalised std of the x-y position at the last step "
                        f"({data['skill_variance_protocol']}) per training seed, the IQM over seeds "
                        "[95% bootstrap]; the median distance the variance skills travel, per seed",
-              "date": time.strftime("%Y-%m-%d"), "cpu": platform.processor() or platform.machine(),
-              "cores": os.cpu_count(),
               "columns": ["skills", "training seeds", "normalised std per seed", "IQM [95%]",
                           "travelled (m) per seed"],
               "rows": rows}  # fmt: skip
-    out = Path(__file__).parents[1] / "results" / f"{a.name}.json"
-    out.write_text(json.dumps(record, indent=2, ensure_ascii=False) + "\n")
+    write_docs_results(__file__, a.name, argv, record)
     print(json.dumps(rows, indent=1, ensure_ascii=False))
 
 

@@ -258,9 +258,10 @@ def test_fig6_on_the_ant_learns_three_dimensional_skills_without_the_prior(tmp_p
 
 
 def test_paper_scale_skills_runs_share_the_shipped_schedule(tmp_path, monkeypatch):
-    """--scale paper, fig. 6's five skills runs: every one on pretrained/ant-xy's schedule (256 wide,
-    2,002,000 env steps), DADS with its L = 500 shared pool, and each config valid (DADS without
-    the x-y prior cannot share a pool: it gets the released per-transition L = 100)."""
+    """--scale paper, fig. 6's five skills runs: those with the x-y prior on pretrained/ant-xy's
+    schedule (256 wide, 2,002,000 env steps), DADS with its L = 500 shared pool; those without it
+    on the paper's on-policy schedule (512 wide) for as many steps, DADS with the released
+    per-transition L = 100 (a shared pool needs the prior); each config valid."""
     from dads.reproduce import RUNNERS, Reproduction
 
     r = Reproduction("fig6-variance", "paper", 1, tmp_path)
@@ -269,11 +270,12 @@ def test_paper_scale_skills_runs_share_the_shipped_schedule(tmp_path, monkeypatc
     configs = []
     monkeypatch.setattr(r, "_finish", lambda cfg: configs.append(cfg.validate()) or Path(cfg.run_dir))
     RUNNERS["fig6-variance"](r)
-    got = [(c.algorithm, c.skill_type, c.skill_dim, c.xy_prior, c.hidden, c.total_env_steps) for c in configs]
-    kinds = [("dads", "continuous", 2, True), ("diayn", "continuous", 2, True),
-             ("diayn", "discrete", 20, True), ("dads", "continuous", 3, False),
-             ("diayn", "continuous", 3, False)]  # D = 3 without the prior: the paper's appendix
-    assert got == [(*k, 256, 2_002_000) for k in kinds]
+    got = [(c.algorithm, c.skill_type, c.skill_dim, c.xy_prior, c.hidden, c.on_policy, c.total_env_steps)
+           for c in configs]  # fmt: skip
+    kinds = [("dads", "continuous", 2, True, 256, False), ("diayn", "continuous", 2, True, 256, False),
+             ("diayn", "discrete", 20, True, 256, False), ("dads", "continuous", 3, False, 512, True),
+             ("diayn", "continuous", 3, False, 512, True)]  # D = 3 without the prior: the paper's appendix
+    assert got == [(*k, 2_002_000) for k in kinds]
     assert (configs[0].method.alt_sharing, configs[0].method.num_alt_skills) == ("batch", 500)
     assert (configs[3].method.alt_sharing, configs[3].method.num_alt_skills) == ("per-transition", 100)
 
@@ -281,14 +283,14 @@ def test_paper_scale_skills_runs_share_the_shipped_schedule(tmp_path, monkeypatc
 def test_paper_hours_follow_from_the_budgets_and_throughputs():
     """By hand: fig8-gcrl = one 2,002,000-step skills run at 370 steps/s + GCRL dense and sparse,
     2M steps each at 300; fig7 = two skills runs + rMBRL 300k at 200 + WO 150k and 2 SO 150k at 60;
-    fig6 = four skills runs at 370 + DADS without the prior (per-transition L = 100) at 80."""
+    fig6 = three skills runs at 370 + DADS and DIAYN without the prior (on-policy) at 920."""
     from dads.reproduce import HOURS, paper_hours
 
     assert paper_hours("fig8-gcrl") == pytest.approx((2.002e6 / 370 + 4e6 / 300) / 3600)
     assert paper_hours("fig7-mbrl") == pytest.approx((4.004e6 / 370 + 3e5 / 200 + 4.5e5 / 60) / 3600)
     assert paper_hours("fig8-hierarchical") == pytest.approx((6.006e6 / 370 + 3 * 6 * 2e5 / 600) / 3600)
-    assert paper_hours("fig6-variance") == pytest.approx((4 * 2.002e6 / 370 + 2.002e6 / 80) / 3600)
-    assert HOURS["fig6-variance"] == 13.0
+    assert paper_hours("fig6-variance") == pytest.approx((3 * 2.002e6 / 370 + 2 * 2.002e6 / 920) / 3600)
+    assert HOURS["fig6-variance"] == 5.7
 
 
 def test_fig8_gcrl_reports_delta_inside_and_outside_the_gcrl_training_box(tmp_path, monkeypatch):

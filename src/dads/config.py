@@ -537,6 +537,7 @@ PRESETS["ant-xy-fast"] = dict(
 # with the skill discriminator in the skill dynamics' place.
 PRESETS["ant-xy-diayn-offpolicy"] = dict(PRESETS["ant-xy-offpolicy"], algorithm="diayn")
 PRESETS["point-mass-diayn"] = dict(PRESETS["point-mass"], algorithm="diayn")
+PRESETS["ant-xy-diayn-onpolicy"] = dict(PRESETS["ant-xy-onpolicy"], algorithm="diayn")
 # DIAYN with discrete skills, the DIAYN paper's own prior (one-hot of D; D as DADS-d's): a
 # continuous-skill DIAYN discriminator fits the ~50 skills of its buffer and mispredicts new ones
 # (docs/reproduction.md, fig6-variance), a discrete one sees every skill many times per buffer.

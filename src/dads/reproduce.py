@@ -95,6 +95,9 @@ class Scale:
     no_prior_skill_dim: int | None = None
     """The skill dimension of fig. 6's runs without the x-y prior (None: the preset's). The paper's
     appendix: D = 3 for the Ant learnt without the x-y prior (its full observation), D = 2 with it."""
+    no_prior_presets: dict[str, str] = field(default_factory=dict)
+    """fig. 6's runs without the x-y prior: method -> preset, trained as the preset says (without
+    ``skills_overrides``); a method not named here: its ``presets`` one."""
 
 
 SCALES = {
@@ -115,23 +118,29 @@ SCALES = {
         sweep_scale=1.0, eval_steps=200,
         keep_every={"skills": 500_000, "gcrl": 250_000, "mbrl": 25_000},
         overrides={"gcrl": dict(stop_when_flat=500_000)}, no_prior_skill_dim=3,
+        no_prior_presets={"dads": "ant-xy-onpolicy", "diayn": "ant-xy-diayn-onpolicy"},
     ),
 }  # fmt: skip
 """``paper``: the schedule of pretrained/ant-xy (``ant-xy-fast``: 256-wide networks, 2,002,000 env
-steps; the paper trained longer) for every skills run (DADS-d and the DIAYN runs at hidden 256), the
+steps; the paper trained longer) for every skills run with the x-y prior (DADS-d and the DIAYN runs
+at hidden 256); fig. 6's runs without it (D = 3) take the paper's on-policy schedule
+(``ant-xy-onpolicy``, 512 wide, and DIAYN's ``ant-xy-diayn-onpolicy``) for as many env steps: without
+the prior off-policy DADS recomputes its rewards through the full-state skill dynamics for every SAC
+batch, at a fifth of the on-policy throughput (bench/schedule_throughput.py); the
 paper's 200k meta-controller steps per goal; MBRL and GCRL budgets are ours (the paper gives
 none): rMBRL 300k random steps (cheap to collect), the planner variants 150k (they collect at ~60
 env steps/s), SO-MBRL on 2 of the 6 test goals (one run per goal); GCRL 2M steps or until its
 training-time Delta has been flat for 0.5M (``--stop-when-flat``)."""
 
-THROUGHPUT = {"skills": 370, "skills-per-transition": 80, "gcrl": 300, "meta": 600, "mbrl-random": 200,
+THROUGHPUT = {"skills": 370, "skills-no-prior": 920, "gcrl": 300, "meta": 600, "mbrl-random": 200,
               "mbrl-planner": 60}  # fmt: skip
 """Env steps per second of each kind of paper-scale run on 2 CPU cores, measured
 (docs/reproduction.md): DADS/DIAYN Ant skills on the 256-wide schedule ~370 (DIAYN-d 372, DADS with
 L = 500 468: medians of metrics.csv's env_steps_per_s, three runs sharing the cores; the 512-wide
-pretrained/ant-xy-diayn-1.5m made ~230: 1.5M steps in 6,564 s), DADS without the x-y prior ~80
-(per-transition L = 100 alternatives, each SAC batch of 256 through the skill dynamics 101 times:
-median 79.1 over its first 1,001 iterations, to 500k, beside one DIAYN run, 2026-12-22),
+pretrained/ant-xy-diayn-1.5m made ~230: 1.5M steps in 6,564 s), the no-prior arms of fig. 6 on the
+paper's on-policy schedule ~920 (DADS, 512 wide, D = 3: median of its metrics.csv beside the DIAYN
+arm, which made ~1,310; off-policy DADS without the prior, its rewards recomputed per SAC batch
+through the full-state skill dynamics, makes a fifth of it: bench/schedule_throughput.py),
 GCRL ~300 (SAC on Ant at DADS's update ratio, without the skill model), meta-controllers ~600,
 rMBRL ~200 (random actions plus the ensemble's fits), the MBRL planner variants ~60 (K = 64,
 R = 2, member-grouped rollouts)."""
@@ -140,18 +149,18 @@ SKILLS_RUNS = {
 }  # fmt: skip
 """Skills runs one seed of a figure trains (fig. 6: DADS, DIAYN, DIAYN-d with the x-y prior, DADS
 and DIAYN without it; fig. 8 left: DADS, DIAYN, DIAYN-d)."""
-PER_TRANSITION_RUNS = {"fig6-variance": 1}
-"""Of those, the runs with per-transition alternatives (DADS without the x-y prior), at
-``THROUGHPUT["skills-per-transition"]``."""
+NO_PRIOR_RUNS = {"fig6-variance": 2}
+"""Of those, the runs without the x-y prior (DADS and DIAYN, the on-policy schedule), at
+``THROUGHPUT["skills-no-prior"]`` (DADS's, the slower)."""
 
 
 def paper_hours(figure: str) -> float:
     """Training hours of one seed of ``figure`` at ``--scale paper`` on 2 CPU cores, from the
     scale's budgets and ``THROUGHPUT`` (evaluations not counted)."""
     s, t = SCALES["paper"], THROUGHPUT
-    slow = PER_TRANSITION_RUNS.get(figure, 0)
-    seconds = ((SKILLS_RUNS[figure] - slow) * s.skills_steps / t["skills"]
-               + slow * s.skills_steps / t["skills-per-transition"])  # fmt: skip
+    no_prior = NO_PRIOR_RUNS.get(figure, 0)
+    seconds = ((SKILLS_RUNS[figure] - no_prior) * s.skills_steps / t["skills"]
+               + no_prior * s.skills_steps / t["skills-no-prior"])  # fmt: skip
     if figure == "fig7-mbrl":
         planner = s.mbrl_steps["weak-oracle"] + (s.so_goals or s.goals) * s.mbrl_steps["strong-oracle"]
         seconds += s.mbrl_steps["random"] / t["mbrl-random"] + planner / t["mbrl-planner"]
@@ -233,7 +242,11 @@ class Reproduction:
             steps = int(load_run(path).meta["env_steps"])  # of the checkpoint that will be planned with
             self.trained[str(path)] = {"env_steps": steps, "given": True}
             return path
-        values = self._cap({**preset_config(s.presets[method], **s.skills_overrides).flat(), "seed": seed,
+        if overrides.get("xy_prior") is False and method in s.no_prior_presets:  # fig. 6 without the prior
+            base = preset_config(s.no_prior_presets[method]).flat()
+        else:
+            base = preset_config(s.presets[method], **s.skills_overrides).flat()
+        values = self._cap({**base, "seed": seed,
                             "progress": False,
                             "total_env_steps": self._budget(s.skills_steps),
                             "keep_every": s.keep_every.get("skills", 0),

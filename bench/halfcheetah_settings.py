@@ -20,7 +20,7 @@ def setting(cfg: dict) -> str:
     own = cfg.get("method", cfg)
     if not cfg.get("xy_prior", False):
         return "full observation"
-    return "x prior, state input" if own.get("prior_state_input") else "x prior (released)"
+    return "x prior and the state" if own.get("prior_state_input") else "x prior (x alone)"
 
 
 def row(run: Path) -> list:

@@ -303,3 +303,13 @@ def test_the_commands_that_take_skills_runs_take_a_shipped_name(tmp_path, capsys
     use = ["--use", "dads=point-mass-dads"]
     assert main(["reproduce", "fig8-hierarchical", *use, "--out", str(tmp_path)]) == 2
     assert seen == {"dads": shipped}
+
+
+def test_goal_navigation_on_skills_without_x_y_is_refused_in_one_line(capsys):
+    # the HalfCheetah has an x but no y: planning to a goal and a meta-controller both say so
+    skills = dads_api.load("halfcheetah")
+    needs = r"goal navigation needs x-y coordinates; halfcheetah declares \(0,\)"
+    with pytest.raises(ConfigError, match=needs):
+        dads_api.SkillPlanner(skills, goal=(1.0, 1.0))
+    assert refused(capsys, "goal navigation needs x-y coordinates", "hierarchical", "--run", "halfcheetah",
+                   "--goal", "1,1", "--total-env-steps", "100")  # fmt: skip

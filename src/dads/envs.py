@@ -135,6 +135,9 @@ def _mujoco(env_id: str, **kwargs: Any) -> Factory:
 
 
 # name -> (factory(episode_length, cfg, render_mode), global dims, xy dims)
+HUMANOID_HEALTHY_Z = (1.0, 2.0)
+"""The torso heights (m) of a healthy Humanoid (its episode ends outside them; ``UPRIGHT``)."""
+
 ENVS: dict[str, tuple[Factory, tuple[int, ...], tuple[int, ...]]] = {
     "point-mass": (
         lambda steps, cfg, render_mode: gym.wrappers.TimeLimit(
@@ -164,7 +167,7 @@ ENVS: dict[str, tuple[Factory, tuple[int, ...], tuple[int, ...]]] = {
             include_cvel_in_observation=False,
             include_qfrc_actuator_in_observation=False,
             include_cfrc_ext_in_observation=False,
-            healthy_z_range=(1.0, 2.0),
+            healthy_z_range=HUMANOID_HEALTHY_Z,
         ),
         (0, 1),
         (0, 1),
@@ -270,7 +273,8 @@ def _cheetah_upright(obs: np.ndarray) -> np.ndarray:
 
 
 def _humanoid_upright(obs: np.ndarray) -> np.ndarray:
-    return (obs[..., 2] > 1.0) & (obs[..., 2] < 2.0)  # torso height (qpos[2]) in the healthy range
+    low, high = HUMANOID_HEALTHY_Z
+    return (obs[..., 2] > low) & (obs[..., 2] < high)  # torso height (qpos[2]) in the healthy range
 
 
 UPRIGHT: dict[str, tuple[str, Callable[[np.ndarray], np.ndarray]]] = {
@@ -279,6 +283,12 @@ UPRIGHT: dict[str, tuple[str, Callable[[np.ndarray], np.ndarray]]] = {
 }
 """Of dads' own envs whose bodies can fall or flip: (what upright means, ``upright(obs) -> bool``
 per observation of the env's layout, x-y included)."""
+
+
+def require_xy(spec: EnvSpec, name: str) -> None:
+    """ConfigError (one line) unless the env ``name`` declares x-y coordinates to navigate with."""
+    if len(spec.xy_dims) < 2:
+        raise ConfigError(f"goal navigation needs x-y coordinates; {name} declares {spec.xy_dims}")
 
 
 def env_dt(cfg: TrainConfig) -> float | None:

@@ -30,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dads.config import ConfigError
+from dads.envs import require_xy
 from dads.evaluation import env_policy
 from dads.planning import DENSE, SPARSE, MPPIConfig, enumerate_plan, mppi, shift_plan
 from dads.skill_set import Skills
@@ -100,9 +101,7 @@ class SkillPlanner:
             def make_task(g):
                 return reward
         elif make_task is None:
-            if len(spec.xy_dims) < 2:
-                raise ConfigError(f"goal navigation needs x-y coordinates; {spec.name} declares "
-                                  f"{spec.xy_dims}")  # fmt: skip
+            require_xy(spec, spec.name)
 
             def make_task(g):
                 return goal_task(g, spec.xy_dims, sparse, sparse_reward)

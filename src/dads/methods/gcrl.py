@@ -27,7 +27,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from dads.config import ConfigError, TrainConfig
-from dads.envs import EnvSpec, env_factory, env_spec, to_env_action
+from dads.envs import EnvSpec, env_factory, env_spec, require_xy, to_env_action
 from dads.method import Method
 from dads.methods.configs import GCRLConfig
 from dads.metrics import HIERARCHICAL_COLUMNS
@@ -117,8 +117,7 @@ def make_gcrl_env(cfg: TrainConfig, num_envs: int | None = None, render_mode: st
     low = [factory()]  # the first low env gives the dims (checked) and is the first member
     try:
         low_spec = env_spec(cfg, low[0].observation_space, low[0].action_space, gdims, xdims)
-        if len(low_spec.xy_dims) < 2:
-            raise ConfigError(f"goal navigation needs x-y coordinates; {cfg.env} declares {low_spec.xy_dims}")
+        require_xy(low_spec, cfg.env)
     except ConfigError:
         low[0].close()
         raise

@@ -36,7 +36,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from dads.config import ConfigError, TrainConfig
-from dads.envs import EnvSpec, env_factory
+from dads.envs import EnvSpec, env_factory, require_xy
 from dads.method import Method
 from dads.methods.configs import HierarchicalConfig
 from dads.metrics import HIERARCHICAL_COLUMNS
@@ -135,8 +135,7 @@ def make_meta_env(cfg: TrainConfig, num_envs: int | None = None,
                           f"({low_cfg.skill_type}, {low_cfg.skill_dim})")  # fmt: skip
     act, run = frozen_policy(cfg.method.skills_run)
     spec = run.models.spec
-    if len(spec.xy_dims) < 2:
-        raise ConfigError(f"goal navigation needs x-y coordinates; {spec.name} declares {spec.xy_dims}")
+    require_xy(spec, spec.name)
     factory, _, _ = env_factory(replace(low_cfg, episode_length=cfg.episode_length), render_mode)
     goal = parse_goal(cfg.method.goal)
 

@@ -45,7 +45,7 @@ import numpy as np
 from dads import run_loop
 from dads.collect import Collector
 from dads.config import ConfigError, TrainConfig
-from dads.envs import EnvSpec, make_env, to_env_action
+from dads.envs import EnvSpec, make_env, require_xy, to_env_action
 from dads.method import Method
 from dads.methods.configs import MBRLConfig
 from dads.methods.ensemble import Ensemble, EnsembleState, action_returns, ensemble_for
@@ -332,9 +332,11 @@ class MBRLLoop:
 def make_mbrl_env(cfg: TrainConfig, num_envs: int | None = None, render_mode: str | None = None):
     """The plain environment, refused in one line without x-y coordinates to navigate with."""
     venv, spec = make_env(cfg, num_envs=num_envs, render_mode=render_mode)
-    if len(spec.xy_dims) < 2:
+    try:
+        require_xy(spec, cfg.env)
+    except ConfigError:
         venv.close()
-        raise ConfigError(f"goal navigation needs x-y coordinates; {cfg.env} declares {spec.xy_dims}")
+        raise
     return venv, spec
 
 

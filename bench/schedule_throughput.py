@@ -21,15 +21,14 @@ $DADS_BENCH_RESULTS (bench/gpu.sh) puts the file there instead of results/.
 
 import argparse
 import csv
-import json
 import os
-import platform
 import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
+
+from _common import write_docs_results
 
 COMMON = ["--no-progress", "--eval-every", "0", "--checkpoint-every", "1000"]
 NO_PRIOR = ["--no-xy-prior", "--skill-dim", "3"]
@@ -77,14 +76,10 @@ def main(argv=None):
             rate, iterations = measure(flags, steps, Path(tmp) / str(i))
             rows.append([method, schedule, f"{rate:,.0f}", f"{2_000_000 / rate / 3600:.2f}", iterations])
             print(rows[-1], flush=True)
-    command = f"python bench/schedule_throughput.py --suite {a.suite}"
-    record = {"command": command, "date": time.strftime("%Y-%m-%d"),
-              "cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
-              "load_average_1min": round(os.getloadavg()[0], 2),
+    record = {"load_average_1min": round(os.getloadavg()[0], 2),
               "columns": ["method", "schedule", "env steps/s (median)", "hours for 2M steps", "iterations"],
               "rows": rows}  # fmt: skip
-    out = Path(os.environ.get("DADS_BENCH_RESULTS", Path(__file__).parents[1] / "results")) / f"{name}.json"
-    out.write_text(json.dumps(record, indent=2) + "\n")
+    write_docs_results(__file__, name, ["--suite", a.suite], record)
 
 
 if __name__ == "__main__":

@@ -425,9 +425,9 @@ def cmd_train(ns: argparse.Namespace) -> int:
 def _resume_method_run(ns: argparse.Namespace, algorithm: str, given: dict) -> TrainConfig:
     """The config of ``dads hierarchical|gcrl|mbrl --resume RUN``: its method's fields and env come
     from its config.json (given ones are refused in one line), the rest as ``dads train --resume``."""
-    command = method_configs()[algorithm].COMMAND
-    fixed = {f.name for f in _config_fields(method_configs()[algorithm])} | {"env"}
-    dropped = [command.flag(k) for k in given if k in fixed]
+    cls = method_configs()[algorithm]
+    fixed = {f.name for f in _config_fields(cls)} | {"env"}
+    dropped = [cls.COMMAND.flag(k) for k in given if k in fixed]
     if dropped:
         raise ConfigError(f"--resume takes {', '.join(dropped)} from the run's config.json; "
                           f"drop {' and '.join(dropped)}")  # fmt: skip
@@ -535,8 +535,8 @@ def _shipped_run(ns: argparse.Namespace) -> None:
     if found is not None:
         ns.out_base, ns.run = OUT_ROOT / run, str(found)
     skills_run = getattr(ns, "skills_run", None)  # dads hierarchical --run NAME: its frozen skills
-    if isinstance(skills_run, str) and skills_run and find(skills_run) is not None:
-        ns.skills_run = str(find(skills_run))
+    if isinstance(skills_run, str) and skills_run:
+        ns.skills_run = str(find(skills_run) or skills_run)
     if getattr(ns, "compare", None):  # dads analyze --compare NAME ...
         ns.compare = [str(find(r) or r) for r in ns.compare]
 

@@ -199,7 +199,9 @@ class _Runner:
     def train(self, state: LoopState, fresh: bool) -> tuple[LoopState, dict[str, Any]]:
         """From ``state`` to the budget (or flat); returns the last state and row ({} if none)."""
         if fresh:
-            state = self._advance_bar(state, self.loop.initial(state))
+            after = self.loop.initial(state)
+            self._advance_bar(before=state, after=after)
+            state = after
             self.save(state)
             self.stop.check(self.cfg.run_dir, 0, None)
         self.loop.started()
@@ -217,7 +219,7 @@ class _Runner:
         steps = state.env_steps - before.env_steps
         row = {"iteration": state.iteration, "env_steps": state.env_steps, "episodes": state.episodes, **own,
                "env_steps_per_s": steps / max(train_s, 1e-9)}  # fmt: skip
-        self._advance_bar(before, state)
+        self._advance_bar(before=before, after=state)
         last = state.env_steps >= cfg.total_env_steps
         if (cfg.eval_every and state.iteration % cfg.eval_every == 0) or last:
             row.update(self.loop.evaluate(state, "final" if last else f"{state.iteration:06d}", k_eval))
@@ -250,7 +252,6 @@ class _Runner:
         extra = {f"replay/{k}": v for k, v in buffer.state_dict().items()} if buffer is not None else {}
         save_rotating(self.run_dir, state.iteration, state.tree, meta, extra)
 
-    def _advance_bar(self, before: LoopState, after: LoopState) -> LoopState:
+    def _advance_bar(self, before: LoopState, after: LoopState) -> None:
         steps = after.env_steps - before.env_steps
         self.bar.update(min(steps, max(self.bar.total - self.bar.n, 0)))  # ends at the budget
-        return after

@@ -501,13 +501,15 @@ PRESETS: dict[str, dict[str, Any]] = {
         dynamics_steps=16, agent_steps=128, batch_size=256, buffer_size=10_000, gamma=0.995,
         importance_sampling=False, total_env_steps=50_000_000,
     ),
-    # The released HalfCheetah env is broken; these values are ours (see README): 200-step
-    # episodes, 2-D continuous skills, the x prior (q(dx | z); full-observation dynamics learned
-    # no running in 1.9M steps), paper's 128 hidden units.
+    # The released HalfCheetah env is broken; these values are ours (docs/methods/dads.md,
+    # "HalfCheetah"): 200-step episodes, 2-D continuous skills, the x prior with the rest of the
+    # state as input (q(dx | s, z): of the three settings measured, the one whose skills run
+    # forward and stay upright; x alone flips, full-observation dynamics barely runs), the
+    # paper's 128 hidden units.
     "halfcheetah": dict(
-        env="halfcheetah", episode_length=200, skill_dim=2, xy_prior=True, hidden=128,
-        num_envs=10, on_policy=True, collect_steps=2000, dynamics_steps=32, agent_steps=64,
-        batch_size=256, gamma=0.995, total_env_steps=5_000_000,
+        env="halfcheetah", episode_length=200, skill_dim=2, xy_prior=True, prior_state_input=True,
+        hidden=128, num_envs=10, on_policy=True, collect_steps=2000, dynamics_steps=32,
+        agent_steps=64, batch_size=256, gamma=0.995, total_env_steps=5_000_000,
     ),
     # Fast toy for tests and the demo: learns distinct, predictable skills in about a minute.
     "point-mass": dict(

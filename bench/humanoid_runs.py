@@ -1,0 +1,106 @@
+"""Humanoid skills of one or more training runs side by side: how long the body stays up during
+training (the mean episode length: episodes end when the torso leaves the env's healthy height,
+1-2 m) and what ``dads analyze --run RUN --steps 1000 --out RUN/analysis-1000`` measured over a z
+grid of 1000-step episodes (``upright.csv``: per skill the steps before the torso first falls, the
+distance travelled until then and its heading). Writes results/humanoid-skills.json (the table of
+docs/methods/dads.md, "Humanoid") and, with ``--figure``, the training curve of each run.
+
+    dads analyze --run RUN --steps 1000 --out RUN/analysis-1000      # for each run, then
+    python bench/humanoid_runs.py RUN ... [--figure docs/humanoid/episode-length.png]
+"""
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+from _common import die, write_docs_results
+
+WALKS_M = 1.0
+"""A skill walks when it travels at least this far (m) before its torso first falls."""
+
+
+def setting(cfg: dict) -> str:
+    """How the run's skill dynamics sees the Humanoid, and its skills."""
+    seen = "x-y prior" if cfg.get("xy_prior") else "full observation"
+    return f"{seen}, {cfg['skill_type']} D = {cfg['skill_dim']}"
+
+
+def curve(run: Path) -> tuple[np.ndarray, np.ndarray, float]:
+    """(env steps, mean training episode length per iteration, training seconds) of a run: the
+    episode length is the iteration's env steps over the episodes it finished."""
+    with open(run / "metrics.csv", newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r.get("env_steps")]
+    steps = np.array([int(r["env_steps"]) for r in rows])
+    episodes = np.array([int(r["episodes"]) for r in rows])
+    rate = np.array([float(r["env_steps_per_s"]) for r in rows])
+    d_steps, d_episodes = np.diff(steps, prepend=0), np.diff(episodes, prepend=0)
+    length = d_steps / np.maximum(d_episodes, 1)
+    return steps, length, float(np.sum(d_steps / np.maximum(rate, 1e-9)))
+
+
+def row(run: Path) -> list:
+    if not (run / "config.json").is_file() or not (run / "metrics.csv").is_file():
+        die("humanoid_runs.py", f"{run} is not a training run directory (no config.json and metrics.csv)")
+    cfg = json.loads((run / "config.json").read_text())
+    steps, length, seconds = curve(run)
+    last = length[-10:]  # the last ten iterations
+    analysis = run / "analysis-1000"
+    if not (analysis / "upright.csv").is_file():
+        die("humanoid_runs.py", f"{analysis}/upright.csv not found: run dads analyze --run {run} "
+                                f"--steps 1000 --out {analysis} first")  # fmt: skip
+    with open(analysis / "upright.csv", newline="") as f:
+        skills = list(csv.DictReader(f))
+    up = np.array([int(s["steps_upright"]) for s in skills])
+    distance = np.array([float(s["distance"]) for s in skills])
+    heading = np.array([float(s["heading_deg"]) for s in skills])
+    walks = distance >= WALKS_M
+    sectors = len(set(((heading[walks] + 180) // 45).astype(int) % 8)) if walks.any() else 0
+    return [f"`{run.name}`", setting(cfg), cfg["hidden"], f"{int(steps[-1]):,}", f"{seconds / 3600:.1f}",
+            f"{length[:10].mean():.0f} → {last.mean():.0f}", len(skills), f"{np.median(up):.0f}",
+            f"{100 * np.mean(up >= 1000):.0f}%", f"{np.median(distance):.2f} / {distance.max():.2f}",
+            f"{100 * np.mean(walks):.0f}%", sectors]  # fmt: skip
+
+
+def figure(runs: list[Path], out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    for run in runs:
+        steps, length, _ = curve(run)
+        smooth = np.convolve(length, np.ones(10) / 10, mode="valid") if len(length) >= 10 else length
+        ax.plot(steps[len(steps) - len(smooth):] / 1e6, smooth, label=run.name)
+    ax.set(xlabel="env steps (millions)", ylabel="training episode length (steps)",
+           title="Humanoid: steps before the torso falls, during training")  # fmt: skip
+    ax.legend()
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("runs", nargs="+", type=Path)
+    p.add_argument("--figure", type=Path, help="also plot the training episode length of each run here")
+    a = p.parse_args(argv)
+    record = {"about": "per run: the mean training episode length (the episode ends when the torso leaves "
+                       "1-2 m; 1000 at most) over the first and the last ten iterations; dads analyze --run "
+                       "RUN --steps 1000 (RUN/analysis-1000/upright.csv) over a z grid: steps before the "
+                       "torso first falls, distance (m) travelled until then; a skill walks at "
+                       f"{WALKS_M:g} m or more; its heading's 45-degree sectors among the walking skills",
+              "columns": ["run", "skill dynamics, skills", "width", "env steps", "training hours",
+                          "episode length, first → last", "skills", "median steps up", "up for 1000 steps",
+                          "distance median / max", "walk", "heading sectors (of 8)"],
+              "rows": [row(r) for r in a.runs]}  # fmt: skip
+    write_docs_results(__file__, "humanoid-skills", argv, record)
+    if a.figure:
+        figure(a.runs, a.figure)
+    print(json.dumps(record["rows"], indent=1, ensure_ascii=False))
+
+
+if __name__ == "__main__":
+    main()

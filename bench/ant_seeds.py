@@ -16,13 +16,11 @@ stratified bootstrap is the bootstrap over training seeds computed here.
 
 import argparse
 import json
-import platform
 import re
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
+from _common import write_docs_results
 
 from dads.statistics import iqm_ci
 
@@ -61,15 +59,11 @@ def main(argv=None):
 
     rows.append([f"**IQM over {len(v)} training seeds** [95% bootstrap]", "", fmt(stats[0]),
                  fmt(stats[1], True), fmt(stats[2]), fmt(stats[3], True), "", "", ""])  # fmt: skip
-    given = sys.argv[1:] if argv is None else argv
-    record = {"command": "python bench/ant_seeds.py " + " ".join(given),
-              "date": time.strftime("%Y-%m-%d"), "cpu": platform.processor() or platform.machine(),
-              "columns": columns, "rows": rows,
+    record = {"columns": columns, "rows": rows,
               "iqm": {k: list(t) for k, t in zip(["dense_delta", "dense_reached", "sparse_delta",
                                                  "sparse_reached"], stats, strict=True)}}  # fmt: skip
-    out = Path(__file__).parents[1] / "results" / f"{a.name}.json"
-    out.write_text(json.dumps(record, indent=2) + "\n")
-    print(json.dumps(record, indent=2))
+    out = write_docs_results(__file__, a.name, argv, record)
+    print(out.read_text())
 
 
 if __name__ == "__main__":

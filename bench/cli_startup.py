@@ -7,14 +7,13 @@ Writes results/cli_startup.json, whose table docs/benchmarks.md shows.
 """
 
 import argparse
-import json
 import os
-import platform
 import statistics
 import subprocess
 import sys
 import time
-from pathlib import Path
+
+from _common import write_docs_results
 
 CASES = {
     "dads --help": [sys.executable, "-m", "dads.cli", "--help"],
@@ -42,15 +41,10 @@ def main(argv=None):
             times.append(time.perf_counter() - t)
         rows.append([f"`{name}`", f"{statistics.median(times):.2f}", f"{max(times):.2f}"])
     load = os.getloadavg()[0]
-    given = sys.argv[1:] if argv is None else argv
-    record = {"command": "python bench/cli_startup.py " + " ".join(given),
-              "date": time.strftime("%Y-%m-%d"), "cpu": platform.processor() or platform.machine(),
-              "cores": os.cpu_count(), "load_average_1min": round(load, 2),
-              "jax_imported_by_a_refused_flag": jax_imported == "True",
+    record = {"load_average_1min": round(load, 2), "jax_imported_by_a_refused_flag": jax_imported == "True",
               "columns": ["command", "median (s)", "max (s)"], "rows": rows}  # fmt: skip
-    out = Path(__file__).parents[1] / "results" / "cli_startup.json"
-    out.write_text(json.dumps(record, indent=2) + "\n")
-    print(json.dumps(record, indent=2))
+    out = write_docs_results(__file__, "cli_startup", argv, record)
+    print(out.read_text())
 
 
 if __name__ == "__main__":

@@ -35,6 +35,7 @@ def main(argv=None):
     p.add_argument("--name", required=True, help="results/NAME.json")
     a = p.parse_args(argv)
     found: dict[str, dict[int, dict[str, float]]] = {}
+    skills: dict[tuple[str, int], str] = {}  # (method, seed) -> the skills run's name
     steps = set()
     for run in sorted(a.meta.iterdir()):
         m = NAME.match(run.name)
@@ -43,6 +44,8 @@ def main(argv=None):
         delta, at = final_delta(run)
         steps.add(at)
         found.setdefault(m["method"], {}).setdefault(int(m["seed"]), {})[m["goal"].replace("_", ",")] = delta
+        cfg = json.loads((run / "config.json").read_text()) if (run / "config.json").is_file() else {}
+        skills[m["method"], int(m["seed"])] = Path(cfg.get("method", {}).get("skills_run", "?")).name
     rows = []
     for method, seeds in found.items():
         goals = sorted({g for per in seeds.values() for g in per})
@@ -51,11 +54,12 @@ def main(argv=None):
         point, lo, hi = iqm_ci(means)
         rows.append([method, len(complete), " · ".join(f"{v:.3f}" for v in means),
                      f"{point:.3f} [{lo:.3f}, {hi:.3f}]" if np.isfinite(lo) else f"{point:.3f}",
-                     " ".join(goals)])  # fmt: skip
+                     " ".join(goals), " · ".join(f"`{skills[method, s]}`" for s in complete)])  # fmt: skip
     record = {"about": "final Delta of a meta-controller per skills seed (mean over its goals), the IQM "
                        "over skills seeds [95% bootstrap]",
               "meta_steps": sorted(steps),
-              "columns": ["skills", "skills seeds", "Delta per skills seed", "IQM [95%]", "goals"],
+              "columns": ["skills", "skills seeds", "Delta per skills seed", "IQM [95%]", "goals",
+                          "skills runs"],
               "rows": rows}  # fmt: skip
     write_docs_results(__file__, a.name, argv, record)
     print(json.dumps(rows, indent=1, ensure_ascii=False))

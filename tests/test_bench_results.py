@@ -74,6 +74,9 @@ def _meta(root: Path, name: str, deltas: list[float], finished: bool = True) -> 
     run = root / name
     rows = [[25 * (i + 1), 50_000 * (i + 1), d] for i, d in enumerate(deltas)]
     _csv(run / "metrics.csv", ["iteration", "env_steps", "eval_delta"], rows)
+    method, seed = name.split("-")[:2]
+    skills = {"dads": "ant-xy", "diayn": "ant-xy-diayn"}[method] + f"-seed{seed[1:]}"
+    (run / "config.json").write_text(json.dumps({"method": {"skills_run": f"/somewhere/{skills}"}}))
     if finished:
         (run / "summary.json").write_text("{}")
 
@@ -94,3 +97,4 @@ def test_hierarchical_seeds_takes_the_last_delta_of_each_finished_meta_controlle
     assert rows["dads"][:3] == ["dads", 3, "0.500 · 0.700 · 0.600"]
     assert rows["dads"][3].startswith("0.600 [")
     assert rows["diayn"][1:4] == [1, "0.800", "0.800"]
+    assert rows["dads"][4:] == ["10,10", "`ant-xy-seed0` · `ant-xy-seed1` · `ant-xy-seed2`"]

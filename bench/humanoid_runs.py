@@ -7,6 +7,10 @@ docs/methods/dads.md, "Humanoid") and, with ``--figure``, the training curve of 
 
     dads analyze --run RUN --steps 1000 --out RUN/analysis-1000      # for each run, then
     python bench/humanoid_runs.py RUN ... [--figure docs/humanoid/episode-length.png]
+
+``--measure`` writes RUN/analysis-1000/upright.csv itself where it is missing: the first stage of
+``dads analyze`` alone (its 25 skills of the traces' grid, 1000 steps, seed 0: the same rows), a
+few minutes where the whole analysis of a Humanoid run takes far longer on 2 cores.
 """
 
 import argparse
@@ -63,6 +67,21 @@ def row(run: Path) -> list:
             f"{100 * np.mean(walks):.0f}%", sectors]  # fmt: skip
 
 
+def measure(run: Path, steps: int = 1000, seed: int = 0) -> None:
+    """RUN/analysis-STEPS/upright.csv as ``dads analyze --run RUN --steps STEPS --seed SEED`` writes it."""
+    from dads.analysis import TRACES_GRID, rollout_skills, upright_steps
+    from dads.envs import UPRIGHT
+    from dads.runs import load_run
+
+    loaded = load_run(run)
+    skills = loaded.models.prior.grid(TRACES_GRID)
+    traj, alive = rollout_skills(loaded, skills, steps, seed)
+    out = run / f"analysis-{steps}"
+    out.mkdir(exist_ok=True)
+    xy = list(loaded.models.spec.xy_dims)[:2]
+    upright_steps(traj, alive, skills, xy, UPRIGHT[loaded.models.cfg.env], out)
+
+
 def figure(runs: list[Path], out: Path) -> None:
     import matplotlib
 
@@ -86,7 +105,11 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("runs", nargs="+", type=Path)
     p.add_argument("--figure", type=Path, help="also plot the training episode length of each run here")
+    p.add_argument("--measure", action="store_true", help="write RUN/analysis-1000/upright.csv where missing")
     a = p.parse_args(argv)
+    for run in a.runs if a.measure else ():
+        if (run / "config.json").is_file() and not (run / "analysis-1000" / "upright.csv").is_file():
+            measure(run)
     record = {"about": "per run: the mean training episode length (the episode ends when the torso leaves "
                        "1-2 m; 1000 at most) over the first and the last ten iterations; dads analyze --run "
                        "RUN --steps 1000 (RUN/analysis-1000/upright.csv) over a z grid: steps before the "

@@ -94,7 +94,7 @@ def test_upright_is_the_torso_within_90_degrees_of_level_and_the_humanoids_healt
 
 
 def test_steps_upright_distance_and_heading_per_skill_by_hand(tmp_path):
-    from dads.analysis import _upright_steps
+    from dads.analysis import upright_steps
     from dads.envs import UPRIGHT
 
     # 2 skills, 4 steps, Humanoid-like obs (x, y, z): skill 0 walks +x and falls after 2 steps
@@ -106,7 +106,7 @@ def test_steps_upright_distance_and_heading_per_skill_by_hand(tmp_path):
     traj[3:, 0, 2] = 0.9
     alive = np.ones((5, 2), bool)
     skills = np.array([[0.5, 0], [0, 0.5]], np.float32)
-    res = _upright_steps(traj, alive, skills, [0, 1], UPRIGHT["humanoid"], tmp_path)
+    res = upright_steps(traj, alive, skills, [0, 1], UPRIGHT["humanoid"], tmp_path)
     with open(tmp_path / "upright.csv") as f:
         rows = list(csv.DictReader(f))
     assert [int(r["steps_upright"]) for r in rows] == [2, 4]  # skill 0 is down at its 3rd step

@@ -117,8 +117,12 @@ def _trace_rows(traj, skills, xy):
             for i in range(traj.shape[1]) for t in range(traj.shape[0])]  # fmt: skip
 
 
+TRACES_GRID = 25
+"""Skills of ``analyze``'s traces (``prior.grid``), whose rollouts ``upright.csv`` measures too."""
+
+
 def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int = 0,
-            grid: int = 25, heatmap_side: int = 15, repeats: int = VARIANCE_REPEATS,
+            grid: int = TRACES_GRID, heatmap_side: int = 15, repeats: int = VARIANCE_REPEATS,
             coverage_skills: int = 48, polar_grid: int = 400) -> dict:  # fmt: skip
     """Write every figure of the module docstring; returns a dict of the scalar results."""
     out = Path(out_dir)
@@ -138,7 +142,7 @@ def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int =
 
     # how long each skill keeps the body up (a body that can fall: the Humanoid), where it goes
     if len(xy) >= 2 and cfg.env in UPRIGHT:
-        results.update(_upright_steps(traj, alive, skills, xy[:2], UPRIGHT[cfg.env], out))
+        results.update(upright_steps(traj, alive, skills, xy[:2], UPRIGHT[cfg.env], out))
 
     # orientation heatmap (2-D continuous skills)
     if not prior.discrete and prior.dim == 2 and len(xy) >= 2:
@@ -259,11 +263,23 @@ def _x_velocity(run: LoadedRun, out: Path, steps: int, seed: int, x: int, side: 
     return results
 
 
-def _upright_steps(traj: np.ndarray, alive: np.ndarray, skills: np.ndarray, xy: list[int], upright,
-                   out: Path) -> dict:  # fmt: skip
+def upright_steps(traj: np.ndarray, alive: np.ndarray, skills: np.ndarray, xy: list[int], upright,
+                  out: Path) -> dict:  # fmt: skip
     """Per skill of the traces' grid: the steps before the body first leaves ``upright`` (or its
     episode ends), the distance from the start to where it was then, and that displacement's
-    heading; ``upright.csv`` and the medians."""
+    heading; ``upright.csv`` and the medians.
+
+    Args:
+        traj, alive: ``rollout_skills``'s (T + 1, n, obs) states and (T + 1, n) alive flags.
+        skills: the (n, D) skills rolled out.
+        xy: the two observation dims of the body's x-y position.
+        upright: ``(what it means, f(states) -> bool)``, as ``dads.envs.UPRIGHT``'s values.
+        out: where ``upright.csv`` goes.
+
+    Returns:
+        ``steps_upright_median``, ``skills_upright_whole_episode`` (the fraction up all T steps),
+        ``upright_distance_median_m`` and ``upright_means``.
+    """
     steps = traj.shape[0] - 1
     up = upright[1](traj[1:]) & alive[1:].astype(bool)  # (T, n)
     fell = ~up

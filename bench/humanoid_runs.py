@@ -21,8 +21,9 @@ from pathlib import Path
 import numpy as np
 from _common import die, write_docs_results
 
-WALKS_M = 1.0
-"""A skill walks when it travels at least this far (m) before its torso first falls."""
+FAR_M = 1.0
+"""How far (m) a skill must get before its torso first falls to count as going somewhere (walking
+ones go much farther: the paper's skills walk for 1,000 steps)."""
 
 
 def setting(cfg: dict) -> str:
@@ -59,12 +60,12 @@ def row(run: Path) -> list:
     up = np.array([int(s["steps_upright"]) for s in skills])
     distance = np.array([float(s["distance"]) for s in skills])
     heading = np.array([float(s["heading_deg"]) for s in skills])
-    walks = distance >= WALKS_M
-    sectors = len(set(((heading[walks] + 180) // 45).astype(int) % 8)) if walks.any() else 0
+    far = distance >= FAR_M
+    sectors = len(set(((heading[far] + 180) // 45).astype(int) % 8)) if far.any() else 0
     return [f"`{run.name}`", setting(cfg), cfg["hidden"], f"{int(steps[-1]):,}", f"{seconds / 3600:.1f}",
             f"{length[:10].mean():.0f} → {last.mean():.0f}", len(skills), f"{np.median(up):.0f}",
             f"{100 * np.mean(up >= 1000):.0f}%", f"{np.median(distance):.2f} / {distance.max():.2f}",
-            f"{100 * np.mean(walks):.0f}%", sectors]  # fmt: skip
+            f"{100 * np.mean(far):.0f}%", sectors]  # fmt: skip
 
 
 def measure(run: Path, steps: int = 1000, seed: int = 0) -> None:
@@ -106,6 +107,8 @@ def main(argv=None):
     p.add_argument("runs", nargs="+", type=Path)
     p.add_argument("--figure", type=Path, help="also plot the training episode length of each run here")
     p.add_argument("--measure", action="store_true", help="write RUN/analysis-1000/upright.csv where missing")
+    p.add_argument("--plans", nargs="*", type=Path, default=[],
+                   help="dads plan reports (its printed JSON, saved to a file) to tabulate too")
     a = p.parse_args(argv)
     for run in a.runs if a.measure else ():
         if (run / "config.json").is_file() and not (run / "analysis-1000" / "upright.csv").is_file():
@@ -113,12 +116,18 @@ def main(argv=None):
     record = {"about": "per run: the mean training episode length (the episode ends when the torso leaves "
                        "1-2 m; 1000 at most) over the first and the last ten iterations; dads analyze --run "
                        "RUN --steps 1000 (RUN/analysis-1000/upright.csv) over a z grid: steps before the "
-                       "torso first falls, distance (m) travelled until then; a skill walks at "
-                       f"{WALKS_M:g} m or more; its heading's 45-degree sectors among the walking skills",
+                       "torso first falls, distance (m) travelled until then; the skills that get "
+                       f"{FAR_M:g} m or more before it and their headings' 45-degree sectors",
               "columns": ["run", "skill dynamics, skills", "width", "env steps", "training hours",
                           "episode length, first → last", "skills", "median steps up", "up for 1000 steps",
-                          "distance median / max", "walk", "heading sectors (of 8)"],
+                          "distance median / max", f"{FAR_M:g} m before falling",
+                          "their heading sectors (of 8)"],
               "rows": [row(r) for r in a.runs]}  # fmt: skip
+    if a.plans:
+        reports = [json.loads(f.read_text()) for f in a.plans]
+        record["plans"] = {"columns": ["goal", "reward", "Delta", "final distance (m)", "reached"],
+                           "rows": [[", ".join(f"{g:g}" for g in r["goal"]), r["reward"], f"{r['delta']:.2f}",
+                                     f"{r['final_distance']:.2f}", f"{r['reached']:.0%}"] for r in reports]}
     write_docs_results(__file__, "humanoid-skills", argv, record)
     if a.figure:
         figure(a.runs, a.figure)

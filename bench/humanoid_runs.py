@@ -124,6 +124,9 @@ def main(argv=None):
                           "their heading sectors (of 8)"],
               "rows": [row(r) for r in a.runs]}  # fmt: skip
     if a.plans:
+        for f in a.plans:
+            if not f.is_file():
+                die("humanoid_runs.py", f"--plans {f}: no such file (save dads plan's printed JSON there)")
         reports = [json.loads(f.read_text()) for f in a.plans]
         record["plans"] = {"columns": ["goal", "reward", "Delta", "final distance (m)", "reached"],
                            "rows": [[", ".join(f"{g:g}" for g in r["goal"]), r["reward"], f"{r['delta']:.2f}",

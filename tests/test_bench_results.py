@@ -55,6 +55,16 @@ def test_humanoid_runs_tabulates_the_training_curve_and_the_skills(tmp_path):
     assert record["rows"] == [["`humanoid-xy`", "x-y prior, continuous D = 2", 256, "48,000", "0.0",
                                "20 → 166", 4, "700", "50%", "0.75 / 2.50", "50%", 2]]  # fmt: skip
     assert (tmp_path / "curve.png").stat().st_size > 1000
+    plan = tmp_path / "plan.json"  # what dads plan prints, saved
+    report = {"goal": [5, -2.5], "reward": "dense", "delta": 0.8386, "final_distance": 4.1646, "reached": 0}
+    plan.write_text(json.dumps(report))
+    out = _bench("humanoid_runs.py", run, "--plans", plan, results=tmp_path)
+    assert out.returncode == 0, out.stderr
+    plans = json.loads((tmp_path / "humanoid-skills.json").read_text())["plans"]
+    assert plans["rows"] == [["5, -2.5", "dense", "0.84", "4.16", "0%"]]
+    out = _bench("humanoid_runs.py", run, "--plans", tmp_path / "missing.json", results=tmp_path)
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert "missing.json: no such file" in out.stderr
 
 
 def test_humanoid_runs_refuses_a_run_without_its_analysis_in_one_line(tmp_path):

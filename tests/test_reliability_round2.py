@@ -337,8 +337,14 @@ def test_along_stops_on_a_signal_after_the_checkpoint_it_evaluates(tmp_path, mon
         return real(*args, **kwargs)
 
     monkeypatch.setattr(dads.protocols, "_evaluate_one", signalled)
-    with pytest.raises(Interrupted, match="1 checkpoint evaluations saved") as e:
-        _along(run)
+    # a suite started in the background by a shell (`make test &`) inherits SIGINT ignored, which
+    # stop_on_signals rightly leaves ignored: give this process the default handler it has in a terminal
+    before = signal.signal(signum, signal.default_int_handler if signum == signal.SIGINT else signal.SIG_DFL)
+    try:
+        with pytest.raises(Interrupted, match="1 checkpoint evaluations saved") as e:
+            _along(run)
+    finally:
+        signal.signal(signum, before)
     assert e.value.exit_code == code
     cache = json.loads((run / "eval" / "along-paper-goals" / "curve.json").read_text())
     assert [c["iteration"] for c in cache["checkpoints"]] == [1]

@@ -1,7 +1,7 @@
 """Paper fig. 8 (left) over skills seeds: the meta-controllers of ``bench/hierarchical_ant.sh``
 (``OUT/meta/METHOD-sSEED-goalX_Y``, one per skills run and goal), each one's Delta at the end of
-its training (the last ``eval_delta`` of its metrics.csv: the mean action to its goal), averaged
-over the goals of each skills seed, then the interquartile mean over skills seeds with its 95%
+its training (the last ``eval_delta`` of its metrics.csv: the mean action to its goal), per goal
+and averaged over the goals of each skills seed, then the interquartile mean over skills seeds with its 95%
 bootstrap interval (``dads.statistics.iqm_ci``). Writes results/NAME.json.
 
     GOALS="10,10 -10,-10" bash bench/hierarchical_ant.sh OUT 200000 dads-s0=pretrained/ant-xy ...
@@ -50,15 +50,19 @@ def main(argv=None):
     for method, seeds in found.items():
         goals = sorted({g for per in seeds.values() for g in per})
         complete = {s: per for s, per in sorted(seeds.items()) if set(per) == set(goals)}
-        means = np.array([np.mean(list(per.values())) for per in complete.values()])
-        point, lo, hi = iqm_ci(means)
-        rows.append([method, len(complete), " · ".join(f"{v:.3f}" for v in means),
-                     f"{point:.3f} [{lo:.3f}, {hi:.3f}]" if np.isfinite(lo) else f"{point:.3f}",
-                     " ".join(goals), " · ".join(f"`{skills[method, s]}`" for s in complete)])  # fmt: skip
-    record = {"about": "final Delta of a meta-controller per skills seed (mean over its goals), the IQM "
-                       "over skills seeds [95% bootstrap]",
+        runs = " · ".join(f"`{skills[method, s]}`" for s in complete)
+        # with several goals, a row per goal and then their mean per skills seed
+        per_goal = [(g, [per[g] for per in complete.values()]) for g in goals] if len(goals) > 1 else []
+        mean = (goals[0] if len(goals) == 1 else "mean of " + " and ".join(goals),
+                [np.mean(list(per.values())) for per in complete.values()])
+        for label, values in [*per_goal, mean]:
+            point, lo, hi = iqm_ci(np.array(values))
+            rows.append([method, len(complete), label, " · ".join(f"{v:.3f}" for v in values),
+                         f"{point:.3f} [{lo:.3f}, {hi:.3f}]" if np.isfinite(lo) else f"{point:.3f}", runs])
+    record = {"about": "final Delta of a meta-controller per skills seed, per goal and its mean over the "
+                       "goals, the IQM over skills seeds [95% bootstrap]",
               "meta_steps": sorted(steps),
-              "columns": ["skills", "skills seeds", "Delta per skills seed", "IQM [95%]", "goals",
+              "columns": ["skills", "skills seeds", "goal", "Delta per skills seed", "IQM [95%]",
                           "skills runs"],
               "rows": rows}  # fmt: skip
     write_docs_results(__file__, a.name, argv, record)

@@ -103,8 +103,23 @@ def test_hierarchical_seeds_takes_the_last_delta_of_each_finished_meta_controlle
     record = json.loads((tmp_path / "fig8.json").read_text())
     assert record["meta_steps"] == [100_000]
     rows = {r[0]: r for r in record["rows"]}
+    assert len(record["rows"]) == 2  # one goal: one row per method
     # the IQM of 0.5, 0.7, 0.6 is 0.6; one value is its own IQM, with no interval
-    assert rows["dads"][:3] == ["dads", 3, "0.500 · 0.700 · 0.600"]
-    assert rows["dads"][3].startswith("0.600 [")
-    assert rows["diayn"][1:4] == [1, "0.800", "0.800"]
-    assert rows["dads"][4:] == ["10,10", "`ant-xy-seed0` · `ant-xy-seed1` · `ant-xy-seed2`"]
+    assert rows["dads"][:4] == ["dads", 3, "10,10", "0.500 · 0.700 · 0.600"]
+    assert rows["dads"][4].startswith("0.600 [")
+    assert rows["diayn"][1:5] == [1, "10,10", "0.800", "0.800"]
+    assert rows["dads"][5] == "`ant-xy-seed0` · `ant-xy-seed1` · `ant-xy-seed2`"
+
+
+def test_hierarchical_seeds_gives_each_goal_then_their_mean_and_keeps_seeds_with_every_goal(tmp_path):
+    meta = tmp_path / "meta"
+    for seed, (a, b) in enumerate([(0.5, 0.9), (0.7, 0.8), (0.6, 1.0)]):
+        _meta(meta, f"dads-s{seed}-goal10_10", [1.0, a])
+        _meta(meta, f"dads-s{seed}-goal-10_-10", [1.0, b])
+    _meta(meta, "dads-s3-goal10_10", [0.1])  # no (-10, -10) yet: left out of every row
+    out = _bench("hierarchical_seeds.py", meta, "--name", "fig8", results=tmp_path)
+    assert out.returncode == 0, out.stderr
+    rows = [r[:4] for r in json.loads((tmp_path / "fig8.json").read_text())["rows"]]
+    assert rows == [["dads", 3, "-10,-10", "0.900 · 0.800 · 1.000"],
+                    ["dads", 3, "10,10", "0.500 · 0.700 · 0.600"],
+                    ["dads", 3, "mean of -10,-10 and 10,10", "0.700 · 0.750 · 0.800"]]  # fmt: skip

@@ -8,9 +8,10 @@ docs/methods/dads.md, "Humanoid") and, with ``--figure``, the training curve of 
     dads analyze --run RUN --steps 1000 --out RUN/analysis-1000      # for each run, then
     python bench/humanoid_runs.py RUN ... [--figure docs/humanoid/episode-length.png]
 
-``--measure`` writes RUN/analysis-1000/upright.csv itself where it is missing: the first stage of
-``dads analyze`` alone (its 25 skills of the traces' grid, 1000 steps, seed 0: the same rows), a
-few minutes where the whole analysis of a Humanoid run takes far longer on 2 cores.
+``--measure`` writes RUN/analysis-1000/upright.csv (with traces.png and traces.csv) itself where it
+is missing: the first stage of ``dads analyze`` alone (``dads.analysis.skill_traces``: its 25 skills
+of the traces' grid, 1000 steps, seed 0: the same rows), a few minutes where the whole analysis of
+a Humanoid run takes far longer on 2 cores.
 """
 
 import argparse
@@ -69,18 +70,12 @@ def row(run: Path) -> list:
 
 
 def measure(run: Path, steps: int = 1000, seed: int = 0) -> None:
-    """RUN/analysis-STEPS/upright.csv as ``dads analyze --run RUN --steps STEPS --seed SEED`` writes it."""
-    from dads.analysis import TRACES_GRID, rollout_skills, upright_steps
-    from dads.envs import UPRIGHT
+    """RUN/analysis-STEPS/{traces.png, traces.csv, upright.csv} as ``dads analyze --run RUN --steps
+    STEPS --seed SEED`` writes them (its first stage, ``dads.analysis.skill_traces``)."""
+    from dads.analysis import skill_traces
     from dads.runs import load_run
 
-    loaded = load_run(run)
-    skills = loaded.models.prior.grid(TRACES_GRID)
-    traj, alive = rollout_skills(loaded, skills, steps, seed)
-    out = run / f"analysis-{steps}"
-    out.mkdir(exist_ok=True)
-    xy = list(loaded.models.spec.xy_dims)[:2]
-    upright_steps(traj, alive, skills, xy, UPRIGHT[loaded.models.cfg.env], out)
+    skill_traces(load_run(run), run / f"analysis-{steps}", steps, seed)
 
 
 def figure(runs: list[Path], out: Path) -> None:
@@ -106,7 +101,8 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("runs", nargs="+", type=Path)
     p.add_argument("--figure", type=Path, help="also plot the training episode length of each run here")
-    p.add_argument("--measure", action="store_true", help="write RUN/analysis-1000/upright.csv where missing")
+    p.add_argument("--measure", action="store_true",
+                   help="write RUN/analysis-1000/upright.csv (and the traces) where missing")
     p.add_argument("--plans", nargs="*", type=Path, default=[],
                    help="dads plan reports (its printed JSON, saved to a file) to tabulate too")
     a = p.parse_args(argv)

@@ -113,3 +113,28 @@ def test_steps_upright_distance_and_heading_per_skill_by_hand(tmp_path):
     assert [float(r["distance"]) for r in rows] == pytest.approx([2.0, 2.0])  # where it was at the fall
     assert [float(r["heading_deg"]) for r in rows] == pytest.approx([0.0, 90.0])
     assert res["steps_upright_median"] == 3.0 and res["skills_upright_whole_episode"] == 0.5
+
+
+def test_skill_traces_is_analyzes_first_stage_and_measures_what_upright_says(tmp_path, monkeypatch):
+    """``skill_traces`` on the shipped point-mass run, its "body" declared up while |x| < 2: the
+    steps upright of upright.csv are where each trace of traces.csv first leaves that band."""
+    import dads.analysis
+    from dads.runs import load_run
+
+    run = load_run(Path(__file__).parents[1] / "pretrained" / "point-mass-dads")
+    assert dads.analysis.skill_traces(run, tmp_path / "plain", steps=30) == {}  # no body that falls
+    assert sorted(p.name for p in (tmp_path / "plain").iterdir()) == ["traces.csv", "traces.png"]
+    monkeypatch.setitem(dads.analysis.UPRIGHT, run.models.cfg.env,
+                        ("|x| < 2", lambda obs: np.abs(obs[..., 0]) < 2.0))  # fmt: skip
+    res = dads.analysis.skill_traces(run, tmp_path, steps=30, grid=9)
+    with open(tmp_path / "traces.csv") as f:
+        traces = list(csv.DictReader(f))
+    with open(tmp_path / "upright.csv") as f:
+        upright = list(csv.DictReader(f))
+    assert len(upright) == 9 and len(traces) == 9 * 31  # T + 1 positions per skill
+    for row in upright:
+        xs = [abs(float(t["x"])) for t in traces if t["skill"] == row["skill"]]
+        out = [t for t in range(1, 31) if xs[t] >= 2.0]
+        assert int(row["steps_upright"]) == (out[0] - 1 if out else 30)
+    assert res["steps_upright_median"] == np.median([int(r["steps_upright"]) for r in upright])
+    assert 0 < res["skills_upright_whole_episode"] < 1  # some skills leave the band, some do not

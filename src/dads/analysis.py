@@ -121,6 +121,37 @@ TRACES_GRID = 25
 """Skills of ``analyze``'s traces (``prior.grid``), whose rollouts ``upright.csv`` measures too."""
 
 
+def skill_traces(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int = 0,
+                 grid: int = TRACES_GRID) -> dict:  # fmt: skip
+    """``analyze``'s first figure on its own: one rollout of each skill of ``prior.grid(grid)``,
+    their x-y traces (``traces.png``, ``traces.csv``) and, for a body that can fall with two x-y
+    dims (the Humanoid), ``upright.csv`` (``upright_steps``).
+
+    Args:
+        run: a loaded run (``dads.runs.load_run``).
+        out_dir: where the files go (made if missing).
+        steps: the episode length (default: the run's).
+        seed: the rollouts' seed.
+        grid: how many skills ``prior.grid`` gives.
+
+    Returns:
+        ``upright_steps``'s medians where ``upright.csv`` was written, else an empty dict.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    cfg, prior = run.models.cfg, run.models.prior
+    xy = list(run.models.spec.xy_dims)
+    skills = prior.grid(grid)
+    traj, alive = rollout_skills(run, skills, steps or cfg.episode_length, seed)
+    plot_traces(traj, alive, xy, skills, out / "traces.png", f"{cfg.env}: skill traces")
+    header = ["skill", *[f"z{j}" for j in range(prior.dim)], "t", *["x", "y"][: len(xy)]]
+    _write_csv(out / "traces.csv", header, _trace_rows(traj, skills, xy))
+    # how long each skill keeps the body up (a body that can fall: the Humanoid), where it goes
+    if len(xy) >= 2 and cfg.env in UPRIGHT:
+        return upright_steps(traj, alive, skills, xy[:2], UPRIGHT[cfg.env], out)
+    return {}
+
+
 def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int = 0,
             grid: int = TRACES_GRID, heatmap_side: int = 15, repeats: int = VARIANCE_REPEATS,
             coverage_skills: int = 48, polar_grid: int = 400) -> dict:  # fmt: skip
@@ -132,17 +163,9 @@ def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int =
     xy = list(spec.xy_dims)
     zcols = [f"z{j}" for j in range(prior.dim)]
     pos_cols = ["x", "y"][: len(xy)]
-    results: dict = {}
 
-    # x-y traces of a grid of skills
-    skills = prior.grid(grid)
-    traj, alive = rollout_skills(run, skills, steps, seed)
-    plot_traces(traj, alive, xy, skills, out / "traces.png", f"{cfg.env}: skill traces")
-    _write_csv(out / "traces.csv", ["skill", *zcols, "t", *pos_cols], _trace_rows(traj, skills, xy))
-
-    # how long each skill keeps the body up (a body that can fall: the Humanoid), where it goes
-    if len(xy) >= 2 and cfg.env in UPRIGHT:
-        results.update(upright_steps(traj, alive, skills, xy[:2], UPRIGHT[cfg.env], out))
+    # x-y traces of a grid of skills, and how long each keeps a body that can fall up
+    results: dict = skill_traces(run, out, steps, seed, grid)
 
     # orientation heatmap (2-D continuous skills)
     if not prior.discrete and prior.dim == 2 and len(xy) >= 2:

@@ -34,16 +34,17 @@ def pytest_unconfigure(config):
 
 # The longest test files first: `pytest -n 3 --dist loadfile` hands files to the workers in
 # collection order, so a long file collected last would run alone at the end while the other
-# workers idle (test_reproduce early: its one fig. 7 test takes 40-80 s). Measured per-file times
-# (3 workers on 2 cores, 2026-12-16), longest first. Three workers on two cores: a worker waiting
-# on a subprocess's start-up, Ray or a poll leaves its core to the others (with two workers the
-# suite kept the cores busy 83% of its wall time, user + sys 23:09 in 13:55; with three, 96%).
-LONG_FILES = ("test_sweep", "test_cli_presets", "test_cli_planning", "test_diayn", "test_reliability",
-              "test_reliability_windows", "test_sac", "test_training", "test_reproduce", "test_cli",
-              "test_ensemble", "test_intrinsic_reward", "test_outputs", "test_pretrained", "test_halfcheetah",
-              "test_reward_schedule", "test_hierarchical", "test_reliability_files", "test_evaluation",
-              "test_early_stop", "test_ant_schedules", "test_mbrl", "test_skill_dynamics", "test_jax_cache",
-              "test_gcrl", "test_architecture")  # fmt: skip
+# workers idle. Measured per-file times (the sum of each file's tests' times), longest first. Three
+# workers on two cores: a worker waiting on a subprocess's start-up, Ray or a poll leaves its core
+# to the others (with two workers the suite kept the cores busy 83% of its wall time, user + sys
+# 23:09 in 13:55; with three, 96%). A file not named here runs after these, in collection order.
+LONG_FILES = ("test_cli_planning", "test_cli_presets", "test_diayn", "test_sweep", "test_reliability",
+              "test_training", "test_ensemble", "test_hierarchical", "test_reliability_round3", "test_sac",
+              "test_mbrl", "test_evaluation", "test_api", "test_reward_schedule", "test_reliability_windows",
+              "test_reproduce", "test_cli", "test_reliability_files", "test_outputs", "test_pretrained",
+              "test_intrinsic_reward", "test_gcrl", "test_reliability_round2", "test_early_stop",
+              "test_checkpoint", "test_ant_schedules", "test_jax_cache", "test_halfcheetah", "test_examples",
+              "test_skill_dynamics", "test_architecture", "test_envs", "test_planning")  # fmt: skip
 
 
 def pytest_collection_modifyitems(session, config, items):

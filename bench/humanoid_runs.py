@@ -46,6 +46,25 @@ def curve(run: Path) -> tuple[np.ndarray, np.ndarray, float]:
     return steps, length, float(np.sum(d_steps / np.maximum(rate, 1e-9)))
 
 
+def windows(run: Path, window: int) -> list[list]:
+    """Per ``window`` env steps of a run's training: the median intrinsic reward of its iterations and
+    the mean episode length (the window's env steps over the episodes it finished)."""
+    with open(run / "metrics.csv", newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r.get("env_steps")]
+    steps = np.array([int(r["env_steps"]) for r in rows])
+    reward = np.array([float(r["intrinsic_reward"]) for r in rows])
+    d_steps = np.diff(steps, prepend=0)
+    d_episodes = np.diff(np.array([int(r["episodes"]) for r in rows]), prepend=0)
+    out = []
+    for start in range(0, int(steps[-1]) + 1, window):
+        sel = (steps >= start) & (steps < start + window)
+        if sel.any():
+            out.append([f"`{run.name}`", f"{start / 1e6:g}-{(start + window) / 1e6:g}", int(sel.sum()),
+                        f"{np.median(reward[sel]):.4f}",
+                        f"{d_steps[sel].sum() / max(d_episodes[sel].sum(), 1):.0f}"])  # fmt: skip
+    return out
+
+
 def row(run: Path) -> list:
     if not (run / "config.json").is_file() or not (run / "metrics.csv").is_file():
         die("humanoid_runs.py", f"{run} is not a training run directory (no config.json and metrics.csv)")
@@ -103,6 +122,8 @@ def main(argv=None):
     p.add_argument("--figure", type=Path, help="also plot the training episode length of each run here")
     p.add_argument("--measure", action="store_true",
                    help="write RUN/analysis-1000/upright.csv (and the traces) where missing")
+    p.add_argument("--window", type=int, default=500_000,
+                   help="env steps per row of the training table (default 500,000)")
     p.add_argument("--plans", nargs="*", type=Path, default=[],
                    help="dads plan reports (its printed JSON, saved to a file) to tabulate too")
     a = p.parse_args(argv)
@@ -119,6 +140,9 @@ def main(argv=None):
                           "distance median / max", f"{FAR_M:g} m before falling",
                           "their heading sectors (of 8)"],
               "rows": [row(r) for r in a.runs]}  # fmt: skip
+    record["training"] = {"columns": ["run", "env steps (millions)", "iterations",
+                                      "intrinsic reward (median per iteration)", "episode length"],
+                          "rows": [w for r in a.runs for w in windows(r, a.window)]}  # fmt: skip
     if a.plans:
         for f in a.plans:
             if not f.is_file():

@@ -33,8 +33,9 @@ def _humanoid_run(root: Path) -> Path:
     # 12 iterations of 4,000 steps at 1,000 env steps/s: the first ten end 200 episodes each (20 steps
     # long), the last two 8 and 4 (500 and 1000 steps long)
     episodes = [200 * (i + 1) for i in range(10)] + [2008, 2012]
-    rows = [[i, 4000 * (i + 1), e, 1000.0] for i, e in enumerate(episodes)]
-    _csv(run / "metrics.csv", ["iteration", "env_steps", "episodes", "env_steps_per_s"], rows)
+    rows = [[i, 4000 * (i + 1), e, 1000.0, 0.1 * i] for i, e in enumerate(episodes)]
+    header = ["iteration", "env_steps", "episodes", "env_steps_per_s", "intrinsic_reward"]
+    _csv(run / "metrics.csv", header, rows)
     skills = [[0, -1, -1, 1000, 2.5, 10.0], [1, 1, -1, 400, 1.0, 100.0], [2, -1, 1, 30, 0.2, -170.0],
               [3, 1, 1, 1000, 0.5, 0.0]]  # fmt: skip
     header = ["skill", "z0", "z1", "steps_upright", "distance", "heading_deg"]
@@ -55,6 +56,13 @@ def test_humanoid_runs_tabulates_the_training_curve_and_the_skills(tmp_path):
     assert record["rows"] == [["`humanoid-xy`", "x-y prior, continuous D = 2", 256, "48,000", "0.0",
                                "20 → 166", 4, "700", "50%", "0.75 / 2.50", "50%", 2]]  # fmt: skip
     assert (tmp_path / "curve.png").stat().st_size > 1000
+    # per 500,000 steps: one window; per 20,000: env steps 4k-16k (rewards 0-0.3, 800 episodes), 20k-36k
+    # (0.4-0.8, 1000 episodes), 40k-48k (0.9-1.1; 200 + 8 + 4 episodes in 12,000 steps: 57 long)
+    assert record["training"]["rows"] == [["`humanoid-xy`", "0-0.5", 12, "0.5500", "24"]]
+    out = _bench("humanoid_runs.py", run, "--window", "20000", results=tmp_path)
+    assert json.loads((tmp_path / "humanoid-skills.json").read_text())["training"]["rows"] == [
+        ["`humanoid-xy`", "0-0.02", 4, "0.1500", "20"], ["`humanoid-xy`", "0.02-0.04", 5, "0.6000", "20"],
+        ["`humanoid-xy`", "0.04-0.06", 3, "1.0000", "57"]]  # fmt: skip
     plan = tmp_path / "plan.json"  # what dads plan prints, saved
     report = {"goal": [5, -2.5], "reward": "dense", "delta": 0.8386, "final_distance": 4.1646, "reached": 0}
     plan.write_text(json.dumps(report))

@@ -34,15 +34,13 @@ def pytest_unconfigure(config):
 
 # The longest test files first: `pytest -n 3 --dist loadfile` hands files to the workers in
 # collection order, so a long file collected last would run alone at the end while the other
-# workers idle. Measured per-file times (the sum of each file's tests' times), longest first, but for
-# the two files whose tests start Ray clusters: test_sweep first and test_reliability_round3 (not
-# named: it runs after these) last, so that two clusters never start side by side (with both
-# early, the local sweep test took 157 s instead of 80 and the suite 18 min). Three workers on two
-# cores: a worker waiting on a subprocess's start-up, Ray or a poll leaves its core to the others
-# (with two workers the suite kept the cores busy 83% of its wall time, with three 96%).
-LONG_FILES = ("test_sweep", "test_cli_planning", "test_cli_presets", "test_diayn", "test_reliability",
-              "test_training", "test_ensemble", "test_hierarchical", "test_sac", "test_mbrl",
-              "test_evaluation", "test_api", "test_reward_schedule", "test_reliability_windows",
+# workers idle. Measured per-file times (the sum of each file's tests' times), longest first. Three
+# workers on two cores: a worker waiting on a subprocess's start-up, Ray or a poll leaves its core
+# to the others (with two workers the suite kept the cores busy 83% of its wall time, user + sys
+# 23:09 in 13:55; with three, 96%). A file not named here runs after these, in collection order.
+LONG_FILES = ("test_cli_planning", "test_cli_presets", "test_diayn", "test_sweep", "test_reliability",
+              "test_training", "test_ensemble", "test_hierarchical", "test_reliability_round3", "test_sac",
+              "test_mbrl", "test_evaluation", "test_api", "test_reward_schedule", "test_reliability_windows",
               "test_reproduce", "test_cli", "test_reliability_files", "test_outputs", "test_pretrained",
               "test_intrinsic_reward", "test_gcrl", "test_reliability_round2", "test_early_stop",
               "test_checkpoint", "test_ant_schedules", "test_jax_cache", "test_halfcheetah", "test_examples",

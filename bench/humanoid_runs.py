@@ -33,15 +33,20 @@ def setting(cfg: dict) -> str:
     return f"{seen}, {cfg['skill_type']} D = {cfg['skill_dim']}"
 
 
-def curve(run: Path) -> tuple[np.ndarray, np.ndarray, float]:
-    """(env steps, mean training episode length per iteration, training seconds) of a run: the
-    episode length is the iteration's env steps over the episodes it finished."""
+def iterations(run: Path) -> tuple[list[dict], np.ndarray, np.ndarray, np.ndarray]:
+    """(metrics.csv's rows, env steps, env steps of each iteration, episodes it finished) of a run."""
     with open(run / "metrics.csv", newline="") as f:
         rows = [r for r in csv.DictReader(f) if r.get("env_steps")]
     steps = np.array([int(r["env_steps"]) for r in rows])
-    episodes = np.array([int(r["episodes"]) for r in rows])
+    d_episodes = np.diff(np.array([int(r["episodes"]) for r in rows]), prepend=0)
+    return rows, steps, np.diff(steps, prepend=0), d_episodes
+
+
+def curve(run: Path) -> tuple[np.ndarray, np.ndarray, float]:
+    """(env steps, mean training episode length per iteration, training seconds) of a run: the
+    episode length is the iteration's env steps over the episodes it finished."""
+    rows, steps, d_steps, d_episodes = iterations(run)
     rate = np.array([float(r["env_steps_per_s"]) for r in rows])
-    d_steps, d_episodes = np.diff(steps, prepend=0), np.diff(episodes, prepend=0)
     length = d_steps / np.maximum(d_episodes, 1)
     return steps, length, float(np.sum(d_steps / np.maximum(rate, 1e-9)))
 
@@ -49,12 +54,8 @@ def curve(run: Path) -> tuple[np.ndarray, np.ndarray, float]:
 def windows(run: Path, window: int) -> list[list]:
     """Per ``window`` env steps of a run's training: the median intrinsic reward of its iterations and
     the mean episode length (the window's env steps over the episodes it finished)."""
-    with open(run / "metrics.csv", newline="") as f:
-        rows = [r for r in csv.DictReader(f) if r.get("env_steps")]
-    steps = np.array([int(r["env_steps"]) for r in rows])
+    rows, steps, d_steps, d_episodes = iterations(run)
     reward = np.array([float(r["intrinsic_reward"]) for r in rows])
-    d_steps = np.diff(steps, prepend=0)
-    d_episodes = np.diff(np.array([int(r["episodes"]) for r in rows]), prepend=0)
     out = []
     for start in range(0, int(steps[-1]) + 1, window):
         sel = (steps >= start) & (steps < start + window)

@@ -112,6 +112,10 @@ def _write_csv(path: Path, header: list[str], rows) -> None:
     write_text(path, text.getvalue())
 
 
+def _trace_header(dim: int, xy: list[int]) -> list[str]:
+    return ["skill", *[f"z{j}" for j in range(dim)], "t", *["x", "y"][: len(xy)]]
+
+
 def _trace_rows(traj, skills, xy):
     return [[i, *np.round(skills[i], 4), t, *traj[t, i, xy]]
             for i in range(traj.shape[1]) for t in range(traj.shape[0])]  # fmt: skip
@@ -144,8 +148,7 @@ def skill_traces(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: 
     skills = prior.grid(grid)
     traj, alive = rollout_skills(run, skills, steps or cfg.episode_length, seed)
     plot_traces(traj, alive, xy, skills, out / "traces.png", f"{cfg.env}: skill traces")
-    header = ["skill", *[f"z{j}" for j in range(prior.dim)], "t", *["x", "y"][: len(xy)]]
-    _write_csv(out / "traces.csv", header, _trace_rows(traj, skills, xy))
+    _write_csv(out / "traces.csv", _trace_header(prior.dim, xy), _trace_rows(traj, skills, xy))
     # how long each skill keeps the body up (a body that can fall: the Humanoid), where it goes
     if len(xy) >= 2 and cfg.env in UPRIGHT:
         return upright_steps(traj, alive, skills, xy[:2], UPRIGHT[cfg.env], out)
@@ -161,9 +164,6 @@ def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int =
     cfg, spec, prior = run.models.cfg, run.models.spec, run.models.prior
     steps = steps or cfg.episode_length
     xy = list(spec.xy_dims)
-    zcols = [f"z{j}" for j in range(prior.dim)]
-    pos_cols = ["x", "y"][: len(xy)]
-
     # x-y traces of a grid of skills, and how long each keeps a body that can fall up
     results: dict = skill_traces(run, out, steps, seed, grid)
 
@@ -213,7 +213,7 @@ def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int =
     zi = (1 - alphas)[:, None] * za + alphas[:, None] * zb
     tr, al = rollout_skills(run, zi, steps, seed)
     plot_traces(tr, al, xy, zi, out / "interpolation.png", "interpolation between two skills")
-    _write_csv(out / "interpolation.csv", ["skill", *zcols, "t", *pos_cols], _trace_rows(tr, zi, xy))
+    _write_csv(out / "interpolation.csv", _trace_header(prior.dim, xy), _trace_rows(tr, zi, xy))
 
     # prediction error vs horizon: open-loop dynamics vs the real trajectory (DADS runs only:
     # DIAYN learns no dynamics)
@@ -229,7 +229,7 @@ def analyze(run: LoadedRun, out_dir: Path, steps: int | None = None, seed: int =
     results["coverage_skills"], results["coverage_rollouts"] = int(distinct), int(coverage_skills)
     title = f"coverage: {len(cells)} distinct 1x1 cells, {coverage_title(distinct, coverage_skills)}"
     plot_traces(tr, al, xy, zc, out / "coverage.png", title)
-    _write_csv(out / "coverage.csv", [f"cell_{c}" for c in pos_cols], cells.tolist())
+    _write_csv(out / "coverage.csv", [f"cell_{c}" for c in ["x", "y"][: len(xy)]], cells.tolist())
     write_text(out / "analysis.json", dumps(results, indent=2))
     return results
 

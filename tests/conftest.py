@@ -12,6 +12,16 @@ os.environ.setdefault("IMAGEIO_FFMPEG_NO_PREVENT_SIGINT", "1")
 # alone, 86 s beside one other worker and 366 s beside two. Here trials run at the suite's priority.
 os.environ.setdefault("RAY_worker_niceness", "0")
 
+# XLA's CPU backend at LLVM optimisation level 1 instead of its default 2, in every JAX process of
+# the suite (the workers, the CLI processes they start and Ray's trial workers inherit it): most of
+# the suite's CPU time is the compilation of small programs that then run for seconds. Measured
+# (the whole suite, 3 workers on 2 cores): level 2 1,068 s (user 31:04), level 1 874 s (user
+# 25:00), level 0 893 s (user 25:12; its slower programs cost the learning tests more, e.g. the
+# point-mass training fixture 78 s -> 124 s). Every test passes at each of the three levels; a
+# user's `dads` keeps XLA's default.
+if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --xla_backend_optimization_level=1".strip()
+
 # JAX's persistent compilation cache, one fresh directory per test run: made by the process that
 # loads this file first (xdist's controller, before it starts the workers, which inherit it) and
 # removed by it at the end. Most subprocess tests compile the same small programs: a 3,000-step
@@ -32,19 +42,23 @@ def pytest_unconfigure(config):
     if _JAX_CACHE is not None:
         shutil.rmtree(_JAX_CACHE, ignore_errors=True)
 
-# The longest test files first: `pytest -n 3 --dist loadfile` hands files to the workers in
-# collection order, so a long file collected last would run alone at the end while the other
-# workers idle. Measured per-file times (the sum of each file's tests' times), longest first. Three
-# workers on two cores: a worker waiting on a subprocess's start-up, Ray or a poll leaves its core
-# to the others (with two workers the suite kept the cores busy 83% of its wall time, user + sys
-# 23:09 in 13:55; with three, 96%). A file not named here runs after these, in collection order.
-LONG_FILES = ("test_cli_planning", "test_cli_presets", "test_diayn", "test_sweep", "test_reliability",
-              "test_training", "test_ensemble", "test_hierarchical", "test_reliability_round3", "test_sac",
-              "test_mbrl", "test_evaluation", "test_api", "test_reward_schedule", "test_reliability_windows",
-              "test_reproduce", "test_cli", "test_reliability_files", "test_outputs", "test_pretrained",
-              "test_intrinsic_reward", "test_gcrl", "test_reliability_round2", "test_early_stop",
-              "test_checkpoint", "test_ant_schedules", "test_jax_cache", "test_halfcheetah", "test_examples",
-              "test_skill_dynamics", "test_architecture", "test_envs", "test_planning")  # fmt: skip
+# The longest test files first: `pytest -n 3 --dist loadfile --no-loadscope-reorder` hands files to
+# the workers in collection order, so a long file collected last would run alone at the end while
+# the other workers idle (without --no-loadscope-reorder, xdist >= 3.7 orders files by their number
+# of tests instead, and this order is not used). Measured per-file wall times (the sum of each
+# file's tests' times under `make test`), longest first. Three workers on two cores: a worker
+# waiting on a subprocess's start-up, Ray or a poll leaves its core to the others (with two workers
+# the suite kept the cores busy 83% of its wall time, user + sys 23:09 in 13:55; with three, 96%).
+# A file not named here runs after these, in collection order.
+LONG_FILES = ("test_cli_planning", "test_diayn", "test_sweep", "test_reliability_round3",
+              "test_cli_presets", "test_reliability", "test_hierarchical", "test_api",
+              "test_evaluation", "test_reliability_windows", "test_training", "test_sac", "test_mbrl",
+              "test_ensemble", "test_reward_schedule", "test_reproduce", "test_intrinsic_reward",
+              "test_cli", "test_pretrained", "test_early_stop", "test_outputs",
+              "test_reliability_round2", "test_reliability_files", "test_gcrl", "test_checkpoint",
+              "test_ant_schedules", "test_halfcheetah", "test_architecture", "test_skill_dynamics",
+              "test_jax_cache", "test_envs", "test_planning", "test_examples", "test_method_configs",
+              "test_bench_results", "test_cli_fuzz")  # fmt: skip
 
 
 def pytest_collection_modifyitems(session, config, items):

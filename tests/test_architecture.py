@@ -166,3 +166,15 @@ def test_matplotlib_is_imported_at_the_first_figure_not_with_dads(tmp_path):
                        env={"PATH": "/usr/bin:/bin", "HOME": str(tmp_path)})  # fmt: skip
     assert r.returncode == 0, r.stderr[-2000:]
     assert png.stat().st_size > 1000
+
+
+def test_make_test_runs_the_suite_in_conftests_order_of_files():
+    """conftest's LONG_FILES names test files that exist, each once, and the Makefile's pytest
+    keeps collection order (xdist's default reorders loadfile's files by their number of tests)."""
+    import conftest
+
+    files = {p.stem for p in (ROOT / "tests").glob("test_*.py")}
+    assert len(set(conftest.LONG_FILES)) == len(conftest.LONG_FILES)
+    assert set(conftest.LONG_FILES) <= files, set(conftest.LONG_FILES) - files
+    test_cmd = re.search(r"^test:.*\n\t(.*)$", (ROOT / "Makefile").read_text(), re.M).group(1)
+    assert "--dist loadfile" in test_cmd and "--no-loadscope-reorder" in test_cmd, test_cmd

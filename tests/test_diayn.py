@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from cli_helpers import TINY_DIAYN, dads, refused
+from cli_helpers import TINY_DIAYN, dads, ran, refused
 from scipy import stats
 
 from dads.config import ConfigError, preset_config
@@ -247,18 +247,17 @@ def test_diayn_run_through_the_cli(tmp_path, capsys):
     assert r.returncode == 0, r.stderr[-2000:]
     header = (run / "metrics.csv").read_text().splitlines()[0].split(",")
     assert "discriminator_loss" in header and "dynamics_nll" not in header
-    # resumes like a DADS run
-    r = dads("train", "--resume", run, "--total-env-steps", "500", "--no-progress")
-    assert r.returncode == 0, r.stderr[-2000:]
+    # resumes like a DADS run (in this process: resuming in a subprocess is test_outputs' and
+    # test_reliability's, analyze in one test_analyze_compare_dads_and_diayn's)
+    ran(capsys, "train", "--resume", run, "--total-env-steps", "500", "--no-progress", in_subprocess=False)
     assert [int(x["iteration"]) for x in read_metrics(run)] == [1, 2, 3, 4]
     # no zero-shot planning: one clear line; analyze still draws traces and the variance
     assert refused(capsys, "DIAYN", "plan", "--run", run, "--goal", "1,1")
     assert refused(capsys, "DIAYN", "evaluate", "--run", run, "--protocol", "paper-goals")
-    r = dads("analyze", "--run", run, "--steps", "12", "--out", tmp_path / "a")
-    assert r.returncode == 0, r.stderr[-2000:]
+    out = ran(capsys, "analyze", "--run", run, "--steps", "12", "--out", tmp_path / "a", in_subprocess=False)
     assert (tmp_path / "a" / "traces.png").is_file() and (tmp_path / "a" / "skill_variance.png").is_file()
     assert not (tmp_path / "a" / "prediction_error.png").exists()
-    assert "coverage_cells" in json.loads(r.stdout)
+    assert "coverage_cells" in json.loads(out)
 
 
 def test_analyze_compare_dads_and_diayn(tmp_path, capsys):

@@ -376,9 +376,17 @@ def _alive(pids):
     return alive
 
 
+@pytest.fixture(scope="module")
+def sweep_jax_cache(tmp_path_factory):
+    """The CLI's own compilation cache, one for both sweeps below (run one after the other): the
+    SIGKILLed sweep's trial loads what the SIGTERMed one compiled. Not the suite's cache: a killed
+    process may leave a torn entry, which the CLI's own cache drops when a process starts."""
+    return tmp_path_factory.mktemp("sweep-jax-cache")
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("how", ["SIGTERM", "SIGKILL"])
-def test_a_sweep_signalled_or_killed_leaves_no_ray_process(tmp_path, how):
+def test_a_sweep_signalled_or_killed_leaves_no_ray_process(tmp_path, how, sweep_jax_cache):
     """SIGTERM: exit 143 and one line (Ray printed a C stack and exited 1); SIGKILL: Ray's processes
     (DashboardAgent, RuntimeEnvAgent stayed) are killed by the sweep's reaper within seconds."""
     import subprocess
@@ -391,7 +399,7 @@ def test_a_sweep_signalled_or_killed_leaves_no_ray_process(tmp_path, how):
             "--set", "eval_every=0", "--set", "checkpoint_every=1", "--max-concurrent", "1"]  # fmt: skip
     proc = subprocess.Popen([sys.executable, "-m", "dads.cli", *argv, "--run-dir", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=no_jax_cache_env(), start_new_session=True)  # fmt: skip
+                            env=no_jax_cache_env(sweep_jax_cache), start_new_session=True)  # fmt: skip
     ray_pids = set()
     try:
         run = out / "seed=0"

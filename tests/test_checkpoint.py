@@ -120,12 +120,9 @@ def test_the_jitted_init_of_a_run_gives_the_op_by_op_numbers_exactly(method):
 
 
 def test_the_jitted_init_is_traced_once_per_models_and_gives_each_key_its_own_numbers(monkeypatch):
-    """``Models.init_fast`` keeps one jitted program per process for equal models: a call with
-    another key, or on another ``Models`` built from an equal config (another run directory), runs
+    """``Models.init_fast`` keeps one jitted program per ``Models``: a call with another key runs
     it again (a fresh ``jax.jit`` of the bound method per call traced and lowered it every time,
-    ~1 s each) and gives the numbers of a fresh jitted init of that key; so does ``template``.
-    Models of another width get their own."""
-    from dads import runs
+    ~1 s each) and gives the numbers of a fresh jitted init of that key."""
     from dads.config import preset_config
     from dads.envs import EnvSpec
     from dads.runs import Models
@@ -133,20 +130,13 @@ def test_the_jitted_init_is_traced_once_per_models_and_gives_each_key_its_own_nu
     traced, real_init = [], Models.init
 
     def counting_init(self, key):
-        traced.append(self.cfg.hidden)  # runs only while JAX traces
+        traced.append(1)  # runs only while jax.jit traces
         return real_init(self, key)
 
     monkeypatch.setattr(Models, "init", counting_init)
-    monkeypatch.setattr(runs, "_SHARED", {})  # what earlier tests in this process left
-    spec = EnvSpec("point-mass", 2, 2, (0, 1), (0, 1))
-    models = Models.build(preset_config("point-mass", hidden=16, run_dir="a"), spec)
-    again = Models.build(preset_config("point-mass", hidden=16, run_dir="b"), spec)
-    a, b = models.init_fast(jax.random.PRNGKey(1)), again.init_fast(jax.random.PRNGKey(2))
-    assert traced == [16]
-    assert again.template() is models.template() and traced == [16, 16]  # one eval_shape trace
-    Models.build(preset_config("point-mass", hidden=8), spec).init_fast(jax.random.PRNGKey(1))
-    assert traced == [16, 16, 8]
-    traced.clear()
+    models = Models.build(preset_config("point-mass", hidden=16), EnvSpec("point-mass", 2, 2, (0, 1), (0, 1)))
+    a, b = models.init_fast(jax.random.PRNGKey(1)), models.init_fast(jax.random.PRNGKey(2))
+    assert len(traced) == 1
     for key, got in ((1, a), (2, b)):
         want = jax.jit(models.init)(jax.random.PRNGKey(key))
         for x, y in zip(jax.tree_util.tree_leaves(want), jax.tree_util.tree_leaves(got), strict=True):

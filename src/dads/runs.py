@@ -129,22 +129,19 @@ class Models:
         """``init`` as one jitted program, what a new run starts from (the same numbers as the
         op-by-op ``init``, tested): one program, cached by JAX's persistent compilation cache,
         starts in milliseconds where the op-by-op initialisation takes seconds. Traced once per
-        process for equal models (``_shared``): a second call with another key, or on another
-        ``Models`` of an equal config, runs the same program (a new ``jax.jit`` of the bound
-        method each call traced, lowered and compiled or loaded it again, ~1 s each)."""
+        ``Models``: a second call with another key runs the same program (a new ``jax.jit`` of
+        the bound method each call traced, lowered and compiled or loaded it again, ~1 s each)."""
         return self._init_program(key)
 
     @functools.cached_property
     def _init_program(self) -> Callable[[jax.Array], dict[str, Any]]:
-        return _shared(("init", self.sac, self.skill_model, self.skill_key), lambda: jax.jit(self.init))
+        return jax.jit(self.init)
 
     def template(self) -> dict[str, Any]:
         """The structure, shapes and dtypes of ``init``'s tree (``jax.ShapeDtypeStruct`` leaves),
         traced, not compiled: what reading a checkpoint into this model needs. Loading a run thus
-        compiles no initialisation (~5 s of XLA compilation of ~25 random draws on a cold start).
-        Traced once per process for equal models (``_shared``); the tree is not to be changed."""
-        return _shared(("template", self.sac, self.skill_model, self.skill_key),
-                       lambda: jax.eval_shape(self.init, jax.random.PRNGKey(0)))  # fmt: skip
+        compiles no initialisation (~5 s of XLA compilation of ~25 random draws on a cold start)."""
+        return jax.eval_shape(self.init, jax.random.PRNGKey(0))
 
     def init(self, key: jax.Array) -> dict[str, Any]:
         k1, k2, k3 = jax.random.split(key, 3)
@@ -153,29 +150,6 @@ class Models:
         if self.skill_model is None:
             return {"sac": self.sac.init(k1), "key": k3}
         return {"sac": self.sac.init(k1), self.skill_key: self.skill_model.init(k2), "key": k3}
-
-
-SHARED_MAX = 64
-"""How many programs and templates ``_shared`` keeps (the oldest goes first)."""
-_SHARED: dict[tuple, Any] = {}
-
-
-def _shared(parts: tuple, make: Callable[[], Any]) -> Any:
-    """``make()``, kept for the process under ``parts``: what ``init``'s tree is a function of (the
-    SAC, the skill model and its name: frozen dataclasses, equal when their fields are). Models
-    built from equal configs (a run loaded again, the next test, the planner of a trained run)
-    then share one jitted initialisation and one template: no second trace (~0.2 s), lowering
-    (~0.3 s) and read from JAX's cache (~0.3 s) of ``init``. Parts that
-    cannot be hashed (a model holding an array or a list) get their own, as before."""
-    try:
-        hash(parts)
-    except TypeError:
-        return make()
-    if parts not in _SHARED:
-        if len(_SHARED) >= SHARED_MAX:
-            del _SHARED[next(iter(_SHARED))]
-        _SHARED[parts] = make()
-    return _SHARED[parts]
 
 
 def spec_to_json(spec: EnvSpec) -> dict[str, Any]:

@@ -116,3 +116,19 @@ def test_an_old_format_run_resumes(tmp_path, capsys):
     resumed = load_config_file(run / "config.json")
     assert resumed.replace(total_env_steps=cfg.total_env_steps) == cfg
     assert "plan_horizon" not in json.loads((run / "config.json").read_text())  # rewritten nested
+
+
+def test_replace_keeps_the_methods_own_fields_and_a_new_algorithm_starts_from_its_defaults():
+    from dads.config import ConfigError, preset_config
+    from dads.methods.configs import DADSConfig, DIAYNConfig
+
+    cfg = preset_config("point-mass", num_alt_skills=7)
+    assert cfg.replace(hidden=8).method == cfg.method and cfg.replace(hidden=8).hidden == 8
+    assert cfg.replace(algorithm="dads").method.num_alt_skills == 7  # the same method: kept
+    diayn = cfg.replace(algorithm="diayn")
+    assert diayn.method == DIAYNConfig() and diayn.hidden == cfg.hidden
+    assert diayn.replace(algorithm="dads").method == DADSConfig()  # back: DADS's defaults, not 7
+    with pytest.raises(ConfigError, match="--algorithm must be one of"):
+        cfg.replace(algorithm="nope").validate()
+    with pytest.raises(ConfigError, match="num_alt_skills|num-alt-skills"):
+        diayn.replace(num_alt_skills=3)

@@ -294,9 +294,14 @@ class TrainConfig:
 
     def replace(self, **changes: Any) -> TrainConfig:
         """A copy with ``changes``, flat field names (``cfg.replace(num_alt_skills=500)``); a field
-        of another method is a ConfigError (one line). Not validated."""
-        algorithm = changes.get("algorithm", self.algorithm)
-        own = dataclasses.asdict(self.method) if algorithm == self.algorithm else {}
+        of another method is a ConfigError (one line). The method's own fields are kept while they
+        are the fields of the (new) algorithm's config; another starts from its defaults. Not
+        validated."""
+        try:
+            keeps_own = type(self.method) is config_class(changes.get("algorithm", self.algorithm))
+        except ConfigError:  # an unknown algorithm: from_dict says so
+            keeps_own = False
+        own = dataclasses.asdict(self.method) if keeps_own else {}
         return TrainConfig.from_dict({**{f.name: getattr(self, f.name) for f in _fields(self)}, **own,
                                       **{k: v for k, v in changes.items() if k != "method"}})  # fmt: skip
 

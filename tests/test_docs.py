@@ -188,23 +188,51 @@ def _cells(line: str) -> tuple[str, ...]:
 def test_every_results_marker_names_a_consistent_results_file():
     markers = _results_markers()
     assert markers
-    for page, name in markers:
+    for page, ref in markers:
+        name, _, key = ref.partition(":")
         path = RESULTS / f"{name}.json"
-        assert path.is_file(), f"docs/{page}: <!-- dads:results {name} --> has no results/{name}.json"
+        assert path.is_file(), f"docs/{page}: <!-- dads:results {ref} --> has no results/{name}.json"
         data = json.loads(path.read_text())
+        assert data.get("command"), f"results/{name}.json: no command that measured it"
+        if key:
+            assert isinstance(data.get(key), dict), f"docs/{page}: results/{name}.json has no table {key!r}"
+            data = data[key]
         columns, rows = data["columns"], data["rows"]
         assert columns and all(isinstance(c, str) for c in columns), name
         assert rows, name
         for row in rows:
-            assert isinstance(row, list) and len(row) == len(columns), (name, row)
-        assert data.get("command"), f"results/{name}.json: no command that measured it"
+            assert isinstance(row, list) and len(row) == len(columns), (ref, row)
         if "cpu_per_row" in data:
             assert len(data["cpu_per_row"]) == len(rows), name
 
 
 def test_every_results_table_is_shown_in_the_docs():
-    shown = {name for _, name in _results_markers()}
+    shown = {ref for _, ref in _results_markers()}
     assert set(_results_tables()) - shown == set(), "results files no docs page shows"
+    inner = {f"{name}:{key}" for name, data in _results_tables().items()
+             for key, v in data.items() if isinstance(v, dict) and "columns" in v}  # fmt: skip
+    assert inner - shown == set(), "tables inside results files no docs page shows"
+
+
+def _hook():
+    spec = importlib.util.spec_from_file_location("cli_reference", DOCS / "hooks" / "cli_reference.py")
+    hook = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hook)
+    return hook
+
+
+def test_a_results_marker_renders_the_files_table_or_the_table_under_its_key(tmp_path, monkeypatch):
+    hook = _hook()
+    table = {"command": "x", "columns": ["a", "b"], "rows": [[1, 2]],
+             "more": {"columns": ["c"], "rows": [["3"], ["4"]]}, "note": {"text": "not a table"}}  # fmt: skip
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "t.json").write_text(json.dumps(table))
+    monkeypatch.setattr(hook, "__file__", str(tmp_path / "docs" / "hooks" / "cli_reference.py"))
+    assert hook.results_table("t") == "| a | b |\n|---|---|\n| 1 | 2 |"
+    assert hook.results_table("t:more") == "| c |\n|---|\n| 3 |\n| 4 |"
+    for ref in ("t:note", "t:absent"):
+        with pytest.raises(ValueError, match="no table under"):
+            hook.results_table(ref)
 
 
 def test_the_converted_pages_show_their_tables_from_the_data():

@@ -8,7 +8,9 @@
   ``NAME`` of module ``MODULE`` (e.g. ``dads.metrics:COLUMNS``), in the order of metrics.csv.
 
 - ``<!-- dads:results NAME -->`` becomes the table of results/NAME.json (its ``columns`` and
-  ``rows``, as the command that measured them wrote them; the file keeps the provenance).
+  ``rows``, as the command that measured them wrote them; the file keeps the provenance);
+  ``<!-- dads:results NAME:KEY -->`` the table the file holds under ``KEY`` (its own ``columns``
+  and ``rows``, e.g. a second measurement the same command wrote).
 
 An unknown marker, module, name or results file fails the build (mkdocs reports the exception).
 """
@@ -64,14 +66,26 @@ def claims_table(page) -> str:
     return claims.table("../" * depth, commands=True)
 
 
-def results_table(name: str) -> str:
+def results_data(ref: str) -> dict:
+    """The table ``ref`` names: results/NAME.json for ``NAME``, its ``KEY`` entry for ``NAME:KEY``
+    (ValueError naming the file when it has no such table)."""
     import json
 
+    name, _, key = ref.partition(":")
     path = Path(__file__).parents[2] / "results" / f"{name}.json"
     data = json.loads(path.read_text())
+    if key:
+        if not isinstance(data.get(key), dict) or "columns" not in data[key]:
+            raise ValueError(f"{path}: no table under {key!r} (a dict of columns and rows)")
+        data = data[key]
+    return data
+
+
+def results_table(ref: str) -> str:
+    data = results_data(ref)
     for row in data["rows"]:
         if len(row) != len(data["columns"]):
-            raise ValueError(f"{path}: a row of {len(row)} cells under {len(data['columns'])} columns")
+            raise ValueError(f"results {ref}: a row of {len(row)} cells under {len(data['columns'])} columns")
     lines = ["| " + " | ".join(data["columns"]) + " |", "|" + "---|" * len(data["columns"])]
     lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in data["rows"]]
     return "\n".join(lines)

@@ -35,7 +35,7 @@ demo: $(STAMP)
 	$(VENV)/bin/dads demo --run-dir runs/demo
 
 test: lint docs-check
-	$(PY) -m pytest -n 3 --dist loadfile --no-loadscope-reorder -q --durations=15
+	$(PY) -m pytest -n 2 --dist loadfile --no-loadscope-reorder -q --durations=15
 
 # The lint half of `make test`. The layout is by hand (ruff format would rewrap 740 lines of 41
 # files; the lines it must not touch carry `# fmt: skip`), so `ruff format` is not a check here.

@@ -9,12 +9,13 @@ STAMP  := $(VENV)/.installed
 # The install: requirements.lock pins every package of the closure of the core and the dev, sweep and
 # docs extras (pyproject.toml has ranges, so `pip install .` into an existing environment works),
 # then the package itself without dependencies. uv (one pinned wheel, put into the venv by pip)
-# installs the lock in ~15 s where pip takes ~65 s (2 cores); where uv cannot be had or fails, pip
-# installs the same lock. uv compiles the packages' bytecode as pip does (`--compile-bytecode`; uv
-# leaves it out by default): where PYTHONDONTWRITEBYTECODE is set no process writes a .pyc, and each
-# Python process would compile JAX, Flax, gymnasium, MuJoCo's bindings, matplotlib and SciPy from
-# source again (importing them: 11-14 s of CPU without the .pyc files, 4.5-5 s with them; the suite
-# starts ~80 such processes). `make lock` rewrites the lock after a change of pyproject.toml's
+# installs the lock in ~35 s, its bytecode included, where pip takes ~65 s (2 cores); where uv
+# cannot be had or fails, pip installs the same lock. uv compiles the packages' bytecode as pip
+# does (`--compile-bytecode`; uv leaves it out by default): where PYTHONDONTWRITEBYTECODE is set no
+# process writes a .pyc, and each Python process would compile JAX, Flax, gymnasium, MuJoCo's
+# bindings, matplotlib and SciPy from source again (importing them: 11-14 s of CPU without the .pyc
+# files, 4.5-5 s with them; the suite starts ~80 such processes); `compileall` does the same for
+# this package's own sources. `make lock` rewrites the lock after a change of pyproject.toml's
 # dependencies (the versions already in the lock are kept where they still fit; `make lock
 # LOCK_FLAGS=--upgrade` moves everything to the newest releases in range).
 UV_VERSION := 0.13.8
@@ -27,6 +28,7 @@ $(STAMP): pyproject.toml $(LOCK)
 	  && $(VENV)/bin/uv pip install -q --python $(PY) --no-deps -e . ) \
 	  || ( $(PY) -m pip install -q --upgrade pip && $(PY) -m pip install -q -r $(LOCK) \
 	       && $(PY) -m pip install -q --no-deps -e . )
+	$(PY) -m compileall -q src >/dev/null
 	@touch $(STAMP)
 
 # --universal: one lock for every Python >= 3.11 and platform (markers where they differ), so the

@@ -42,13 +42,14 @@ def pytest_unconfigure(config):
     if _JAX_CACHE is not None:
         shutil.rmtree(_JAX_CACHE, ignore_errors=True)
 
-# The longest test files first: `pytest -n 3 --dist loadfile --no-loadscope-reorder` hands files to
+# The longest test files first: `pytest -n 2 --dist loadfile --no-loadscope-reorder` hands files to
 # the workers in collection order, so a long file collected last would run alone at the end while
-# the other workers idle (without --no-loadscope-reorder, xdist >= 3.7 orders files by their number
+# the other worker idles (without --no-loadscope-reorder, xdist >= 3.7 orders files by their number
 # of tests instead, and this order is not used). Measured per-file wall times (the sum of each
-# file's tests' times under `make test`), longest first. Three workers on two cores: a worker
-# waiting on a subprocess's start-up, Ray or a poll leaves its core to the others (with two workers
-# the suite kept the cores busy 83% of its wall time, user + sys 23:09 in 13:55; with three, 96%).
+# file's tests' times under `make test`), longest first. Two workers on two cores: measured one
+# after the other in one checkout, three workers spent 1,683 s of CPU (user + sys) and 915 s of
+# wall time on the suite, two 1,364 s and 791 s (a third worker fills the cores while one waits on
+# Ray or a subprocess, but each process then runs slower than the time it fills).
 # A file not named here runs after these, in collection order.
 LONG_FILES = ("test_cli_planning", "test_diayn", "test_sweep", "test_reliability_round3",
               "test_cli_presets", "test_reliability", "test_hierarchical", "test_api",

@@ -178,3 +178,15 @@ def test_make_test_runs_the_suite_in_conftests_order_of_files():
     assert set(conftest.LONG_FILES) <= files, set(conftest.LONG_FILES) - files
     test_cmd = re.search(r"^test:.*\n\t(.*)$", (ROOT / "Makefile").read_text(), re.M).group(1)
     assert "--dist loadfile" in test_cmd and "--no-loadscope-reorder" in test_cmd, test_cmd
+
+
+def test_the_install_compiles_the_bytecode():
+    """The Makefile's install writes the .pyc files of every installed package and of this one:
+    where PYTHONDONTWRITEBYTECODE is set no process writes them, and every Python process of the
+    suite would compile the JAX stack from source (uv leaves the bytecode out by default)."""
+    makefile = (ROOT / "Makefile").read_text()
+    recipe = re.search(r"^\$\(STAMP\):.*\n((?:\t.*\n)+)", makefile, re.M).group(1)
+    lock_install = [ln for ln in recipe.splitlines() if "uv pip install" in ln and "$(LOCK)" in ln]
+    assert lock_install and all("--compile-bytecode" in ln for ln in lock_install), recipe
+    assert "--no-compile" not in recipe  # pip, the fallback, compiles by default
+    assert re.search(r"-m compileall .*\bsrc\b", recipe), recipe

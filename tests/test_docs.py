@@ -124,11 +124,15 @@ def test_no_lab_notebook_in_the_readme_docs_bench_or_the_cards():
     assert not found, "\n".join(found)
 
 
-def test_the_cli_reference_hook_renders_every_subcommand():
+def _hook():
     spec = importlib.util.spec_from_file_location("cli_reference", DOCS / "hooks" / "cli_reference.py")
     hook = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(hook)
-    text = hook.cli_reference()
+    return hook
+
+
+def test_the_cli_reference_hook_renders_every_subcommand():
+    text = _hook().cli_reference()
     for command in ("train", "plan", "evaluate", "analyze", "hierarchical", "gcrl", "mbrl", "reproduce",
                     "sweep", "export", "demo"):  # fmt: skip
         assert f"## dads {command}\n" in text, command
@@ -214,13 +218,6 @@ def test_every_results_table_is_shown_in_the_docs():
     assert inner - shown == set(), "tables inside results files no docs page shows"
 
 
-def _hook():
-    spec = importlib.util.spec_from_file_location("cli_reference", DOCS / "hooks" / "cli_reference.py")
-    hook = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(hook)
-    return hook
-
-
 def test_a_results_marker_renders_the_files_table_or_the_table_under_its_key(tmp_path, monkeypatch):
     hook = _hook()
     table = {"command": "x", "columns": ["a", "b"], "rows": [[1, 2]],
@@ -258,9 +255,7 @@ def test_no_page_copies_a_results_table_by_hand():
 
 
 def test_the_results_hook_renders_the_data_and_refuses_a_bad_file(tmp_path, monkeypatch):
-    spec = importlib.util.spec_from_file_location("cli_reference", DOCS / "hooks" / "cli_reference.py")
-    hook = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(hook)
+    hook = _hook()
     data = json.loads((RESULTS / "ant-xy-paper-goals.json").read_text())
     table = hook.results_table("ant-xy-paper-goals").splitlines()
     assert _cells(table[0]) == tuple(data["columns"])

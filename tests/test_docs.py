@@ -211,9 +211,9 @@ def test_every_results_marker_names_a_consistent_results_file():
 
 
 def test_every_results_table_is_shown_in_the_docs():
-    shown = {ref for _, ref in _results_markers()}
-    assert set(_results_tables()) - shown == set(), "results files no docs page shows"
-    inner = {f"{name}:{key}" for name, data in _results_tables().items()
+    shown, tables = {ref for _, ref in _results_markers()}, _results_tables()
+    assert set(tables) - shown == set(), "results files no docs page shows"
+    inner = {f"{name}:{key}" for name, data in tables.items()
              for key, v in data.items() if isinstance(v, dict) and "columns" in v}  # fmt: skip
     assert inner - shown == set(), "tables inside results files no docs page shows"
 
